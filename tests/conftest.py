@@ -9,7 +9,7 @@ import random
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER_PARAMS = ROOT / 'ws/src/fe_params/config/paper_as_printed.yaml'
+PAPER_PARAMS = ROOT / 'ws/src/twin_description/config/paper_as_printed.yaml'
 TWIN = ROOT / 'scripts/twin'
 _LOCK_DIR = Path('/tmp/twin_ros_domains')
 
@@ -21,7 +21,7 @@ def paper_params_path() -> Path:
 
 @pytest.fixture(scope='session')
 def structure():
-    from fe_params.structure import StructuralParams
+    from twin_description.structure import StructuralParams
 
     return StructuralParams.from_files(PAPER_PARAMS)
 

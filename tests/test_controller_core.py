@@ -5,12 +5,12 @@ controller's model (error -> 0, at the rate of the designed error dynamics)."""
 from dataclasses import replace
 
 from conftest import PAPER_PARAMS, ROOT
-from fe_params.params_file import read_node_params
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.linalg import expm
 from trajectory.reference import ReferenceConfig, ReferenceGenerator
+from twin_common.params_file import read_node_params
 from twin_controller.adaptation import regressor
 from twin_controller.computed_torque import (
     ComputedTorqueController,

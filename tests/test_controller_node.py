@@ -8,13 +8,13 @@ import subprocess
 
 from builtin_interfaces.msg import Time
 from conftest import PAPER_PARAMS, ROOT
-from fe_params.params_file import read_node_params
 import numpy as np
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import harness_node, spin_until
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from twin_common.params_file import read_node_params
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
 
 NODE = ROOT / 'ws/install/twin_controller/lib/twin_controller/controller_node'

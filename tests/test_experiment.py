@@ -2,7 +2,7 @@
 
 A shortened experiment (no load, both controller modes, the printed parameter set, 2.5 s)
 runs as a user runs it; its metrics are checked against values computed here from the raw
-bags with rosbags and plain numpy (not through twin_bringup.metrics or .analysis).
+bags with rosbags and plain numpy (not through twin_analysis.metrics or .analysis).
 """
 
 import json
@@ -176,7 +176,7 @@ def test_analyze_bad_bag_path(env, tmp_path):
 # -- the pure parts, no graph ------------------------------------------------------------
 
 def test_motion_end_and_disturbance_start_from_arrays():
-    from twin_bringup.analysis import disturbance_start, motion_end
+    from twin_analysis.analysis import disturbance_start, motion_end
 
     t = np.arange(0, 3000) * 1e-3
     qd_des = np.zeros((t.size, 6))
@@ -190,7 +190,7 @@ def test_motion_end_and_disturbance_start_from_arrays():
 
 
 def test_run_metadata_from_run_json_and_logs(tmp_path):
-    from twin_bringup.analysis import run_metadata
+    from twin_analysis.analysis import run_metadata
 
     bag = tmp_path / 'bag'
     bag.mkdir()
@@ -214,7 +214,7 @@ def test_run_metadata_from_run_json_and_logs(tmp_path):
 
 
 def test_plan_runs_and_overwrite_checks(tmp_path):
-    from twin_bringup.experiment import ExperimentError, check_outputs, plan_runs, run_dir
+    from twin_analysis.experiment import ExperimentError, check_outputs, plan_runs, run_dir
 
     runs = plan_runs(['no_load', 'payload'], ['paper_as_printed'])
     assert [r.name for r in runs] == [
@@ -235,7 +235,7 @@ def test_plan_runs_and_overwrite_checks(tmp_path):
 
 
 def test_report_verdict_rules():
-    from twin_bringup.report import _range_verdict, _reduction_verdict
+    from twin_analysis.report import _range_verdict, _reduction_verdict
 
     inside = np.array([0.05, 0.06, 0.07])
     assert _range_verdict(inside, (0.04, 0.08)) == 'holds'

@@ -5,9 +5,9 @@ import subprocess
 
 from conftest import PAPER_PARAMS, ROOT, TWIN
 from fe_params.mesh import SolidMesh, beam_mesh, write_msh
-from fe_params.structure import StructuralParams
 import numpy as np
 import pytest
+from twin_description.structure import StructuralParams
 
 
 def _twin(*args, cwd):
@@ -27,7 +27,7 @@ def test_report_and_parameter_sets(tmp_path):
     assert run.returncode == 0, run.stderr
     written = StructuralParams.from_files(out)
     shipped = StructuralParams.from_files(
-        ROOT / 'ws/src/fe_params/config/paper_self_consistent.yaml')
+        ROOT / 'ws/src/twin_description/config/paper_self_consistent.yaml')
     assert written == shipped
     assert written.parameter_set == 'paper_self_consistent'
     assert written.rayleigh_alpha_per_s == pytest.approx(4.3294, rel=1e-4)

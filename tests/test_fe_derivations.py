@@ -3,13 +3,13 @@
 from conftest import PAPER_PARAMS, ROOT
 from fe_params import derivations as dv
 from fe_params.consistency import check_paper, render_report, self_consistent_params
-from fe_params.params_file import read_node_params
-from fe_params.structure import StructuralParams
 import numpy as np
 import pytest
+from twin_common.params_file import read_node_params
+from twin_description.structure import StructuralParams
 
 OMEGA = (410.12, 458.44)
-SELF_CONSISTENT = ROOT / 'ws/src/fe_params/config/paper_self_consistent.yaml'
+SELF_CONSISTENT = ROOT / 'ws/src/twin_description/config/paper_self_consistent.yaml'
 REPORT = ROOT / 'docs/paper_consistency.md'
 
 
@@ -104,8 +104,8 @@ def test_stiffness_from_reaction_torque():
 def test_equation_28_equals_the_mass_matrix_diagonal(structure, q):
     """J_i = Σ_{k≥i}(I_k + m_k d_k²) with a rigid rotation about joint i and the distal
     joints locked is M_ii(q) of the rigid-body dynamics (Pinocchio's CRBA)."""
-    from fe_params.robot_description import build_model
     import pinocchio as pin
+    from twin_description.robot_description import build_model
 
     terms = dv.equivalent_joint_inertia(structure, q)
     model = build_model(structure)
@@ -159,7 +159,7 @@ def test_committed_report_is_current(checks, printed_flat):
     """docs/paper_consistency.md up to its solid-model section is what the code renders
     now (the solid section depends on a mesh and is regenerated with it)."""
     text = render_report(checks, self_consistent_params(printed_flat),
-                         params_name='ws/src/fe_params/config/paper_as_printed.yaml')
+                         params_name='ws/src/twin_description/config/paper_as_printed.yaml')
     committed = REPORT.read_text()
     head = committed.split('\n## 5.')[0]
     assert text.split('\n## Parameter sets')[0].strip() == head.strip()

@@ -25,9 +25,9 @@ from fe_params.frame_sections import (
     IsotropicMaterial,
     cowper_shear_factor,
 )
-from fe_params.params_file import ParamsError, read_node_params
 import numpy as np
 import pytest
+from twin_common.params_file import ParamsError, read_node_params
 import yaml
 
 ALUMINIUM = IsotropicMaterial(density_kg_m3=2770.0, youngs_modulus_pa=7.16e10,
@@ -417,7 +417,7 @@ def test_model_inputs_are_checked(structure, arm):
 
 def test_zero_length_geometry_is_rejected(structure):
     from fe_params.frame import BeamElement, FrameModel
-    from fe_params.structure import StructuralParams
+    from twin_description.structure import StructuralParams
 
     section = BeamSection.circular_tube(0.01)
     with pytest.raises(FrameError, match=r'elements\[0\] \(link1\): expected a length > 0'):
@@ -433,7 +433,7 @@ def test_zero_length_geometry_is_rejected(structure):
 @pytest.fixture(scope='module')
 def twin_fe():
     """``twin`` with an ``fe`` group holding only ``frame`` (what commands/fe.py will do)."""
-    from twin_bringup.commands import fe_frame
+    from fe_params.cli import fe_frame
 
     parser = argparse.ArgumentParser(prog='twin')
     commands = parser.add_subparsers(dest='command', required=True)
@@ -517,8 +517,8 @@ def test_cli_rejects_bad_params_naming_the_key(twin_fe, paper_params_path, tmp_p
 
 def test_twin_cli_exit_code_when_registered():
     """Through the real ``twin`` entry point once commands/fe.py registers ``frame``."""
-    from twin_bringup import cli
+    from twin_analysis import cli
 
-    if 'twin_bringup.commands.fe' not in cli._COMMANDS:
+    if 'fe_params.cli.fe' not in cli._COMMANDS:
         pytest.skip('twin fe group not registered yet (commands/fe.py)')
     assert cli.main(['fe', 'frame', 'stiffness', '--joint', '9']) == 2

@@ -15,9 +15,9 @@ from conftest import TWIN, domain_env, hold_ros_domain
 import numpy as np
 import pytest
 from twin_bringup.bag import bag_info, read_messages, read_topics
-from twin_bringup.graph_topics import TICK_TOPICS
 from twin_bringup.inprocess import run_inprocess
 from twin_bringup.scenarios import param_files
+from twin_common.topics import TICK_TOPICS
 
 RUN_S = 2.0
 LAUNCH_TIMEOUT_S = 300

@@ -3,11 +3,11 @@ the lockstep graph without DDS): no-load settling without overshoot, an unknown 
 modes, and the estimates under the 10 N m disturbance."""
 
 from conftest import ROOT
-from fe_params.params_file import ParamsError
 import numpy as np
 import pytest
 from twin_bringup.inprocess import build_cores, run_inprocess
 from twin_bringup.scenarios import Disturbance, param_files
+from twin_common.params_file import ParamsError
 
 HOLD_FROM_S = 3.0      # 1.5 s after the 1.5 s motion ends: the "steady state" of a 5 s run
 

@@ -1,10 +1,10 @@
-"""twin_bringup.metrics on synthetic signals with known answers."""
+"""twin_analysis.metrics on synthetic signals with known answers."""
 
 import math
 
 import numpy as np
 import pytest
-from twin_bringup.metrics import (
+from twin_analysis.metrics import (
     MetricsError,
     default_steady_window,
     joint_metrics,

@@ -4,12 +4,12 @@ import dataclasses
 import math
 
 from conftest import PAPER_PARAMS, ROOT
-from fe_params.params_file import read_node_params
-from fe_params.robot_description import TOOL_FRAME, build_model
-from fe_params.structure import StructuralParams
 import numpy as np
 import pinocchio as pin
 import pytest
+from twin_common.params_file import read_node_params
+from twin_description.robot_description import TOOL_FRAME, build_model
+from twin_description.structure import StructuralParams
 from twin_plant.command import CommandError, CommandParser
 from twin_plant.disturbance import (
     DisturbanceRequestError,

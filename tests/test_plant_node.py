@@ -9,9 +9,9 @@ import subprocess
 import time
 
 from conftest import PAPER_PARAMS, ROOT
-from fe_params.params_file import write_params_file
 import numpy as np
 import pytest
+from twin_common.params_file import write_params_file
 
 PLANT_YAML = ROOT / 'ws/src/twin_plant/config/plant.yaml'
 PLANT_EXE = ROOT / 'ws/install/twin_plant/lib/twin_plant/plant_node'

@@ -3,12 +3,12 @@
 import subprocess
 
 from conftest import TWIN
-from fe_params.params_file import ParamsError, read_node_params, write_params_file
-from fe_params.robot_description import Payload, build_model, urdf_from_structure
-from fe_params.structure import StructuralParams
 import numpy as np
 import pinocchio as pin
 import pytest
+from twin_common.params_file import ParamsError, read_node_params, write_params_file
+from twin_description.robot_description import Payload, build_model, urdf_from_structure
+from twin_description.structure import StructuralParams
 
 
 @pytest.fixture(scope='module')

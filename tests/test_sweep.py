@@ -13,18 +13,18 @@ import sys
 import time
 
 from conftest import ROOT, TWIN
-from fe_params.params_file import read_node_params
 import numpy as np
 import pytest
-from twin_bringup import cli
+from twin_analysis import cli
+from twin_analysis.metrics import joint_metrics
+from twin_analysis.sweep.cases import case_overrides, make_tasks, run_case, write_override_file
+from twin_analysis.sweep.runner import run_sweep
+from twin_analysis.sweep.spec import SweepSpec, SweepSpecError, expand_cases
 from twin_bringup.inprocess import run_inprocess
-from twin_bringup.metrics import joint_metrics
-from twin_bringup.sweep.cases import case_overrides, make_tasks, run_case, write_override_file
-from twin_bringup.sweep.runner import run_sweep
-from twin_bringup.sweep.spec import SweepSpec, SweepSpecError, expand_cases
+from twin_common.params_file import read_node_params
 import yaml
 
-EXAMPLE = ROOT / 'ws/src/twin_bringup/config/sweeps/payload_stiffness.yaml'
+EXAMPLE = ROOT / 'ws/src/twin_analysis/config/sweeps/payload_stiffness.yaml'
 
 
 def _spec_doc(**changes) -> dict:
@@ -299,8 +299,8 @@ def test_sweep_modules_import_without_rclpy(tmp_path):
     blocker.mkdir()
     for name in ('rclpy', 'sensor_msgs', 'std_msgs'):
         (blocker / f'{name}.py').write_text(f"raise ImportError('{name} blocked')\n")
-    modules = ['twin_bringup.sweep.spec', 'twin_bringup.sweep.cases',
-               'twin_bringup.sweep.runner', 'twin_bringup.sweep.table']
+    modules = ['twin_analysis.sweep.spec', 'twin_analysis.sweep.cases',
+               'twin_analysis.sweep.runner', 'twin_analysis.sweep.table']
     code = 'import importlib, sys\nfor m in sys.argv[1:]:\n    importlib.import_module(m)\n'
     env = {**os.environ, 'PYTHONPATH': f'{blocker}:{os.environ.get("PYTHONPATH", "")}'}
     run = subprocess.run([sys.executable, '-c', code, *modules], capture_output=True,

@@ -2,7 +2,6 @@
 time scaling, and the validation of the ``reference.*`` parameters."""
 
 from conftest import PAPER_PARAMS, ROOT
-from fe_params.params_file import ParamsError, read_node_params
 import numpy as np
 import pytest
 from trajectory.quintic import (
@@ -21,6 +20,7 @@ from trajectory.reference import (
     ReferenceGenerator,
     seconds_from_stamp,
 )
+from twin_common.params_file import ParamsError, read_node_params
 
 REFERENCE_YAML = ROOT / 'ws/src/trajectory/config/reference.yaml'
 TARGET = np.array([0.6, 0.5, -0.4, 0.3, 0.5, 0.4])

@@ -7,7 +7,6 @@ import subprocess
 import time
 
 from conftest import PAPER_PARAMS, ROOT
-from fe_params.params_file import read_node_params
 import numpy as np
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -15,6 +14,7 @@ from ros_harness import harness_node, spin_until
 from rosgraph_msgs.msg import Clock
 from trajectory.reference import ReferenceConfig, ReferenceGenerator, seconds_from_stamp
 from trajectory_msgs.msg import JointTrajectory
+from twin_common.params_file import read_node_params
 
 NODE = ROOT / 'ws/install/trajectory/lib/trajectory/reference_node'
 REFERENCE_YAML = ROOT / 'ws/src/trajectory/config/reference.yaml'

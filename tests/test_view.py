@@ -18,8 +18,8 @@ import urllib.request
 from conftest import TWIN, domain_env, hold_ros_domain
 import numpy as np
 import pytest
-from twin_bringup.view.frames import FrameAssembler, FrameRing, Frames, FramesError
-from twin_bringup.view.scene import (
+from twin_analysis.view.frames import FrameAssembler, FrameRing, Frames, FramesError
+from twin_analysis.view.scene import (
     ArmKinematics,
     SceneError,
     deflected_pose,
@@ -104,7 +104,7 @@ def test_ring_keeps_the_newest_in_order_and_restarts_when_time_goes_back():
 
 
 def test_scene_kinematics_of_the_generated_urdf(structure):
-    from fe_params.robot_description import urdf_from_structure
+    from twin_description.robot_description import urdf_from_structure
 
     arm = ArmKinematics(urdf_from_structure(structure))
     assert arm.joint_names == structure.joint_names
@@ -150,7 +150,7 @@ def test_rotations(axis):
 
 
 def test_deflection_scale_and_pose():
-    from twin_bringup.view.server import ViewError, auto_deflection_scale, check_loopback
+    from twin_analysis.view.server import ViewError, auto_deflection_scale, check_loopback
 
     np.testing.assert_allclose(deflected_pose(np.ones(6), np.full(6, 1.01), 100.0), 2.0)
     assert auto_deflection_scale(np.full(6, 3e-4)) == 1000.0   # gravity-sized: x1000 (max)
@@ -172,8 +172,8 @@ def test_view_refuses_a_non_loopback_host():
 
 def test_cores_import_without_rclpy():
     code = ('import sys; sys.modules["rclpy"] = None\n'
-            'import twin_bringup.view.frames, twin_bringup.view.scene, '
-            'twin_bringup.view.bag_source\n'
+            'import twin_analysis.view.frames, twin_analysis.view.scene, '
+            'twin_analysis.view.bag_source\n'
             'loaded = [m for m, mod in sys.modules.items() if mod is not None\n'
             '          and m.startswith(("rclpy", "sensor_msgs", "std_msgs", "viser"))]\n'
             'assert not loaded, loaded')
@@ -204,7 +204,7 @@ def bag(env, tmp_path_factory) -> Path:
 
 
 def test_bag_frames(bag):
-    from twin_bringup.view.bag_source import frames_from_bag, robot_description_from_bag
+    from twin_analysis.view.bag_source import frames_from_bag, robot_description_from_bag
 
     frames = frames_from_bag(bag)
     assert len(frames) == round(RUN_S / 1e-3)
@@ -219,7 +219,7 @@ def test_live_source_receives_a_replayed_bag(env, bag, monkeypatch):
     """The live subscriber (in this process) assembles ticks that ``twin replay`` publishes."""
     for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
         monkeypatch.setenv(key, env[key])
-    from twin_bringup.view.live_source import LiveSource
+    from twin_analysis.view.live_source import LiveSource
 
     source = LiveSource()
     try:
@@ -422,8 +422,8 @@ def test_view_page_draws_the_arm_moving_on_loopback_only(bag, env, tmp_path):
 def test_write_tf_chains_to_the_view_kinematics(bag, tmp_path):
     """``twin view --write-tf``: the copy has every recorded message plus /tf whose chained
     transforms put each link where the view's forward kinematics does (Foxglove needs TF)."""
+    from twin_analysis.view.bag_source import frames_from_bag, robot_description_from_bag
     from twin_bringup.bag import bag_info, read_messages
-    from twin_bringup.view.bag_source import frames_from_bag, robot_description_from_bag
 
     out = tmp_path / 'with_tf'
     run = subprocess.run([str(TWIN), 'view', '--bag', str(bag), '--write-tf', str(out),

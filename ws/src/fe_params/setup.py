@@ -1,4 +1,3 @@
-from glob import glob
 
 from setuptools import find_packages, setup
 
@@ -6,24 +5,20 @@ package_name = 'fe_params'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='Flexible-manipulator twin team',
     maintainer_email='twin@example.org',
-    description=(
-        'Structural parameters of the arm: published set, derivations, FE solvers,'
-        ' ANSYS import, robot description.'),
+    description='Structure to parameters',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'description_node = fe_params.description_node:main',
         ],
     },
 )

@@ -2,19 +2,26 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>twin_bringup</name>
-  <version>0.1.0</version>
-  <description>Graph launcher, bag recorder/replayer, experiments, analysis and the twin CLI.</description>
+  <version>0.2.0</version>
+  <description>Graph launcher, node processes, scenarios, lockstep protocol, bag recorder and replay, disturbance client, in-process runner.</description>
   <maintainer email="twin@example.org">Flexible-manipulator twin team</maintainer>
   <license>Apache-2.0</license>
-
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>fe_params</exec_depend>
+  <exec_depend>twin_common</exec_depend>
+  <exec_depend>twin_description</exec_depend>
   <exec_depend>trajectory</exec_depend>
   <exec_depend>twin_plant</exec_depend>
   <exec_depend>twin_controller</exec_depend>
-
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>rosbags</exec_depend>
   <test_depend>python3-pytest</test_depend>
-
   <export>
     <build_type>ament_python</build_type>
   </export>

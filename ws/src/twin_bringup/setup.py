@@ -6,7 +6,7 @@ package_name = 'twin_bringup'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -18,8 +18,7 @@ setup(
     zip_safe=True,
     maintainer='Flexible-manipulator twin team',
     maintainer_email='twin@example.org',
-    description=(
-        'Graph launcher, bag recorder/replayer, experiments, analysis and the twin CLI.'),
+    description='Graph launcher, node processes, scenarios, lockstep protocol.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -5,7 +5,7 @@ The checks behind ``docs/paper_consistency.md`` (``twin fe report``) and the
 it takes the flat parameter dictionary of the printed set
 (``config/paper_as_printed.yaml``) and returns findings and text.
 
-Findings (numbers of ``../shared/DESIGN.md``, "Known inconsistencies"):
+Findings (the numbers of ``docs/MODEL.md``, "The paper's numbers that do not agree"):
 
 1. Table 3 ``T/Δθ`` (27) against the printed ``K``;
 2. printed Rayleigh ``α``, ``β`` against the closed form of (30) for the paper's
@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from twin_description.structure import StructuralParams
 
 from fe_params import derivations as dv
-from fe_params.structure import StructuralParams
 
 # A derived number "matches" the printed one within this relative difference (the paper
 # prints 3-5 significant digits).
@@ -110,13 +110,12 @@ def check_paper(flat: Mapping[str, Any], origin: str = '<params>') -> PaperCheck
 
     Raises
     ------
-    fe_params.params_file.ParamsError, DerivationError
+    twin_common.params_file.ParamsError, DerivationError
         Missing or malformed keys.
     """
     import pinocchio as pin
-
-    from fe_params.params_file import ParamsError
-    from fe_params.robot_description import TOOL_FRAME, build_model
+    from twin_common.params_file import ParamsError
+    from twin_description.robot_description import TOOL_FRAME, build_model
 
     structure = StructuralParams.from_params(flat, origin)
     for key in ('fe.reaction_torque_nm', 'fe.rotation_angle_rad', 'fe.tip_load_n'):
@@ -422,6 +421,6 @@ def render_report(checks: PaperChecks, self_consistent: Mapping[str, Any], *,
         "CAD's axes and distances, which the paper does not give, so a recomputed J would "
         "replace the paper's number by our kinematic assumption. It recomputes only what "
         "is pure arithmetic on the paper's own inputs: α, β (eq. 30) and D = αJ + βK "
-        '(eq. 29). Its file: `ws/src/fe_params/config/paper_self_consistent.yaml` '
+        '(eq. 29). Its file: `ws/src/twin_description/config/paper_self_consistent.yaml` '
         '(`twin fe params --set self_consistent`).', '']
     return '\n'.join(lines)

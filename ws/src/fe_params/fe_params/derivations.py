@@ -17,8 +17,7 @@ Equations (numbering of Wen et al. 2026):
 from dataclasses import dataclass
 
 import numpy as np
-
-from fe_params.structure import AXES, StructuralParams
+from twin_description.structure import AXES, StructuralParams
 
 
 class DerivationError(ValueError):
@@ -121,7 +120,7 @@ def equivalent_joint_inertia(structure: StructuralParams, q_rad=None) -> JointIn
     inertia (Table 4, about its COM) about the axis through its COM parallel to joint
     ``i``'s axis ``a_i``, and ``d_k`` is the distance of link ``k``'s COM (Table 1) from
     joint ``i``'s axis line, both from the kinematics of
-    :func:`fe_params.robot_description.build_model` at ``q`` (default ``q = 0``). With
+    :func:`twin_description.robot_description.build_model` at ``q`` (default ``q = 0``). With
     these choices ``J_i`` equals the diagonal ``M_ii(q)`` of the joint-space mass matrix.
 
     Parameters
@@ -142,8 +141,7 @@ def equivalent_joint_inertia(structure: StructuralParams, q_rad=None) -> JointIn
         ``q_rad`` has the wrong length or is not finite.
     """
     import pinocchio as pin
-
-    from fe_params.robot_description import build_model
+    from twin_description.robot_description import build_model
 
     model = build_model(structure)
     data = model.createData()

@@ -1,11 +1,11 @@
 """3D frame model of the arm: Timoshenko beams for the links, revolute joints between them.
 
 The open replacement of the paper's ANSYS model (Sec. 3.1) at beam level. Assumptions, in
-addition to the kinematic ones of :mod:`fe_params.robot_description`:
+addition to the kinematic ones of :mod:`twin_description.robot_description`:
 
 1. Link ``i`` is one straight prismatic beam from joint ``i``'s origin to joint ``i+1``'s
    (link 6: to ``tool0``) at the configuration ``q`` (Pinocchio forward kinematics of
-   :func:`fe_params.robot_description.build_model`), meshed with ``elements_per_link``
+   :func:`twin_description.robot_description.build_model`), meshed with ``elements_per_link``
    2-node elements.
 2. Its cross-section is the circular tube whose mass equals the link's Table 1 mass at
    Table 2's density (:meth:`fe_params.frame_sections.BeamSection.for_mass`; solid bar by
@@ -34,9 +34,9 @@ import math
 
 import numpy as np
 import scipy.linalg
+from twin_description.structure import AXES, N_JOINTS, StructuralParams
 
 from fe_params.frame_sections import BeamSection, FrameError, IsotropicMaterial
-from fe_params.structure import AXES, N_JOINTS, StructuralParams
 
 ASSUMPTIONS = __doc__.split('\n\n')[2].strip()
 DOWN = np.array([0.0, 0.0, -1.0])
@@ -750,7 +750,7 @@ def arm_geometry(structure: StructuralParams, q=None) -> tuple[np.ndarray, np.nd
     -------
     points : ndarray, shape (7, 3)
         Origins of joints 1..6 and of ``tool0`` [m] (Pinocchio forward kinematics of
-        :func:`fe_params.robot_description.build_model`).
+        :func:`twin_description.robot_description.build_model`).
     axes : ndarray, shape (6, 3)
         Unit joint axes in the base frame.
 
@@ -760,8 +760,7 @@ def arm_geometry(structure: StructuralParams, q=None) -> tuple[np.ndarray, np.nd
         ``q`` is not 6 finite values [rad].
     """
     import pinocchio as pin
-
-    from fe_params.robot_description import TOOL_FRAME, build_model
+    from twin_description.robot_description import TOOL_FRAME, build_model
 
     q = np.zeros(N_JOINTS) if q is None else np.asarray(q, dtype=float).reshape(-1)
     if q.size != N_JOINTS or not np.all(np.isfinite(q)):

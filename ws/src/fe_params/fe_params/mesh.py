@@ -531,7 +531,7 @@ class ArmGeometry:
     """Parametric solid of the arm at ``q = 0``: one solid cylinder per link, stacked.
 
     Link ``i`` is a cylinder of length ``L_i`` (Table 1) along its frame's ``z`` from joint
-    ``i`` (links stand upright at ``q = 0``, as in :mod:`fe_params.robot_description`),
+    ``i`` (links stand upright at ``q = 0``, as in :mod:`twin_description.robot_description`),
     with the radius that gives Table 1's mass at the material density:
     ``r_i = sqrt(m_i / (ρ π L_i))``. The cylinders are fused into one solid.
     """

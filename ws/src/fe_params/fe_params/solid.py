@@ -774,9 +774,10 @@ def bench_modal(n_elements_targets=(10_000, 30_000, 100_000), n_modes: int = 6, 
         Per target: ``target_elements``, ``n_elements``, ``n_dofs``, ``mesh_s``,
         ``assemble_s``, ``solve_s``, ``total_s``, ``solver``, ``frequencies_hz``.
     """
+    from twin_common.params_file import read_node_params
+    from twin_description.structure import StructuralParams, package_config
+
     from fe_params.mesh import ArmGeometry, arm_mesh
-    from fe_params.params_file import read_node_params
-    from fe_params.structure import StructuralParams, package_config
 
     path = package_config('paper_as_printed')
     structure = StructuralParams.from_files(path)

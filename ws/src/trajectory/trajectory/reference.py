@@ -24,8 +24,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from fe_params.params_file import ParamsError
 import numpy as np
+from twin_common.params_file import ParamsError
 
 from trajectory.quintic import (
     LIMIT_RTOL,

@@ -9,8 +9,6 @@ parameters (``config/reference.yaml``) through :class:`trajectory.reference.Refe
 import sys
 
 from builtin_interfaces.msg import Duration
-from fe_params.ros_params import declare_params
-from fe_params.ros_spin import spin_hot
 import rclpy
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -20,6 +18,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from twin_common.ros.params import declare_params
+from twin_common.ros.spin import spin_hot
 
 from trajectory.reference import (
     KEY_JOINT_NAMES,

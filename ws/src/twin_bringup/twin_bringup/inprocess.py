@@ -26,11 +26,11 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-from fe_params.params_file import ParamsError, read_node_params
-from fe_params.structure import StructuralParams
 import numpy as np
 from trajectory.reference import ReferenceConfig, ReferenceGenerator
+from twin_common.params_file import ParamsError, read_node_params
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
+from twin_description.structure import StructuralParams
 from twin_plant.plant import FlexibleJointPlant, PlantConfig
 
 from twin_bringup.scenarios import Disturbance, LaunchPlan

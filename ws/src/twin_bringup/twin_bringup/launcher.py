@@ -19,7 +19,6 @@ import signal
 import sys
 import time
 
-from fe_params.params_file import read_node_params, write_params_file
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -27,9 +26,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from twin_common.params_file import read_node_params, write_params_file
+from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 
 from twin_bringup.disturbance_client import call_disturbance, disturbance_request
-from twin_bringup.graph_topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_bringup.processes import LaunchError, NodeProcess, executable, wait_all
 from twin_bringup.scenarios import LaunchPlan
 
@@ -146,7 +146,7 @@ class GraphLauncher:
 
     def _build_nodes(self) -> list[NodeProcess]:
         overrides = self._write_overrides()
-        first = [self._node('fe_params', 'description_node', overrides),
+        first = [self._node('twin_description', 'description_node', overrides),
                  self._node('trajectory', 'reference_node', overrides),
                  self._node('twin_controller', 'controller_node', overrides)]
         if self.options.record is not None:

@@ -7,31 +7,27 @@ node so a failed node's last lines can be shown.
 
 from collections import deque
 from dataclasses import dataclass, field
-import os
 from pathlib import Path
 import signal
 import subprocess
 import time
+
+from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
 
 class LaunchError(RuntimeError):
     """A node failed to start, died, or the graph stalled."""
 
 
-def install_prefix() -> Path:
-    """The colcon install space (``ws/install``) holding this package."""
-    env = os.environ.get('COLCON_PREFIX_PATH') or os.environ.get('AMENT_PREFIX_PATH', '')
-    for entry in env.split(':'):
-        candidate = Path(entry)
-        if (candidate / 'twin_bringup').exists():
-            return candidate
-        if candidate.name == 'twin_bringup' and candidate.parent.exists():
-            return candidate.parent
-    raise LaunchError('ws/install not found: run scripts/setup and source scripts/_env.sh')
-
-
 def executable(package: str, name: str) -> Path:
-    path = install_prefix() / package / 'lib' / package / name
+    """The installed console script ``lib/<package>/<name>`` (found through the ament index,
+    so merged and isolated install spaces work alike)."""
+    try:
+        prefix = get_package_prefix(package)
+    except PackageNotFoundError:
+        raise LaunchError(f'package {package!r} not installed (run scripts/setup and source '
+                          'scripts/_env.sh)') from None
+    path = Path(prefix) / 'lib' / package / name
     if not path.exists():
         raise LaunchError(f'{path}: not installed (run scripts/setup)')
     return path

@@ -15,7 +15,6 @@ from pathlib import Path
 import struct
 import sys
 
-from fe_params.ros_spin import spin_hot
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -23,14 +22,15 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
 from std_msgs.msg import String
-
-from twin_bringup.bag import TYPESTORE
-from twin_bringup.graph_topics import (
+from twin_common.ros.spin import spin_hot
+from twin_common.topics import (
     GRAPH_TOPICS,
     RECORDER_STATUS_TOPIC,
     STAMPED_TOPICS,
     ros_type_to_module,
 )
+
+from twin_bringup.bag import TYPESTORE
 
 _PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _LATCHED = {'/robot_description'}
@@ -152,7 +152,7 @@ def main(args=None):
     try:
         node = RecorderNode(bag, storage, topics)
         # rclpy's EventsExecutor (7.1.6) hung here with raw subscriptions; the raw
-        # subscriptions are taken by fe_params.ros_spin (the executor serves the flush timer).
+        # subscriptions are taken by twin_common.ros.spin (the executor serves the flush timer).
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         spin_hot(executor, node.raw_subscriptions)

@@ -9,21 +9,25 @@ from dataclasses import dataclass
 import math
 from pathlib import Path
 
-from fe_params.params_file import ParamsError, read_node_params
-from fe_params.structure import package_config
+from twin_common.params_file import ParamsError, read_node_params
+from twin_common.share import share_file, share_path
+from twin_description.structure import package_config
 
-_SRC = Path(__file__).resolve().parents[2]  # ws/src (symlink install resolves to source)
 DEFAULTS = (
     ('twin_plant', 'plant.yaml'),
     ('trajectory', 'reference.yaml'),
     ('twin_controller', 'controller.yaml'),
 )
-SCENARIO_DIR = _SRC / 'twin_bringup' / 'config' / 'scenarios'
 PARAMETER_SETS = ('paper_as_printed', 'paper_self_consistent')
 
 
+def scenario_dir() -> Path:
+    """The installed scenarios (``share/twin_bringup/config/scenarios``)."""
+    return share_path('twin_bringup', 'config', 'scenarios')
+
+
 def scenario_names() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob('*.yaml'))
+    return sorted(p.stem for p in scenario_dir().glob('*.yaml'))
 
 
 def scenario_file(name: str) -> Path:
@@ -33,7 +37,7 @@ def scenario_file(name: str) -> Path:
         if not path.exists():
             raise ParamsError(f'--scenario {name}: no such file')
         return path
-    candidate = SCENARIO_DIR / f'{name}.yaml'
+    candidate = scenario_dir() / f'{name}.yaml'
     if not candidate.exists():
         raise ParamsError(f'--scenario {name!r}: expected one of {scenario_names()} or a '
                           f'.yaml file')
@@ -57,7 +61,7 @@ def param_files(params: str | Path | None = None, scenario: str | None = 'no_loa
                 extra: list[Path] | tuple = ()) -> list[Path]:
     """The ordered params files of a run."""
     files = [structure_file(params)]
-    files += [_SRC / pkg / 'config' / name for pkg, name in DEFAULTS]
+    files += [share_file(pkg, 'config', name) for pkg, name in DEFAULTS]
     if scenario is not None:
         files.append(scenario_file(scenario))
     files += [Path(p) for p in extra]

@@ -18,7 +18,7 @@ same sample, as in eq. (23) read literally; the integral of eq. (17) does includ
 (``e_int += e Ts`` before ``a_eq``), i.e. the paper's ``e_int(k+1)`` is used at tick ``k``.
 
 ``M, C, G`` come from Pinocchio on the same URDF as the plant's links
-(:func:`fe_params.robot_description.build_model`), without any payload: the controller
+(:func:`twin_description.robot_description.build_model`), without any payload: the controller
 does not know it. With ``rotor_inertia_in_model`` the rotor inertias ``J`` are added to the
 diagonal of ``M`` (Pinocchio's ``armature``): below the joint resonances the elastic joint
 moves motor and link together, so the rigid model of the two-mass plant is ``M(q) + J``.
@@ -36,10 +36,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from fe_params.params_file import ParamsError, checked_vector
-from fe_params.robot_description import build_model
-from fe_params.structure import N_JOINTS, StructuralParams
 import numpy as np
+from twin_common.params_file import ParamsError, checked_vector
+from twin_description.robot_description import build_model
+from twin_description.structure import N_JOINTS, StructuralParams
 
 from twin_controller.adaptation import (
     N_REGRESSORS,
@@ -220,7 +220,7 @@ class ControllerConfig:
         Parameters
         ----------
         params : mapping
-            E.g. :func:`fe_params.params_file.read_node_params` for ``controller_node``.
+            E.g. :func:`twin_common.params_file.read_node_params` for ``controller_node``.
         structure : StructuralParams
             Gives ``omega1, omega2`` (``modal_omega_rad_s[:2]``) and ``zeta``
             (``modal_damping_ratio[0]``) of eq. (20).

@@ -26,8 +26,6 @@ A burst of bad messages is logged once (its first reason), and its end once with
 import sys
 
 from builtin_interfaces.msg import Time
-from fe_params.ros_params import declare_params, declare_structure
-from fe_params.ros_spin import spin_hot
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterUninitializedException
@@ -38,6 +36,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
+from twin_common.ros.params import declare_params
+from twin_common.ros.spin import spin_hot
+from twin_description.ros_params import declare_structure
 
 from twin_controller.computed_torque import (
     PARAMETERS,

@@ -1,6 +1,6 @@
 # Package defaults of the flexible-joint plant (twin_plant/plant.py, PlantConfig); read by
 # plant_node via `--ros-args --params-file` after the structural set, and by the in-process
-# runner and the tests with fe_params.params_file.read_node_params(paths, 'plant_node').
+# runner and the tests with twin_common.params_file.read_node_params(paths, 'plant_node').
 # SI units, radians, arrays in joint order joint1..joint6. Scenarios override these.
 plant_node:
   ros__parameters:

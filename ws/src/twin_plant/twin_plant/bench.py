@@ -11,30 +11,21 @@ import json
 from pathlib import Path
 import time
 
-from fe_params.structure import package_config
 import numpy as np
+from twin_common.share import share_file
+from twin_description.structure import package_config
 
 from twin_plant.plant import FlexibleJointPlant, PlantConfig
 
-_HERE = Path(__file__).resolve().parent
-
 
 def default_param_files() -> list[Path]:
-    """The shipped structural set and ``plant.yaml`` (source tree or install space)."""
-    for plant in (_HERE.parent / 'config' / 'plant.yaml',
-                  _HERE.parents[3] / 'share' / 'twin_plant' / 'config' / 'plant.yaml'):
-        if plant.exists():
-            return [package_config('paper_as_printed'), plant]
-    raise FileNotFoundError('twin_plant: config/plant.yaml not found')
+    """The shipped structural set and ``plant.yaml`` (installed share directories)."""
+    return [package_config('paper_as_printed'), share_file('twin_plant', 'config', 'plant.yaml')]
 
 
 def fast_param_file() -> Path:
     """``config/fast_plant.yaml``: the exponential RK4 at 2 sub-steps (apply after plant.yaml)."""
-    for path in (_HERE.parent / 'config' / 'fast_plant.yaml',
-                 _HERE.parents[3] / 'share' / 'twin_plant' / 'config' / 'fast_plant.yaml'):
-        if path.exists():
-            return path
-    raise FileNotFoundError('twin_plant: config/fast_plant.yaml not found')
+    return share_file('twin_plant', 'config', 'fast_plant.yaml')
 
 
 def bench_plant(seconds: float = 1.0, param_files: Sequence[str | Path] | None = None,

@@ -1,6 +1,6 @@
 """The flexible-joint plant: Pinocchio link dynamics, elastic joints with rotor inertia.
 
-Two-mass elastic-joint model (Spong type; paper Sec. 2.1, ``../shared/DESIGN.md``):
+Two-mass elastic-joint model (Spong type; paper Sec. 2.1, ``docs/MODEL.md``):
 
 .. math::
 
@@ -10,9 +10,9 @@ Two-mass elastic-joint model (Spong type; paper Sec. 2.1, ``../shared/DESIGN.md`
     J\\,\\ddot\\theta + K(\\theta - q) + D(\\dot\\theta - \\dot q) = \\tau_m
 
 ``q`` link angles, ``theta`` motor angles (both on the joint side of the gear), ``M, C, G``
-from Pinocchio on the URDF of :func:`fe_params.robot_description.build_model` (with the
+from Pinocchio on the URDF of :func:`twin_description.robot_description.build_model` (with the
 payload as an extra body at ``tool0``), ``K, D, J`` diagonal from
-:class:`~fe_params.structure.StructuralParams`. The link accelerations come from the
+:class:`~twin_description.structure.StructuralParams`. The link accelerations come from the
 articulated-body algorithm ``qdd = ABA(q, qd, tau_link)`` with the net joint torque
 ``tau_link`` (right-hand side above), which avoids forming ``M`` and ``C``.
 
@@ -52,11 +52,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from fe_params.params_file import ParamsError, checked_vector, read_node_params
-from fe_params.robot_description import Payload, build_model
-from fe_params.structure import StructuralParams
 import numpy as np
 import pinocchio as pin
+from twin_common.params_file import ParamsError, checked_vector, read_node_params
+from twin_description.robot_description import Payload, build_model
+from twin_description.structure import StructuralParams
 
 from twin_plant.command import CommandError
 from twin_plant.disturbance import DisturbanceSchedule, seconds_to_ns

@@ -43,9 +43,6 @@ import sys
 import time
 
 from builtin_interfaces.msg import Time
-from fe_params.params_file import ParamsError
-from fe_params.ros_params import declare_structure
-from fe_params.ros_spin import spin_hot
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -64,6 +61,9 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from twin_common.params_file import ParamsError
+from twin_common.ros.spin import spin_hot
+from twin_description.ros_params import declare_structure
 
 from twin_plant.command import CommandError, CommandParser
 from twin_plant.disturbance import DisturbanceRequestError, parse_disturbance_request

@@ -1,0 +1,1 @@
+"""Graph launcher, bag recorder/replayer, experiments, analysis and the ``twin`` CLI."""

@@ -1,0 +1,465 @@
+"""Performance of the twin, measured side by side in one run (``twin bench``).
+
+Each function times one layer and returns a dict; :func:`run_bench` collects them into the
+table that ``twin bench`` prints and writes as JSON:
+
+* ``plant_rtf``: the flexible plant alone at its shipped sub-step
+  (:func:`twin_plant.bench.bench_plant`), simulated seconds per wall second;
+* ``mujoco_rtf``: MuJoCo stepping the equivalent model (:func:`mjcf_from_plant`) with the
+  same integrator (RK4) and the same time step, one Python call per control period;
+* ``inprocess_rtf``: the closed loop of plant, reference and controller cores
+  (:func:`twin_bringup.inprocess.run_inprocess`, no DDS);
+* ``graph_rtf`` / ``graph_rtf_recording``: the lockstep node graph at 1 kHz, separate OS
+  processes over DDS (:class:`twin_bringup.launcher.GraphLauncher`), without and with the
+  bag recorder;
+* ``rclpy_roundtrip_us``: median and p90 of a ping-pong of a ``sensor_msgs/JointState`` (6
+  joints) between two processes (:func:`bench_roundtrip`), the floor of one lockstep hop;
+* ``fe_modal_s``: the FE modal solve time by element count
+  (``fe_params.solid.bench_modal``), or ``None`` with the reason;
+* ``plant_rtf_fast``, ``inprocess_rtf_fast``, ``graph_rtf_fast``,
+  ``graph_rtf_recording_fast``: the same with ``twin_plant/config/fast_plant.yaml`` (the
+  plant's exponential RK4 at 2 sub-steps instead of 32 RK4 sub-steps).
+
+Real-time factors are wall-clock based (the graph spans several processes) and are noisy on
+a shared machine; the plant also reports CPU time. Nothing here asserts a timing.
+
+Pure except :func:`bench_graph` and :func:`bench_roundtrip`, which import rclpy lazily.
+"""
+
+from collections.abc import Callable, Sequence
+import json
+import math
+import os
+from pathlib import Path
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from twin_description.mjcf import mjcf_from_plant, set_link_inertias
+
+ECHO_PING, ECHO_PONG = '/twin_bench/ping', '/twin_bench/pong'
+
+
+# -- machine -----------------------------------------------------------------------------
+def machine() -> dict:
+    """``nproc``, CPU model (``/proc/cpuinfo``), load average, Python and platform."""
+    model = platform.processor() or 'unknown'
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {'nproc': os.cpu_count(), 'cpu_model': model,
+            'load_average': [round(x, 2) for x in os.getloadavg()],
+            'python': platform.python_version(), 'platform': platform.platform()}
+
+
+def _plant(param_files=None, substeps=None):
+    from twin_plant.bench import default_param_files
+    from twin_plant.plant import FlexibleJointPlant, PlantConfig
+
+    config = PlantConfig.from_files(param_files or default_param_files())
+    if substeps is not None:
+        config = config.replace(substeps=substeps)
+    return FlexibleJointPlant(config)
+
+
+def _open_loop_torques(plant, n: int) -> np.ndarray:
+    """The input of :func:`twin_plant.bench.bench_plant`: G(q0) + 1e-3 sin(2 pi t)."""
+    t = np.arange(n) * plant.config.control_period_s
+    return plant.equilibrium_torque + 1e-3 * np.sin(2 * np.pi * t)[:, None]
+
+
+def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
+                 check_s: float = 0.2) -> dict:
+    """MuJoCo on :func:`mjcf_from_plant`, same input as the plant benchmark (best of
+    ``repeats``); one ``mj_step(nstep = substeps)`` call per control period.
+
+    Also runs both for ``check_s`` from the same start (equilibrium at ``q0``) with a
+    torque step ``G(q0) + 0.01 N m`` and reports the largest link-angle difference
+    ``max_abs_dq_vs_plant_rad`` (a check that the two models are the same arm).
+    """
+    import mujoco
+
+    plant = _plant(param_files)
+    cfg = plant.config
+    xml = mjcf_from_plant(plant)
+    m = mujoco.MjModel.from_xml_string(xml)
+    set_link_inertias(m, plant)
+    d = mujoco.MjData(m)
+    th_adr = [m.jnt_qposadr[m.joint(f'theta_{i}').id] for i in range(1, 7)]
+    q_adr = [m.jnt_qposadr[m.joint(f'q_{i}').id] for i in range(1, 7)]
+
+    def reset():
+        mujoco.mj_resetData(m, d)
+        d.qpos[q_adr] = plant.q
+        d.qpos[th_adr] = plant.theta
+
+    n = max(1, round(seconds / cfg.control_period_s))
+    torques = _open_loop_torques(plant, n)
+    best, best_cpu = math.inf, math.inf
+    step, substeps = mujoco.mj_step, cfg.substeps
+    for _ in range(max(1, repeats)):
+        reset()
+        start, start_cpu = time.perf_counter(), time.process_time()
+        for tau in torques:
+            d.ctrl[:] = tau
+            step(m, d, substeps)
+        best = min(best, time.perf_counter() - start)
+        best_cpu = min(best_cpu, time.process_time() - start_cpu)
+    # Same arm? A torque step from equilibrium, both models, check_s of motion.
+    n_check = max(1, round(check_s / cfg.control_period_s))
+    tau = plant.equilibrium_torque + 0.01
+    plant.reset()
+    reset()
+    worst = 0.0
+    for _ in range(n_check):
+        plant.step(tau)
+        d.ctrl[:] = tau
+        step(m, d, substeps)
+        worst = max(worst, float(np.max(np.abs(d.qpos[q_adr] - plant.q))))
+    sim = n * cfg.control_period_s
+    return {'rtf': sim / best, 'rtf_cpu': sim / best_cpu,
+            'us_per_period': best / n * 1e6, 'timestep_s': float(m.opt.timestep),
+            'integrator': 'RK4', 'substeps': substeps, 'sim_s': sim,
+            'check_s': n_check * cfg.control_period_s,
+            'max_abs_dq_vs_plant_rad': worst,
+            'motion_rad': float(np.max(np.abs(plant.q - cfg.initial_q_rad)))}
+
+
+# -- closed loop in one process ----------------------------------------------------------
+def bench_inprocess(seconds: float = 1.0, param_files=None, repeats: int = 2) -> dict:
+    """:func:`~twin_bringup.inprocess.run_inprocess` for ``seconds``, minus a one-tick run
+    (the cost of building the cores), best of ``repeats``; ``rtf`` on wall time, ``rtf_cpu``
+    on this process's CPU time (less sensitive to other load)."""
+    from twin_bringup.inprocess import run_inprocess
+    from twin_bringup.scenarios import param_files as scenario_files
+
+    files = param_files or scenario_files(None, 'no_load')
+    period = 1e-3
+    n = max(2, round(seconds / period))
+
+    def timed(duration):
+        start, start_cpu = time.perf_counter(), time.process_time()
+        result = run_inprocess(files, duration, disturbance=False)
+        return time.perf_counter() - start, time.process_time() - start_cpu, result
+
+    best, best_cpu = math.inf, math.inf
+    for _ in range(max(1, repeats)):
+        setup, setup_cpu, _ = timed(period)
+        total, total_cpu, result = timed(n * period)
+        best = min(best, max(total - setup, 1e-9))
+        best_cpu = min(best_cpu, max(total_cpu - setup_cpu, 1e-9))
+    sim = (n - 1) * period
+    return {'rtf': sim / best, 'rtf_cpu': sim / best_cpu, 'us_per_tick': best / (n - 1) * 1e6,
+            'sim_s': n * period, 'scenario': 'no_load', 'mode': result.mode}
+
+
+# -- node graph --------------------------------------------------------------------------
+def bench_graph(seconds: float = 5.0, record: bool = False, param_files=None) -> dict:
+    """The lockstep graph (``twin launch``) for ``seconds`` of sim time; the launcher's
+    real-time factor (first tick to the last tick answered, and recorded when recording)."""
+    from twin_bringup.launcher import GraphLauncher, LaunchOptions
+    from twin_bringup.scenarios import param_files as scenario_files
+
+    files = param_files or scenario_files(None, 'no_load')
+    with tempfile.TemporaryDirectory(prefix='twin-bench-') as tmp:
+        bag = Path(tmp) / 'bag' if record else None
+        launcher = GraphLauncher(LaunchOptions(list(files), duration_s=seconds, record=bag,
+                                               log_dir=Path(tmp) / 'logs', quiet=True))
+        result = launcher.run()
+        if result.exit_code != 0:
+            raise RuntimeError(f'twin bench: the graph failed (code {result.exit_code}): '
+                               f'{result.message[-2000:]}')
+    return {'rtf': result.rtf, 'ticks': result.ticks, 'sim_s': result.sim_s,
+            'wall_s': result.wall_s, 'recording': record,
+            'us_per_tick': result.wall_s / max(result.ticks, 1) * 1e6}
+
+
+# -- rclpy round trip --------------------------------------------------------------------
+def _echo_main(count_limit_s: float = 120.0) -> int:
+    """The echo side of :func:`bench_roundtrip`: republish every ping as a pong."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    rclpy.init()
+    node = rclpy.create_node('twin_bench_echo')
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pong = node.create_publisher(JointState, ECHO_PONG, qos)
+    node.create_subscription(JointState, ECHO_PING, pong.publish, qos)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    deadline = time.monotonic() + count_limit_s
+    try:
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def bench_roundtrip(count: int = 2000, warmup: int = 100, timeout_s: float = 60.0) -> dict:
+    """Ping-pong of a ``sensor_msgs/JointState`` (6 positions, velocities, efforts) with an
+    echo in another process (``python -m twin_analysis.bench --echo``), both spinning a
+    ``SingleThreadedExecutor`` as the nodes do; reliable QoS, this process's ROS domain.
+
+    Returns
+    -------
+    dict
+        ``median_us``, ``p90_us``, ``min_us``, ``count``.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    echo = subprocess.Popen([sys.executable, '-m', 'twin_analysis.bench', '--echo'], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('twin_bench_ping', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    got = []
+    node.create_subscription(JointState, ECHO_PONG, lambda _m: got.append(time.perf_counter()),
+                             qos)
+    ping = node.create_publisher(JointState, ECHO_PING, qos)
+    msg = JointState(name=[f'joint{i}' for i in range(1, 7)], position=[0.1] * 6,
+                     velocity=[0.2] * 6, effort=[0.3] * 6)
+    samples = []
+    try:
+        deadline = time.monotonic() + timeout_s
+        while (ping.get_subscription_count() < 1 or node.count_publishers(ECHO_PONG) < 1
+               or not node.get_subscriptions_info_by_topic(ECHO_PONG)):
+            if echo.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError('twin bench: the echo process did not come up: '
+                                   + echo.stderr.read().decode()[-1000:])
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.2)  # let the pong subscription match on the echo's side too
+        for i in range(warmup + count):
+            got.clear()
+            sent = time.perf_counter()
+            ping.publish(msg)
+            while not got:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'twin bench: no pong after {i} round trips')
+                executor.spin_once(timeout_sec=0.5)
+            if i >= warmup:
+                samples.append((got[0] - sent) * 1e6)
+    finally:
+        echo.terminate()
+        try:
+            echo.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            echo.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    samples.sort()
+    return {'median_us': statistics.median(samples),
+            'p90_us': samples[min(len(samples) - 1, int(0.9 * len(samples)))],
+            'min_us': samples[0], 'count': len(samples)}
+
+
+# -- FE ----------------------------------------------------------------------------------
+def bench_fe(n_elements_targets: Sequence[int]) -> tuple[dict | None, str]:
+    """``fe_params.solid.bench_modal(targets)`` if it exists; else ``(None, reason)``."""
+    try:
+        from fe_params import solid
+    except ImportError as exc:
+        return None, f'fe_params.solid not available ({exc})'
+    bench_modal = getattr(solid, 'bench_modal', None)
+    if bench_modal is None:
+        return None, 'fe_params.solid has no bench_modal'
+    result = bench_modal(list(n_elements_targets))
+    return result, ''
+
+
+# -- the table ---------------------------------------------------------------------------
+FULL = {'plant_s': 2.0, 'mujoco_s': 2.0, 'inprocess_s': 2.0, 'graph_s': 5.0,
+        'roundtrips': 2000, 'fe_targets': (3000, 6000, 12000)}
+QUICK = {'plant_s': 0.05, 'mujoco_s': 0.05, 'inprocess_s': 0.05, 'graph_s': 0.3,
+         'roundtrips': 100, 'fe_targets': (2000, 3000, 4000)}
+
+
+def _attempt(name: str, notes: dict, func: Callable[[], dict], say) -> dict | None:
+    say(f'[twin bench] {name} ...')
+    try:
+        return func()
+    except Exception as exc:  # a failed layer is reported in the table, not fatal
+        notes[name] = f'{type(exc).__name__}: {" ".join(str(exc).split())[:3000]}'
+        say(f'[twin bench] {name}: failed: {notes[name]}')
+        return None
+
+
+def _fast_files() -> list[Path]:
+    from twin_bringup.scenarios import param_files as scenario_files
+    from twin_plant.bench import fast_param_file
+
+    return scenario_files(None, 'no_load', [fast_param_file()])
+
+
+def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None) -> dict:
+    """Every layer in one run; keys as the module docstring, plus the same layers with
+    ``config/fast_plant.yaml`` (``*_fast``: the exponential RK4 at 2 sub-steps),
+    ``details``, ``notes`` (reasons for ``None`` values) and ``machine``."""
+    from twin_plant.bench import bench_plant, default_param_files, fast_param_file
+
+    p = QUICK if quick else FULL
+    notes: dict[str, str] = {}
+    repeats = 1 if quick else 3
+    plant = _attempt('plant', notes, lambda: bench_plant(p['plant_s'], repeats=repeats), say)
+    plant_fast = _attempt('plant_fast', notes, lambda: bench_plant(
+        p['plant_s'], [*default_param_files(), fast_param_file()], repeats=repeats), say)
+    mujoco = _attempt('mujoco', notes, lambda: bench_mujoco(
+        p['mujoco_s'], repeats=1 if quick else 3, check_s=0.02 if quick else 0.2), say)
+    inprocess = _attempt('inprocess', notes, lambda: bench_inprocess(
+        p['inprocess_s'], repeats=1 if quick else 2), say)
+    graph = _attempt('graph', notes, lambda: bench_graph(p['graph_s'], record=False), say)
+    graph_rec = _attempt('graph_recording', notes, lambda: bench_graph(p['graph_s'],
+                                                                        record=True), say)
+    inprocess_fast = _attempt('inprocess_fast', notes, lambda: bench_inprocess(
+        p['inprocess_s'], _fast_files(), repeats=1 if quick else 2), say)
+    graph_fast = _attempt('graph_fast', notes, lambda: bench_graph(
+        p['graph_s'], record=False, param_files=_fast_files()), say)
+    graph_rec_fast = _attempt('graph_recording_fast', notes, lambda: bench_graph(
+        p['graph_s'], record=True, param_files=_fast_files()), say)
+    roundtrip = _attempt('rclpy_roundtrip', notes, lambda: bench_roundtrip(
+        p['roundtrips'], warmup=20 if quick else 100), say)
+    say('[twin bench] fe_modal ...')
+    try:
+        fe, reason = bench_fe(p['fe_targets'])
+    except Exception as exc:
+        fe, reason = None, f'{type(exc).__name__}: {exc}'
+    if fe is None:
+        notes['fe_modal'] = reason
+
+    def get(d, key):
+        return None if d is None else d[key]
+
+    return {
+        'plant_rtf': get(plant, 'rtf'),
+        'mujoco_rtf': get(mujoco, 'rtf'),
+        'inprocess_rtf': get(inprocess, 'rtf'),
+        'graph_rtf': get(graph, 'rtf'),
+        'graph_rtf_recording': get(graph_rec, 'rtf'),
+        'rclpy_roundtrip_us': None if roundtrip is None else {
+            'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
+        'fe_modal_s': _fe_seconds(fe),
+        'plant_rtf_fast': get(plant_fast, 'rtf'),
+        'inprocess_rtf_fast': get(inprocess_fast, 'rtf'),
+        'graph_rtf_fast': get(graph_fast, 'rtf'),
+        'graph_rtf_recording_fast': get(graph_rec_fast, 'rtf'),
+        'quick': quick,
+        'details': {'plant': plant, 'mujoco': mujoco, 'inprocess': inprocess,
+                    'graph': graph, 'graph_recording': graph_rec, 'rclpy_roundtrip': roundtrip,
+                    'fe_modal': fe, 'plant_fast': plant_fast,
+                    'inprocess_fast': inprocess_fast, 'graph_fast': graph_fast,
+                    'graph_recording_fast': graph_rec_fast},
+        'notes': notes,
+        'machine': machine(),
+    }
+
+
+def _fe_seconds(fe) -> dict | None:
+    """``{n_elements: seconds}`` from what ``bench_modal`` returned (a mapping, or a list of
+    records with ``n_elements`` and a time key)."""
+    if fe is None:
+        return None
+    if isinstance(fe, dict) and all(isinstance(v, (int, float)) for v in fe.values()):
+        return {str(k): float(v) for k, v in fe.items()}
+    rows = fe.get('rows', fe) if isinstance(fe, dict) else fe
+    out = {}
+    for row in rows:
+        n = row.get('n_elements')
+        seconds = next((row[k] for k in ('modal_s', 'solve_s', 'seconds', 'time_s', 'wall_s')
+                        if k in row), None)
+        out[str(n)] = None if seconds is None else float(seconds)
+    return out
+
+
+def format_table(result: dict) -> str:
+    """The table ``twin bench`` prints."""
+    d, notes = result['details'], result['notes']
+
+    def num(x, fmt='{:.2f}'):
+        return 'null' if x is None else fmt.format(x)
+
+    rows = []
+    plant, mj = d['plant'], d['mujoco']
+    rows.append(('plant alone (RK4, shipped sub-step)', num(result['plant_rtf']),
+                 notes.get('plant') or f'{plant["substeps"]} sub-steps of '
+                 f'{plant["substep_s"] * 1e6:.4g} us, {plant["us_per_period"]:.0f} us/period, '
+                 f'CPU RTF {plant["rtf_cpu"]:.2f}'))
+    rows.append(('MuJoCo, equivalent MJCF (RK4, same h)', num(result['mujoco_rtf']),
+                 notes.get('mujoco') or f'{mj["us_per_period"]:.0f} us/period, CPU RTF '
+                 f'{mj["rtf_cpu"]:.2f}; max |q_mj - q_plant| = '
+                 f'{mj["max_abs_dq_vs_plant_rad"]:.2g} rad over {mj["check_s"]:g} s '
+                 f'(motion {mj["motion_rad"]:.2g} rad)'))
+    if plant and mj:
+        rows.append(('  plant / MuJoCo', num(result['plant_rtf'] / result['mujoco_rtf']), ''))
+    fast = d['plant_fast']
+    rows.append(('plant alone, fast (exponential RK4)', num(result['plant_rtf_fast']),
+                 notes.get('plant_fast') or f'{fast["substeps"]} sub-steps of '
+                 f'{fast["substep_s"] * 1e6:.4g} us, {fast["us_per_period"]:.0f} us/period, '
+                 f'CPU RTF {fast["rtf_cpu"]:.2f}'))
+    for key, name, label in (('inprocess', 'inprocess_rtf', 'in-process closed loop (no DDS)'),
+                             ('inprocess_fast', 'inprocess_rtf_fast',
+                              'in-process closed loop, fast plant')):
+        ip = d[key]
+        rows.append((label, num(result[name]), notes.get(key) or
+                     f'{ip["us_per_tick"]:.0f} us/tick, CPU RTF {ip["rtf_cpu"]:.2f}, '
+                 f'{ip["scenario"]}, {ip["mode"]}'))
+    for key, name, label in (('graph', 'graph_rtf', 'lockstep graph, 1 kHz'),
+                             ('graph_recording', 'graph_rtf_recording',
+                              'lockstep graph, 1 kHz, recording'),
+                             ('graph_fast', 'graph_rtf_fast', 'lockstep graph, fast plant'),
+                             ('graph_recording_fast', 'graph_rtf_recording_fast',
+                              'lockstep graph, fast plant, recording')):
+        g = d[key]
+        rows.append((label, num(result[name]), notes.get(key) or
+                     f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick'))
+    rt = result['rclpy_roundtrip_us']
+    rows.append(('rclpy round trip, 2 processes [us]',
+                 'null' if rt is None else f'{rt["median"]:.0f}',
+                 notes.get('rclpy_roundtrip') or f'median; p90 {rt["p90"]:.0f} us, '
+                 f'{d["rclpy_roundtrip"]["count"]} pings'))
+    fe = result['fe_modal_s']
+    if fe is None:
+        rows.append(('FE modal solve [s]', 'null', notes.get('fe_modal', '')))
+    else:
+        for n, seconds in fe.items():
+            rows.append((f'FE modal solve, {n} elements [s]', num(seconds, '{:.3g}'), ''))
+    width = max(len(r[0]) for r in rows)
+    lines = [f'{"quantity":<{width}}  {"value":>8}  notes',
+             f'{"-" * width}  {"-" * 8}  -----']
+    lines += [f'{a:<{width}}  {b:>8}  {c}' for a, b, c in rows]
+    m = result['machine']
+    lines.append(f'(real-time factors = sim s / wall s; {m["nproc"]} CPUs, {m["cpu_model"]}, '
+                 f'load average {m["load_average"]})')
+    return '\n'.join(lines)
+
+
+def write_json(result: dict, path: Path) -> None:
+    path.write_text(json.dumps(result, indent=2, default=float) + '\n')
+
+
+if __name__ == '__main__':
+    if sys.argv[1:] == ['--echo']:
+        raise SystemExit(_echo_main())
+    raise SystemExit('usage: python -m twin_analysis.bench --echo (the echo of twin bench)')

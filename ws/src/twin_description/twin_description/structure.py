@@ -1,0 +1,173 @@
+"""The arm's structural parameter set: link data (paper Tables 1, 4) and joint data (Sec. 3.1).
+
+:class:`StructuralParams` is the one validated config that the robot description, the
+plant, the controller and the FE derivations share. It is built from the flat parameter
+dictionary of a ROS 2 params file (:func:`twin_common.params_file.read_node_params`) or from
+a node's declared parameters, and checks shape, sign and finiteness itself.
+"""
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from twin_common.params_file import ParamsError, checked_vector, read_node_params
+from twin_common.share import share_path
+
+N_JOINTS = 6
+AXES = {'x': (1.0, 0.0, 0.0), 'y': (0.0, 1.0, 0.0), 'z': (0.0, 0.0, 1.0)}
+
+# name -> (dataclass field, unit, sign rule) for every per-joint array of the set.
+_ARRAYS = {
+    'link.length_m': ('link_length_m', 'm', 'positive'),
+    'link.mass_kg': ('link_mass_kg', 'kg', 'positive'),
+    'link.com_x_m': ('link_com_x_m', 'm', 'any'),
+    'link.com_y_m': ('link_com_y_m', 'm', 'any'),
+    'link.com_z_m': ('link_com_z_m', 'm', 'any'),
+    'link.inertia_xx_kgm2': ('link_inertia_xx_kgm2', 'kg m^2', 'positive'),
+    'link.inertia_yy_kgm2': ('link_inertia_yy_kgm2', 'kg m^2', 'positive'),
+    'link.inertia_zz_kgm2': ('link_inertia_zz_kgm2', 'kg m^2', 'positive'),
+    'joint.stiffness_nm_per_rad': ('stiffness_nm_per_rad', 'N m/rad', 'positive'),
+    'joint.damping_nms_per_rad': ('damping_nms_per_rad', 'N m s/rad', 'nonnegative'),
+    'joint.rotor_inertia_kgm2': ('rotor_inertia_kgm2', 'kg m^2', 'positive'),
+}
+STRUCTURE_PARAMETER_NAMES = (
+    'parameter_set', 'source', 'joint_names', 'gravity_m_s2', 'kinematics.joint_axes',
+    *_ARRAYS, 'modal.omega_rad_s', 'modal.damping_ratio', 'rayleigh.alpha_per_s',
+    'rayleigh.beta_s',
+)
+
+
+def _vector(params: Mapping[str, Any], name: str, origin: str, *, size: int | None,
+            rule: str) -> np.ndarray:
+    if name not in params:
+        raise ParamsError(f'{origin}: key {name!r}: missing')
+    return checked_vector(params[name], name, origin, size, rule)
+
+
+@dataclass(frozen=True, eq=False)
+class StructuralParams:
+    """Structural parameters of the 6-DOF arm, SI units, joint order ``joint1..joint6``.
+
+    Link ``i`` is the body moved by joint ``i``; its COM and principal inertias are in its
+    own frame (origin on joint ``i``'s axis). Joint data are per joint: stiffness ``K``,
+    damping ``D`` and motor-side (rotor) inertia ``J`` of the two-mass model
+    ``J theta'' + K (theta - q) + D (theta' - q') = tau_m``.
+    """
+
+    parameter_set: str
+    source: str
+    joint_names: tuple[str, ...]
+    joint_axes: tuple[str, ...]
+    gravity_m_s2: float
+    link_length_m: np.ndarray
+    link_mass_kg: np.ndarray
+    link_com_x_m: np.ndarray
+    link_com_y_m: np.ndarray
+    link_com_z_m: np.ndarray
+    link_inertia_xx_kgm2: np.ndarray
+    link_inertia_yy_kgm2: np.ndarray
+    link_inertia_zz_kgm2: np.ndarray
+    stiffness_nm_per_rad: np.ndarray
+    damping_nms_per_rad: np.ndarray
+    rotor_inertia_kgm2: np.ndarray
+    modal_omega_rad_s: np.ndarray
+    modal_damping_ratio: np.ndarray
+    rayleigh_alpha_per_s: float
+    rayleigh_beta_s: float
+    origin: str = field(default='<params>', compare=False)
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], origin: str = '<params>'
+                    ) -> 'StructuralParams':
+        """Validate a flat parameter dictionary (dotted names) into a parameter set.
+
+        Raises
+        ------
+        ParamsError
+            A key is missing, has the wrong length, or a value is non-finite or has the
+            wrong sign; the message names ``origin`` (the file) and the key.
+        """
+        def scalar(name: str, rule: str = 'any') -> float:
+            return float(_vector(params, name, origin, size=1, rule=rule)[0])
+
+        names = tuple(str(n) for n in params.get('joint_names', ()))
+        if len(names) != N_JOINTS or len(set(names)) != N_JOINTS:
+            raise ParamsError(f"{origin}: key 'joint_names': expected {N_JOINTS} distinct "
+                              f'names, found {list(names)!r}')
+        axes = tuple(str(a) for a in params.get('kinematics.joint_axes', ()))
+        if len(axes) != N_JOINTS or any(a not in AXES for a in axes):
+            raise ParamsError(f"{origin}: key 'kinematics.joint_axes': expected {N_JOINTS} of "
+                              f'x|y|z, found {list(axes)!r}')
+        arrays = {fld: _vector(params, key, origin, size=N_JOINTS, rule=rule)
+                  for key, (fld, _unit, rule) in _ARRAYS.items()}
+        omega = _vector(params, 'modal.omega_rad_s', origin, size=None, rule='positive')
+        zeta = _vector(params, 'modal.damping_ratio', origin, size=omega.size,
+                       rule='nonnegative')
+        if omega.size < 2:
+            raise ParamsError(f"{origin}: key 'modal.omega_rad_s': expected at least 2 "
+                              f'modes, found {omega.size}')
+        return cls(
+            parameter_set=str(params.get('parameter_set', 'unnamed')),
+            source=str(params.get('source', '')),
+            joint_names=names, joint_axes=axes,
+            gravity_m_s2=scalar('gravity_m_s2', 'nonnegative'),
+            modal_omega_rad_s=omega, modal_damping_ratio=zeta,
+            rayleigh_alpha_per_s=scalar('rayleigh.alpha_per_s', 'nonnegative'),
+            rayleigh_beta_s=scalar('rayleigh.beta_s', 'nonnegative'),
+            origin=origin, **arrays)
+
+    @classmethod
+    def from_files(cls, paths: list[str | Path] | str | Path, node_name: str = 'plant_node'
+                   ) -> 'StructuralParams':
+        """Read the set that ``node_name`` would receive from these params files."""
+        paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
+        origin = ', '.join(str(p) for p in paths)
+        return cls.from_params(read_node_params(paths, node_name), origin)
+
+    def to_params(self) -> dict[str, Any]:
+        """The flat parameter dictionary this set was built from (round trip)."""
+        flat: dict[str, Any] = {
+            'parameter_set': self.parameter_set, 'source': self.source,
+            'joint_names': list(self.joint_names), 'gravity_m_s2': self.gravity_m_s2,
+            'kinematics.joint_axes': list(self.joint_axes),
+        }
+        flat.update({key: [float(v) for v in getattr(self, fld)]
+                     for key, (fld, _u, _r) in _ARRAYS.items()})
+        flat['modal.omega_rad_s'] = [float(v) for v in self.modal_omega_rad_s]
+        flat['modal.damping_ratio'] = [float(v) for v in self.modal_damping_ratio]
+        flat['rayleigh.alpha_per_s'] = self.rayleigh_alpha_per_s
+        flat['rayleigh.beta_s'] = self.rayleigh_beta_s
+        return flat
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, StructuralParams):
+            return NotImplemented
+        return self.to_params() == other.to_params()
+
+    __hash__ = None
+
+    @property
+    def link_com_m(self) -> np.ndarray:
+        """COM of each link in its own frame, shape (6, 3) [m]."""
+        return np.column_stack([self.link_com_x_m, self.link_com_y_m, self.link_com_z_m])
+
+    @property
+    def link_principal_inertia_kgm2(self) -> np.ndarray:
+        """Principal inertias about the COM along the link frame axes, shape (6, 3)."""
+        return np.column_stack([self.link_inertia_xx_kgm2, self.link_inertia_yy_kgm2,
+                                self.link_inertia_zz_kgm2])
+
+    @property
+    def total_link_mass_kg(self) -> float:
+        return float(self.link_mass_kg.sum())
+
+
+def package_config(name: str) -> Path:
+    """Path of a shipped parameter set (``share/twin_description/config/<name>.yaml``)."""
+    path = share_path('twin_description', 'config', f'{name}.yaml')
+    if not path.is_file():
+        raise ParamsError(f'twin_description: no shipped parameter set {name!r} '
+                          f'(config/{name}.yaml)')
+    return path
