@@ -3,11 +3,9 @@ linear loop predicts the nonlinear plant + controller on a small disturbance ste
 eigenvalues predict divergence and boundedness."""
 
 from conftest import ROOT
-from fe_params.params_file import read_node_params
-from fe_params.robot_description import Payload
-from fe_params.structure import StructuralParams, package_config
 import numpy as np
 import pytest
+from twin_common.params_file import read_node_params
 from twin_controller.analysis import (
     AnalysisError,
     LoopGains,
@@ -16,6 +14,8 @@ from twin_controller.analysis import (
     open_loop,
 )
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
+from twin_description.robot_description import Payload
+from twin_description.structure import StructuralParams, package_config
 from twin_plant.plant import FlexibleJointPlant, PlantConfig, PlantDivergenceError
 
 PLANT_YAML = ROOT / 'ws/src/twin_plant/config/plant.yaml'

@@ -53,10 +53,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 import math
 
-from fe_params.robot_description import Payload, build_model
-from fe_params.structure import N_JOINTS, StructuralParams
 import numpy as np
 from scipy.signal import cont2discrete
+from twin_description.robot_description import Payload, build_model
+from twin_description.structure import N_JOINTS, StructuralParams
 
 TOOL_FRAME = 'tool0'
 _N = N_JOINTS
