@@ -150,7 +150,8 @@ def test_rotations(axis):
 
 
 def test_deflection_scale_and_pose():
-    from twin_analysis.view.server import ViewError, auto_deflection_scale, check_loopback
+    from twin_analysis.loopback import LoopbackError, check_loopback
+    from twin_analysis.view.server import auto_deflection_scale
 
     np.testing.assert_allclose(deflected_pose(np.ones(6), np.full(6, 1.01), 100.0), 2.0)
     assert auto_deflection_scale(np.full(6, 3e-4)) == 1000.0   # gravity-sized: x1000 (max)
@@ -159,7 +160,7 @@ def test_deflection_scale_and_pose():
     check_loopback('127.0.0.1')
     check_loopback('::1')
     for host in ('0.0.0.0', '', '192.168.1.2'):
-        with pytest.raises(ViewError, match='expected a loopback address'):
+        with pytest.raises(LoopbackError, match='expected a loopback address'):
             check_loopback(host)
 
 

@@ -25,6 +25,7 @@
   <exec_depend>rosbags</exec_depend>
   <exec_depend>mujoco</exec_depend>
   <exec_depend>viser</exec_depend>
+  <exec_depend>foxglove-sdk</exec_depend>
   <exec_depend>python3-dask</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -34,13 +34,8 @@ def _view(args) -> int:
     from twin_description.robot_description import urdf_from_structure
 
     from twin_analysis.commands.description import load_structure
-    from twin_analysis.view.server import (
-        BagFrames,
-        ViewApp,
-        ViewError,
-        ViewOptions,
-        check_loopback,
-    )
+    from twin_analysis.loopback import check_loopback
+    from twin_analysis.view.server import BagFrames, ViewApp, ViewError, ViewOptions
 
     check_loopback(args.host)  # before anything is opened
     if args.start_time is not None and not math.isfinite(args.start_time):

@@ -9,12 +9,12 @@ buffer (:mod:`.live_source`), whose ``urdf`` may replace the drawn arm when the 
 """
 
 from dataclasses import dataclass
-import ipaddress
 import time
 
 import numpy as np
 import viser
 
+from twin_analysis.loopback import check_loopback
 from twin_analysis.view.frames import N_JOINTS, Frames
 from twin_analysis.view.scene import (
     ArmKinematics,
@@ -55,16 +55,6 @@ def auto_deflection_scale(deflection: np.ndarray) -> float:
     decade = 10.0 ** np.floor(np.log10(raw))
     step = max(m for m in (1.0, 2.0, 5.0) if m * decade <= raw * (1 + 1e-9))
     return step * decade
-
-
-def check_loopback(host: str) -> None:
-    """Only loopback: the page controls nothing, but it shows the lab's data to anyone."""
-    try:
-        loopback = ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        loopback = host == 'localhost'
-    if not loopback:
-        raise ViewError(f'host: expected a loopback address (127.0.0.1), found {host!r}')
 
 
 def _arrow_points(length_m: float) -> np.ndarray:
