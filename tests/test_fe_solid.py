@@ -116,18 +116,6 @@ def test_free_beam_reports_six_rigid_body_modes_apart(beam):
                                                      rel=0.02)
 
 
-def test_iterative_solver_agrees_with_direct():
-    mesh = beam_mesh(L, B, H, target_elements=400)
-    model = assemble(mesh, ALU)
-    fixed = mesh.select_nodes('root')
-    direct = modal_analysis(model, 3, fixed, solver='direct')
-    iterative = modal_analysis(model, 3, fixed, solver='iterative')
-    assert iterative.solver == 'iterative'
-    np.testing.assert_allclose(iterative.frequencies_hz, direct.frequencies_hz, rtol=1e-6)
-    free = modal_analysis(model, 2, None, solver='iterative')
-    assert free.rigid_body_modes == 6
-
-
 def test_gmsh_msh_round_trip(tmp_path, beam):
     mesh, model = beam
     path = tmp_path / 'beam.msh'
@@ -203,7 +191,8 @@ def test_bad_requests(beam):
         mesh.select_nodes('nowhere')
     with pytest.raises(MeshError, match=r"selection 'x=5': expected at least one node"):
         mesh.select_nodes('x=5')
-    with pytest.raises(SolidModelError, match="solver: expected 'auto'"):
+    with pytest.raises(ValueError, match="solver: expected one of auto, pardiso, cholmod, "
+                       "superlu, slepc, found 'magic'"):
         modal_analysis(model, 2, None, solver='magic')
 
 

@@ -1,11 +1,11 @@
 """Linear-elastic solid model: quadratic elements, static and modal analysis (paper Sec. 3.1).
 
 The open replacement for the paper's ANSYS Mechanical runs. A :class:`SolidMesh`
-(:mod:`fe_params.mesh`) is assembled with scikit-fem on **quadratic** elements whatever
-the file's order: 10-node tetrahedra (``ElementTetP2``) for tetrahedral meshes, 20-node
-serendipity hexahedra (``ElementHexS2``, the element space of ANSYS SOLID186) for
-hexahedral ones. Linear tetrahedra/hexahedra from gmsh get their midside nodes at the
-edge midpoints; curved 10-node tetrahedra keep their geometry (``MeshTet2``).
+(:mod:`fe_params.mesh`) is assembled on **quadratic** elements whatever the file's order:
+10-node tetrahedra (P2) for tetrahedral meshes, 20-node serendipity hexahedra
+(``ElementHexS2``, the element space of ANSYS SOLID186) for hexahedral ones. Linear
+tetrahedra/hexahedra from gmsh get their midside nodes at the edge midpoints; curved
+10-node tetrahedra keep their geometry (``MeshTet2``). scikit-fem numbers the DOFs.
 
 Equations, isotropic linear elasticity with Lamé constants
 ``λ = Eν/((1+ν)(1−2ν))``, ``μ = E/(2(1+ν))``:
@@ -13,22 +13,20 @@ Equations, isotropic linear elasticity with Lamé constants
 * stiffness ``K_ab = ∫ (λ ∇·φ_a ∇·φ_b + 2μ ε(φ_a):ε(φ_b)) dV``;
 * consistent mass ``M_ab = ∫ ρ φ_a·φ_b dV``;
 * static ``K u = f`` (fixed DOFs removed), modal ``K φ = ω² M φ`` (shift-invert Lanczos,
-  ``scipy.sparse.linalg.eigsh``).
+  ``scipy.sparse.linalg.eigsh``, or SLEPc under MPI).
 
-Element matrices are formed from scikit-fem's basis gradients and quadrature weights in
-batched numpy products (faster than ``asm`` of the generic weak form, same result to
-round-off, see ``tests/test_fe_solid.py``) and summed into CSR.
-
-Solvers: ``direct`` factorises ``K − σM`` with SuperLU (robust; memory and time grow
-fast beyond ~150 000 DOFs); ``iterative`` solves each shift-invert system with conjugate
-gradients preconditioned by a two-level p-multigrid (quadratic → linear elements on the
-same mesh, Galerkin coarse matrix factorised with SuperLU, Chebyshev-accelerated
-3x3-block-Jacobi smoothing); ``auto`` picks ``direct`` up to 150 000 free DOFs. Stage
-timings are reported through an optional ``log`` callable (the CLI prints them to stderr).
+Element matrices come from batched kernels (:mod:`fe_params.fe_kernels`; straight P2
+tetrahedra in closed form, other elements from scikit-fem's basis gradients) and are
+summed into a sparsity pattern built once per mesh (:mod:`fe_params.block_pattern`),
+whose upper triangle over the free DOFs is what the factorisations read. Solver backends
+(PARDISO, CHOLMOD, SuperLU, SLEPc): :mod:`fe_params.solver_backends`. Stage timings
+(mesh, assemble, factor, iterate) go to an optional ``log`` callable (the CLI prints them
+to stderr).
 """
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 import time
 from typing import Any
 
@@ -36,13 +34,15 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from fe_params import fe_kernels, solver_backends
+from fe_params.block_pattern import BlockPattern, symmetric_from_upper
 from fe_params.mesh import MeshError, SolidMesh
 
-DIRECT_MAX_DOFS = 150_000
 _HEX_SKFEM_FROM_VTK = [0, 4, 3, 1, 7, 5, 2, 6]
 # Modes with ω² below this fraction of |σ| are rigid-body modes (see modal_analysis).
 _RIGID_FRACTION = 1e-3
 _SHIFT_FRACTION = 1e-7
+_CHUNK = 8000
 
 Log = Callable[[str], None] | None
 
@@ -114,6 +114,8 @@ class Material:
         return self.lame[1]
 
 
+
+
 def _stage(log: Log, timings: dict, name: str, t0: float, detail: str = '') -> float:
     now = time.perf_counter()
     timings[name] = timings.get(name, 0.0) + now - t0
@@ -124,35 +126,44 @@ def _stage(log: Log, timings: dict, name: str, t0: float, detail: str = '') -> f
 
 @dataclass(frozen=True, eq=False)
 class SolidModel:
-    """An assembled solid: global ``K`` and ``M`` on quadratic elements.
+    """An assembled solid: ``K`` and ``M`` on quadratic elements, stored by slots.
 
     Global DOF ``3 s + c`` is displacement component ``c`` (x, y, z) of scalar
-    scikit-fem DOF ``s`` (a vertex or an edge midpoint).
+    scikit-fem DOF ``s`` (a vertex or an edge midpoint). ``K`` is kept as one 3x3 block
+    per slot of the upper-triangle pattern (:class:`fe_params.block_pattern.BlockPattern`),
+    ``M = m ⊗ I₃`` as one scalar per slot; :meth:`free_system` writes the free DOFs'
+    matrices from them, :attr:`stiffness` / :attr:`mass` the full global ones (built on
+    first use, for comparisons and small models).
 
     Attributes
     ----------
     mesh : SolidMesh
     material : Material
-    stiffness, mass : scipy.sparse.csr_matrix, shape (3N, 3N)
+    pattern : BlockPattern
+    stiffness_blocks : numpy.ndarray, shape (n_slots, 3, 3)
+    mass_slots : numpy.ndarray, shape (n_slots,)
     dof_coords : numpy.ndarray, shape (N, 3)
         Location of each scalar DOF.
     node_dof : numpy.ndarray, shape (n_nodes,)
         Scalar DOF of each mesh node.
     vertex_dof, edge_dof, edges : numpy.ndarray
         Scalar DOFs of the skfem vertices, of the edges, and the edges' vertex pairs
-        (2, n_edges) — used for boundary selections and the multigrid coarse space.
+        (2, n_edges) — used for boundary selections.
     vertex_node : numpy.ndarray
         Mesh node of each skfem vertex.
     element : str
         Element used, e.g. ``'10-node tetrahedron (P2)'``.
+    element_dofs : numpy.ndarray, shape (ne, nb)
+        Scalar DOFs of each element (scikit-fem's local order).
     timings_s : dict
         Stage timings of the assembly [s].
     """
 
     mesh: SolidMesh
     material: Material
-    stiffness: sp.csr_matrix
-    mass: sp.csr_matrix
+    pattern: BlockPattern = field(repr=False)
+    stiffness_blocks: np.ndarray = field(repr=False)
+    mass_slots: np.ndarray = field(repr=False)
     dof_coords: np.ndarray
     node_dof: np.ndarray
     vertex_dof: np.ndarray
@@ -161,36 +172,68 @@ class SolidModel:
     vertex_node: np.ndarray
     element: str
     integration: str
+    element_dofs: np.ndarray = field(repr=False)
     skfem_mesh: Any = field(repr=False)
     skfem_element: Any = field(repr=False)
     timings_s: dict = field(default_factory=dict)
 
     @property
     def n_dofs(self) -> int:
-        return int(self.stiffness.shape[0])
+        return 3 * int(self.dof_coords.shape[0])
 
     @property
     def n_elements(self) -> int:
         return self.mesh.n_elements
 
+    @cached_property
+    def stiffness(self) -> sp.csr_matrix:
+        """Full global ``K`` (3N, 3N), built on first use."""
+        return symmetric_from_upper(self.pattern.upper_csr(self.stiffness_blocks))
+
+    @cached_property
+    def mass(self) -> sp.csr_matrix:
+        """Full global ``M = m ⊗ I₃`` (3N, 3N), built on first use."""
+        return sp.kron(self.pattern.scalar_csr(self.mass_slots), sp.eye(3), format='csr')
+
     def dofs_of_nodes(self, nodes: np.ndarray) -> np.ndarray:
         """Global DOFs (all 3 components) of the given mesh nodes **and** of the edge
         midpoints between two of them (midside DOFs the file has no node for)."""
+        s = self.scalar_dofs_of_nodes(nodes)
+        return (3 * s[:, None] + np.arange(3)).ravel()
+
+    def scalar_dofs_of_nodes(self, nodes: np.ndarray) -> np.ndarray:
+        """Scalar DOFs of the given mesh nodes and of the edge midpoints between them."""
         nodes = np.unique(np.asarray(nodes, dtype=np.int64))
-        scalar = set(self.node_dof[nodes].tolist())
         selected = np.zeros(self.mesh.n_nodes, dtype=bool)
         selected[nodes] = True
         on_vertex = selected[self.vertex_node]
         both = on_vertex[self.edges[0]] & on_vertex[self.edges[1]]
-        scalar.update(self.edge_dof[both].tolist())
-        s = np.fromiter(sorted(scalar), dtype=np.int64)
-        return (3 * s[:, None] + np.arange(3)).ravel()
+        return np.union1d(self.node_dof[nodes], self.edge_dof[both])
+
+    def free_scalar(self, fixed_nodes) -> np.ndarray:
+        """Boolean mask of the free scalar DOFs when ``fixed_nodes`` are clamped."""
+        free = np.ones(self.dof_coords.shape[0], dtype=bool)
+        if fixed_nodes is not None:
+            free[self.scalar_dofs_of_nodes(fixed_nodes)] = False
+        return free
+
+    def free_system(self, free: np.ndarray, shift: float = 0.0
+                    ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """``(upper triangle of K_ff − shift·M_ff, scalar m_ff)`` of the free DOFs.
+
+        Free DOF ``3 f + c`` is component ``c`` of the ``f``-th free scalar DOF; the
+        3-component mass is ``m_ff ⊗ I₃``.
+        """
+        blocks = self.stiffness_blocks
+        if shift != 0.0:
+            blocks = blocks - shift * self.mass_slots[:, None, None] * np.eye(3)
+        return (self.pattern.upper_csr(blocks, free),
+                self.pattern.scalar_csr(self.mass_slots, free))
 
     def mass_total(self) -> float:
-        """Total mass from the consistent mass matrix (``1ᵀ M_x 1``) [file units]."""
-        ones = np.zeros(self.n_dofs)
-        ones[0::3] = 1.0
-        return float(ones @ (self.mass @ ones))
+        """Total mass from the consistent mass matrix (``1ᵀ m 1``) [file units]."""
+        diagonal = self.pattern.rows == self.pattern.cols
+        return float(2.0 * self.mass_slots.sum() - self.mass_slots[diagonal].sum())
 
 
 def _skfem_mesh(mesh: SolidMesh):
@@ -221,33 +264,23 @@ def _skfem_mesh(mesh: SolidMesh):
     return MeshHex1(p, t), ElementHexS2(), vertex_node, 'straight'
 
 
-def _gradients(basis) -> tuple[np.ndarray, np.ndarray]:
-    """(ne, nq, nb, 3) basis gradients and (ne, nq) quadrature weights x |det J|."""
-    grads = np.stack([basis.basis[a][0].grad for a in range(len(basis.basis))], axis=0)
-    return np.ascontiguousarray(np.transpose(grads, (2, 3, 0, 1))), basis.dx
 
-
-def _assemble_blocks(element_dofs: np.ndarray, n: int, local_fn, chunk: int = 8000
-                     ) -> sp.csr_matrix:
-    """Sum element matrices (computed in chunks of elements) into a CSR matrix of size n."""
-    ne, k = element_dofs.shape
-    index = np.int32 if n < 2 ** 31 else np.int64
-    rows = np.empty(ne * k * k, dtype=index)
-    cols = np.empty(ne * k * k, dtype=index)
-    data = np.empty(ne * k * k)
-    for start in range(0, ne, chunk):
-        gd = element_dofs[start:start + chunk].astype(index)
-        m = gd.shape[0]
-        span = slice(start * k * k, (start + m) * k * k)
-        rows[span] = np.repeat(gd, k, axis=1).ravel()
-        cols[span] = np.tile(gd, (1, k)).ravel()
-        data[span] = local_fn(slice(start, start + m)).reshape(-1)
-    return sp.coo_matrix((data, (rows, cols)), shape=(n, n)).tocsr()
+def _basis_arrays(basis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ne, nq, nb, 3) gradients, (ne, nq, nb) values and (ne, nq) weights x |det J|."""
+    nb = len(basis.basis)
+    grads = np.stack([basis.basis[a][0].grad for a in range(nb)], axis=0)
+    values = np.stack([np.asarray(basis.basis[a][0]) for a in range(nb)], axis=0)
+    return (np.ascontiguousarray(np.transpose(grads, (2, 3, 0, 1))),
+            np.ascontiguousarray(np.transpose(values, (1, 2, 0))), basis.dx)
 
 
 def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
              log: Log = None) -> SolidModel:
     """Assemble stiffness and consistent mass of a solid on quadratic elements.
+
+    Straight P2 tetrahedra use the closed-form kernels of :mod:`fe_params.fe_kernels`
+    (exact); hexahedra and curved tetrahedra scikit-fem's basis on Gauss points. Both are
+    summed slot by slot into a pattern built once (:mod:`fe_params.block_pattern`).
 
     Parameters
     ----------
@@ -255,8 +288,8 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
     material : Material
     integration : {'full', 'reduced'}
         Stiffness quadrature of hexahedra: ``'full'`` 3x3x3 Gauss points, ``'reduced'``
-        2x2x2 (ANSYS SOLID186's default, KEYOPT(2)=0). Tetrahedra always use the exact
-        4-point rule for the stiffness of straight P2 elements.
+        2x2x2 (ANSYS SOLID186's default, KEYOPT(2)=0). Tetrahedra are always integrated
+        exactly (straight P2 stiffness with the 4-point rule).
     log : callable, optional
         Receives one line per stage with its time.
 
@@ -273,56 +306,53 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
     """
     from scipy.spatial import cKDTree
     from skfem import Basis
+    from skfem.assembly import Dofs
 
     if integration not in ('full', 'reduced'):
         raise SolidModelError(f"integration: expected 'full' or 'reduced', found "
                               f'{integration!r}')
     timings: dict = {}
-    t0 = time.perf_counter()
+    t_start = t0 = time.perf_counter()
     sk, elem, vertex_node, geometry = _skfem_mesh(mesh)
     is_tet = mesh.kind.startswith('tet')
     curved = geometry == 'curved'
-    k_order = (4 if curved else 2) if is_tet else (3 if integration == 'reduced' else 5)
-    m_order = (6 if curved else 4) if is_tet else 5
-    basis_k = Basis(sk, elem, intorder=k_order)
-    basis_m = basis_k if m_order == k_order else Basis(sk, elem, intorder=m_order)
-    n_scalar = basis_k.N
-    t0 = _stage(log, timings, 'basis', t0, f'{mesh.n_elements} elements, '
-                f'{3 * n_scalar} DOFs')
+    dofs = Dofs(sk, elem)
+    sdofs = np.ascontiguousarray(dofs.element_dofs.T)
+    n_scalar = int(dofs.N)
+    pattern = BlockPattern(sdofs, n_scalar)
+    t0 = _stage(log, timings, 'pattern', t0, f'{mesh.n_elements} elements, '
+                f'{3 * n_scalar} DOFs, {pattern.n_slots} slots')
     lam, mu = material.lame
-    grads, dx = _gradients(basis_k)
-    nb = grads.shape[2]
-    sdofs = basis_k.element_dofs.T
-    vdofs = (3 * sdofs[:, :, None] + np.arange(3)).reshape(sdofs.shape[0], -1)
-
-    def stiffness_block(sel):
-        g = grads[sel]
-        gw = g * dx[sel][:, :, None, None]
-        ne, nq = g.shape[:2]
-        # A[e, a i, b j] = Σ_q w g_a,i g_b,j
-        a = np.matmul(gw.reshape(ne, nq, 3 * nb).transpose(0, 2, 1),
-                      g.reshape(ne, nq, 3 * nb)).reshape(ne, nb, 3, nb, 3)
-        lap = a[:, :, 0, :, 0] + a[:, :, 1, :, 1] + a[:, :, 2, :, 2]
-        ke = lam * a
-        ke += mu * np.swapaxes(a, 2, 4)
-        for i in range(3):
-            ke[:, :, i, :, i] += mu * lap
-        return ke
-
-    stiffness = _assemble_blocks(vdofs, 3 * n_scalar, stiffness_block)
-    t0 = _stage(log, timings, 'stiffness', t0, f'nnz {stiffness.nnz}')
-    phi = np.ascontiguousarray(np.transpose(
-        np.stack([np.asarray(basis_m.basis[a][0]) for a in range(nb)], axis=0), (1, 2, 0)))
-    dxm = basis_m.dx
-
-    def mass_block(sel):
-        f = phi[sel]
-        return np.matmul((f * dxm[sel][:, :, None]).transpose(0, 2, 1), f) * material.density
-
-    mass_scalar = _assemble_blocks(sdofs, n_scalar, mass_block)
-    mass = sp.kron(mass_scalar, sp.eye(3), format='csr')
-    t0 = _stage(log, timings, 'mass', t0)
-    coords = basis_k.doflocs.T
+    k_blocks = np.zeros((pattern.n_slots, 3, 3))
+    m_slots = np.zeros(pattern.n_slots)
+    vertex_dof, edge_dof = dofs.nodal_dofs[0], dofs.edge_dofs[0]
+    if is_tet and not curved:
+        p = np.ascontiguousarray(sk.p.T)
+        t = np.ascontiguousarray(sk.t.T)
+        for start in range(0, mesh.n_elements, _CHUNK):
+            grads, weights = fe_kernels.tet_p2_gradients(p[t[start:start + _CHUNK]])
+            ke = fe_kernels.stiffness_blocks(grads, weights, lam, mu)
+            pattern.add(k_blocks, start, ke.transpose(0, 1, 3, 2, 4))
+            volume = weights.sum(axis=1)
+            pattern.add(m_slots, start, fe_kernels.tet_p2_mass_blocks(volume,
+                                                                        material.density))
+        coords = np.empty((n_scalar, 3))
+        coords[vertex_dof] = p
+        coords[edge_dof] = 0.5 * (p[sk.edges[0]] + p[sk.edges[1]])
+    else:
+        k_order = 4 if is_tet else (3 if integration == 'reduced' else 5)
+        basis_k = Basis(sk, elem, intorder=k_order)
+        basis_m = Basis(sk, elem, intorder=6 if is_tet else 5)
+        grads, _values, dx = _basis_arrays(basis_k)
+        _g, values, dxm = _basis_arrays(basis_m)
+        for start in range(0, mesh.n_elements, _CHUNK):
+            sel = slice(start, start + _CHUNK)
+            ke = fe_kernels.stiffness_blocks(grads[sel], dx[sel], lam, mu)
+            pattern.add(k_blocks, start, ke.transpose(0, 1, 3, 2, 4))
+            pattern.add(m_slots, start, fe_kernels.mass_blocks(values[sel], dxm[sel],
+                                                               material.density))
+        coords = basis_k.doflocs.T
+    t0 = _stage(log, timings, 'element matrices', t0)
     tree = cKDTree(coords)
     scale = float(np.linalg.norm(coords.max(axis=0) - coords.min(axis=0)))
     dist, node_dof = tree.query(mesh.nodes)
@@ -331,161 +361,15 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
         raise MeshError(f'{mesh.source}: node {int(mesh.node_ids[worst])} is not at a '
                         f'vertex or edge midpoint of its elements (distance {dist[worst]:.3g})'
                         f'; expected straight-sided elements with midside nodes at midpoints')
+    timings['assemble'] = time.perf_counter() - t_start
     name = ('10-node tetrahedron (P2)' if is_tet else '20-node serendipity hexahedron (S2)')
     return SolidModel(
-        mesh=mesh, material=material, stiffness=stiffness, mass=mass, dof_coords=coords,
-        node_dof=node_dof.astype(np.int64), vertex_dof=basis_k.nodal_dofs[0],
-        edge_dof=basis_k.edge_dofs[0], edges=np.asarray(sk.edges), vertex_node=vertex_node,
-        element=name + (', curved' if curved else ''),
-        integration='exact' if is_tet else integration, skfem_mesh=sk, skfem_element=elem,
-        timings_s=timings)
-
-
-# --- linear solvers -----------------------------------------------------------------------
-
-class _TwoLevel:
-    """p-multigrid preconditioner for an SPD system on the quadratic DOFs ``A``.
-
-    Coarse space: linear elements on the mesh vertices (prolongation ``P``: vertex DOFs
-    copy, edge DOFs average their two vertices); coarse matrix ``Pᵀ A P`` factorised with
-    SuperLU; smoother: Chebyshev iteration (degree 2) on 3x3-block-Jacobi ``D⁻¹ A``.
-    """
-
-    def __init__(self, model: SolidModel, free: np.ndarray, a: sp.csr_matrix, log: Log,
-                 timings: dict):
-        t0 = time.perf_counter()
-        n_scalar = model.dof_coords.shape[0]
-        nv = model.vertex_dof.size
-        rows = np.concatenate([model.vertex_dof, model.edge_dof, model.edge_dof])
-        cols = np.concatenate([np.arange(nv), model.edges[0], model.edges[1]])
-        vals = np.concatenate([np.ones(nv), np.full(2 * model.edge_dof.size, 0.5)])
-        ps = sp.csr_matrix((vals, (rows, cols)), shape=(n_scalar, nv))
-        self.p = sp.kron(ps, sp.eye(3), format='csr')[free]
-        keep = np.flatnonzero(np.asarray(abs(self.p).sum(axis=0)).ravel() > 0)
-        self.p = self.p[:, keep].tocsr()
-        self.pt = self.p.T.tocsr()
-        self.a = a
-        coarse = (self.pt @ a @ self.p).tocsc()
-        self.coarse = spla.splu(coarse, permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0,
-                                options={'SymmetricMode': True})
-        t0 = _stage(log, timings, 'coarse factorisation', t0,
-                    f'{coarse.shape[0]} DOFs, fill {self.coarse.L.nnz + self.coarse.U.nnz}')
-        # 3x3 diagonal blocks of the free DOFs (a node with some DOFs fixed gets a smaller
-        # block: use the scalar diagonal there).
-        node = free // 3
-        coo = a.tocoo()
-        same = node[coo.row] == node[coo.col]
-        full_nodes, counts = np.unique(node, return_counts=True)
-        block_of = -np.ones(int(node.max()) + 1, dtype=np.int64)
-        triple = full_nodes[counts == 3]
-        block_of[triple] = np.arange(triple.size)
-        blocks = np.zeros((triple.size, 3, 3))
-        in_block = same & (block_of[node[coo.row]] >= 0)
-        blocks[block_of[node[coo.row[in_block]]], free[coo.row[in_block]] % 3,
-               free[coo.col[in_block]] % 3] = coo.data[in_block]
-        self.block_rows = np.flatnonzero(block_of[node] >= 0)
-        order = np.argsort(block_of[node[self.block_rows]] * 3 + free[self.block_rows] % 3,
-                           kind='stable')
-        self.block_rows = self.block_rows[order]
-        self.block_inv = np.linalg.inv(blocks)
-        self.scalar_rows = np.flatnonzero(block_of[node] < 0)
-        self.scalar_inv = 1.0 / a.diagonal()[self.scalar_rows]
-        x = np.random.default_rng(0).standard_normal(a.shape[0])
-        lmax = 1.0
-        for _ in range(12):
-            y = self._jacobi(a @ x)
-            lmax = float(np.linalg.norm(y) / np.linalg.norm(x))
-            x = y / np.linalg.norm(y)
-        self.lmax = 1.1 * lmax
-        _stage(log, timings, 'smoother setup', t0)
-
-    def _jacobi(self, r: np.ndarray) -> np.ndarray:
-        out = np.empty_like(r)
-        rb = r[self.block_rows].reshape(-1, 3, 1)
-        out[self.block_rows] = np.matmul(self.block_inv, rb).ravel()
-        out[self.scalar_rows] = self.scalar_inv * r[self.scalar_rows]
-        return out
-
-    def _chebyshev(self, r: np.ndarray, x: np.ndarray | None, degree: int = 2) -> np.ndarray:
-        lo, hi = self.lmax / 30.0, self.lmax
-        theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
-        sigma = theta / delta
-        x = np.zeros_like(r) if x is None else x.copy()
-        res = r - self.a @ x if x.any() else r.copy()
-        rho = 1.0 / sigma
-        d = self._jacobi(res) / theta
-        for k in range(degree):
-            x += d
-            if k == degree - 1:
-                break
-            res -= self.a @ d
-            rho_new = 1.0 / (2.0 * sigma - rho)
-            d = rho_new * rho * d + 2.0 * rho_new / delta * self._jacobi(res)
-            rho = rho_new
-        return x
-
-    def __call__(self, r: np.ndarray) -> np.ndarray:
-        x = self._chebyshev(r, None)
-        x += self.p @ self.coarse.solve(self.pt @ (r - self.a @ x))
-        return self._chebyshev(r, x)
-
-
-class _Solver:
-    """Solves ``A x = b`` for the SPD ``A = K_ff − σ M_ff`` (direct or iterative)."""
-
-    def __init__(self, model: SolidModel, free: np.ndarray, a: sp.csr_matrix, method: str,
-                 log: Log, timings: dict, rtol: float = 1e-10):
-        self.method = method
-        self.log = log
-        self.calls = 0
-        self.rtol = rtol
-        t0 = time.perf_counter()
-        if method == 'direct':
-            self.lu = spla.splu(a.tocsc(), permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0,
-                                options={'SymmetricMode': True})
-            _stage(log, timings, 'factorisation', t0,
-                   f'{a.shape[0]} DOFs, fill {self.lu.L.nnz + self.lu.U.nnz}')
-        else:
-            self.a = a
-            pre = _TwoLevel(model, free, a, log, timings)
-            self.pre = spla.LinearOperator(a.shape, matvec=pre, dtype=float)
-
-    def __call__(self, b: np.ndarray) -> np.ndarray:
-        self.calls += 1
-        if self.method == 'direct':
-            return self.lu.solve(b)
-        t0 = time.perf_counter()
-        its = [0]
-
-        def count(_x):
-            its[0] += 1
-
-        x, info = spla.cg(self.a, b, rtol=self.rtol, maxiter=500, M=self.pre, callback=count)
-        if info != 0:
-            raise SolidModelError(f'iterative solve: expected convergence to rtol '
-                                  f'{self.rtol:g}, found none after {its[0]} iterations')
-        if self.log is not None and (self.calls <= 2 or self.calls % 5 == 0):
-            self.log(f'[fe] solve {self.calls}: {its[0]} CG iterations, '
-                     f'{time.perf_counter() - t0:.2f} s')
-        return x
-
-
-def _free_dofs(model: SolidModel, fixed_nodes) -> np.ndarray:
-    if fixed_nodes is None:
-        return np.arange(model.n_dofs)
-    fixed = model.dofs_of_nodes(fixed_nodes)
-    mask = np.ones(model.n_dofs, dtype=bool)
-    mask[fixed] = False
-    return np.flatnonzero(mask)
-
-
-def _choose(method: str, n_free: int) -> str:
-    if method not in ('auto', 'direct', 'iterative'):
-        raise SolidModelError(f"solver: expected 'auto', 'direct' or 'iterative', found "
-                              f'{method!r}')
-    if method == 'auto':
-        return 'direct' if n_free <= DIRECT_MAX_DOFS else 'iterative'
-    return method
+        mesh=mesh, material=material, pattern=pattern, stiffness_blocks=k_blocks,
+        mass_slots=m_slots, dof_coords=coords, node_dof=node_dof.astype(np.int64),
+        vertex_dof=vertex_dof, edge_dof=edge_dof, edges=np.asarray(sk.edges),
+        vertex_node=vertex_node, element=name + (', curved' if curved else ''),
+        integration='exact' if is_tet else integration, element_dofs=sdofs, skfem_mesh=sk,
+        skfem_element=elem, timings_s=timings)
 
 
 # --- modal analysis -------------------------------------------------------------------
@@ -537,47 +421,65 @@ class ModalResult:
         }
 
 
-def _rigid_body_basis(model: SolidModel, mass: sp.csr_matrix) -> np.ndarray:
-    """M-orthonormal rigid-body motions (3 translations, 3 rotations) of each piece."""
+
+def rigid_body_motions(model: SolidModel) -> np.ndarray:
+    """Rigid-body motions of each connected piece (3 translations, 3 rotations about its
+    centroid), columns of shape (3N,), not normalised."""
     from scipy.sparse.csgraph import connected_components
 
-    t = model.skfem_mesh.t
-    nv = model.skfem_mesh.p.shape[1]
-    rows = np.repeat(t, t.shape[0], axis=0).ravel()
-    cols = np.tile(t, (t.shape[0], 1)).ravel()
-    pieces, label_v = connected_components(
-        sp.coo_matrix((np.ones(rows.size), (rows, cols)), shape=(nv, nv)), directed=False)
-    label = np.zeros(model.dof_coords.shape[0], dtype=np.int64)
-    label[model.vertex_dof] = label_v
-    label[model.edge_dof] = label_v[model.edges[0]]
+    pieces, label = connected_components(model.pattern.scalar_csr(
+        np.ones(model.pattern.n_slots)), directed=False)
     columns = []
+    n = model.dof_coords.shape[0]
     for piece in range(pieces):
         sel = np.flatnonzero(label == piece)
         x = model.dof_coords[sel] - model.dof_coords[sel].mean(axis=0)
         for c in range(3):
-            col = np.zeros((model.dof_coords.shape[0], 3))
+            col = np.zeros((n, 3))
             col[sel, c] = 1.0
             columns.append(col.ravel())
         for axis in np.eye(3):
-            col = np.zeros((model.dof_coords.shape[0], 3))
+            col = np.zeros((n, 3))
             col[sel] = np.cross(axis, x)
             columns.append(col.ravel())
-    r = np.column_stack(columns)
-    gram = r.T @ (mass @ r)
-    chol = np.linalg.cholesky(gram)
-    return np.linalg.solve(chol, r.T).T
+    return np.column_stack(columns)
+
+
+def _mass_matvec(m_scalar: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
+    """``(m ⊗ I₃) x`` for x of shape (3n,) or (3n, k)."""
+    k = 1 if x.ndim == 1 else x.shape[1]
+    y = m_scalar @ x.reshape(m_scalar.shape[0], 3 * k)
+    return y.reshape(x.shape)
+
+
+def _m_orthonormal(r: np.ndarray, m_scalar: sp.csr_matrix) -> np.ndarray:
+    gram = r.T @ _mass_matvec(m_scalar, r)
+    return np.linalg.solve(np.linalg.cholesky(gram), r.T).T
+
+
+def _shift(model: SolidModel, free: np.ndarray) -> float:
+    """``σ = −10⁻⁷ median(diag K / diag M)`` over the free DOFs."""
+    pattern = model.pattern
+    diagonal = (pattern.rows == pattern.cols) & free[pattern.rows]
+    k_diag = np.einsum('sii->si', model.stiffness_blocks[diagonal])
+    m_diag = model.mass_slots[diagonal][:, None]
+    ratio = (k_diag / m_diag)[np.broadcast_to(m_diag > 0, k_diag.shape)]
+    return -_SHIFT_FRACTION * float(np.median(ratio))
 
 
 def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
-                   solver: str = 'auto', log: Log = None) -> ModalResult:
+                   solver: str = 'auto', ranks: int = 1, hostfile=None,
+                   log: Log = None) -> ModalResult:
     """Lowest natural frequencies and mode shapes, ``K φ = ω² M φ``.
 
     Shift-invert Lanczos about ``σ = −10⁻⁷ median(diag K / diag M)`` (a negative shift
     well below the lowest elastic mode, so ``K − σM`` is positive definite also for a
-    free structure). For a free structure the six rigid-body motions of each connected
-    piece are deflated (the operator is M-orthogonally projected onto their complement)
-    and counted in ``rigid_body_modes``, never returned as frequencies; any further mode
-    with ``ω² < 10⁻³ |σ|`` (a mechanism) is counted there too.
+    free structure): ``eigsh`` on ``(K − σM)⁻¹ M`` with one factorisation of
+    ``K − σM`` (serial backends), or SLEPc's Krylov–Schur with MUMPS under MPI
+    (``solver='slepc'``). For a free structure the six rigid-body motions of each
+    connected piece are deflated (the operator is M-orthogonally projected onto their
+    complement) and counted in ``rigid_body_modes``, never returned as frequencies; any
+    further mode with ``ω² < 10⁻³ |σ|`` (a mechanism) is counted there too.
 
     Parameters
     ----------
@@ -586,7 +488,12 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
         Number of elastic modes wanted, >= 1.
     fixed_nodes : array_like of int, optional
         Mesh nodes whose three displacements are zero; ``None`` for a free structure.
-    solver : {'auto', 'direct', 'iterative'}
+    solver : {'auto', 'pardiso', 'cholmod', 'superlu', 'slepc'}
+        Backend (:mod:`fe_params.solver_backends`); ``auto`` logs its pick.
+    ranks : int
+        MPI ranks of the ``slepc`` backend.
+    hostfile : path, optional
+        MPI hostfile of the ``slepc`` backend (ranks on other machines).
     log : callable, optional
 
     Returns
@@ -596,63 +503,91 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
     Raises
     ------
     SolidModelError
-        ``n_modes < 1``, more modes than free DOFs, or an unknown solver.
+        ``n_modes < 1``, more modes than free DOFs.
+    fe_params.solver_backends.BackendError
+        Unknown or missing backend, or a model too large for the memory here.
     """
     if int(n_modes) < 1:
         raise SolidModelError(f'n_modes: expected >= 1, found {n_modes!r}')
     timings: dict = {}
     t_start = t0 = time.perf_counter()
-    free = _free_dofs(model, fixed_nodes)
+    free = model.free_scalar(fixed_nodes)
+    n_free = 3 * int(free.sum())
     k = int(n_modes)
-    if k >= free.size - 1:
-        raise SolidModelError(f'n_modes: expected fewer than {free.size - 1} modes for '
-                              f'{free.size} free DOFs, found {n_modes}')
-    kff = model.stiffness[free][:, free].tocsr()
-    mff = model.mass[free][:, free].tocsr()
-    diag_m = mff.diagonal()
-    sigma = -_SHIFT_FRACTION * float(np.median(kff.diagonal()[diag_m > 0] /
-                                               diag_m[diag_m > 0]))
-    a = (kff - sigma * mff).tocsr()
-    method = _choose(solver, free.size)
-    # A free structure's rigid-body modes are one exactly repeated eigenvalue (0), which
-    # Lanczos may not resolve fully: deflate them (M-orthogonal projection) and count them.
-    rigid_basis = _rigid_body_basis(model, mff) if fixed_nodes is None else None
-    t0 = _stage(log, timings, 'constraints', t0, f'{free.size} free DOFs, solver {method}')
-    solve = _Solver(model, free, a, method, log, timings)
-    if rigid_basis is None:
-        op = spla.LinearOperator(a.shape, matvec=solve, dtype=float)
-        v0 = None
+    if k >= n_free - 1:
+        raise SolidModelError(f'n_modes: expected fewer than {n_free - 1} modes for '
+                              f'{n_free} free DOFs, found {n_modes}')
+    backend = solver_backends.choose(solver, n_free, log)
+    sigma = _shift(model, free)
+    deflate = fixed_nodes is None
+    rigid = None
+    if backend == 'slepc':
+        from fe_params import slepc_modal
+
+        lam, vec, n_rigid_deflated, stage_times = slepc_modal.solve(
+            model, free, k, sigma, deflate=deflate, ranks=ranks,
+            hostfile=hostfile, log=log)
+        timings.update(stage_times)
+        rigid_lam = np.zeros(0)
+        rq = np.zeros(n_rigid_deflated)
     else:
-        mr = mff @ rigid_basis
+        a_upper, m_scalar = model.free_system(free, sigma)
+        t0 = _stage(log, timings, 'system', t0, f'{n_free} free DOFs, nnz {a_upper.nnz} '
+                    f'(upper)')
+        if deflate:
+            # A free structure's rigid-body modes are one exactly repeated eigenvalue (0),
+            # which Lanczos may not resolve fully: deflate them and count them.
+            rigid = _m_orthonormal(rigid_body_motions(model), m_scalar)
+        fact = solver_backends.factorise(backend, a_upper, log, timings)
+        t0 = time.perf_counter()
+        if not deflate:
+            solve = fact.solve
+            v0 = None
+        else:
+            mr = _mass_matvec(m_scalar, rigid)
 
-        def project(x):
-            return x - rigid_basis @ (mr.T @ x)
+            def solve(b):
+                x = fact.solve(b)
+                return x - rigid @ (mr.T @ x)
 
-        op = spla.LinearOperator(a.shape, matvec=lambda b: project(solve(b)), dtype=float)
-        v0 = project(np.random.default_rng(0).standard_normal(a.shape[0]))
-    t0 = time.perf_counter()
-    lam, vec = spla.eigsh(kff, k=k, M=mff, sigma=sigma, OPinv=op, which='LM', v0=v0,
-                          tol=1e-10 if method == 'direct' else 1e-8)
-    _stage(log, timings, 'eigensolution', t0, f'{k} modes, {solve.calls} solves')
+            v0 = solve(np.random.default_rng(0).standard_normal(n_free))
+        shape = (n_free, n_free)
+        op = spla.LinearOperator(shape, matvec=solve, dtype=float)
+        m_op = spla.LinearOperator(shape, matvec=lambda x: _mass_matvec(m_scalar, x),
+                                   dtype=float)
+        a_op = spla.LinearOperator(shape, matvec=_unused, dtype=float)
+        lam, vec = spla.eigsh(a_op, k=k, M=m_op, sigma=sigma, OPinv=op, which='LM', v0=v0,
+                              tol=1e-10)
+        _stage(log, timings, 'iterate', t0, f'{k} modes, {fact.calls} solves')
+        fact.close()
+        rigid_lam = np.zeros(0)
+        rq = np.zeros(0)
+        if deflate:
+            # Rayleigh quotients of the deflated motions: ω² = rᵀ K r = rᵀ (A + σM) r.
+            from fe_params.block_pattern import upper_matvec
+
+            rq = (np.einsum('ij,ij->j', rigid, upper_matvec(a_upper, rigid))
+                  + sigma * np.einsum('ij,ij->j', rigid, _mass_matvec(m_scalar, rigid)))
     order = np.argsort(lam)
     lam, vec = lam[order], vec[:, order]
     # Zero-energy modes that are not rigid motions of a piece (mechanisms) show up here.
-    rigid = lam < _RIGID_FRACTION * abs(sigma)
-    rigid_lam = lam[rigid]
-    if rigid_basis is not None:
-        rq = np.einsum('ij,ij->j', rigid_basis, kff @ rigid_basis)
-        rigid_lam = np.concatenate([rq, rigid_lam])
-    lam_e, vec_e = lam[~rigid], vec[:, ~rigid]
-    full = np.zeros((model.n_dofs, lam_e.size))
-    full[free] = vec_e
-    shapes = full.reshape(-1, 3, lam_e.size)[model.node_dof]
+    zero = lam < _RIGID_FRACTION * abs(sigma)
+    rigid_lam = np.concatenate([rq, lam[zero]])
+    lam_e, vec_e = lam[~zero], vec[:, ~zero]
+    full = np.zeros((model.dof_coords.shape[0], 3, lam_e.size))
+    full[free] = vec_e.reshape(-1, 3, lam_e.size)
+    shapes = full[model.node_dof]
     omega = np.sqrt(np.clip(lam_e, 0.0, None))
     solve_s = time.perf_counter() - t_start
     return ModalResult(
         frequencies_hz=omega / (2 * np.pi), omega_rad_s=omega, shapes=shapes,
         rigid_body_modes=int(rigid_lam.size), rigid_eigenvalues=rigid_lam,
-        n_elements=model.n_elements, n_dofs=model.n_dofs, n_free_dofs=int(free.size),
-        solver=method, solve_s=solve_s, timings_s={**model.timings_s, **timings})
+        n_elements=model.n_elements, n_dofs=model.n_dofs, n_free_dofs=n_free,
+        solver=backend, solve_s=solve_s, timings_s={**model.timings_s, **timings})
+
+
+def _unused(_x):
+    raise RuntimeError('shift-invert Lanczos multiplies by (K - σM)⁻¹ and M only')
 
 
 # --- static analysis ------------------------------------------------------------------
@@ -730,6 +665,7 @@ def static_analysis(model: SolidModel, fixed_nodes, load_nodes, total_force, *,
         Nodes of the loaded boundary faces.
     total_force : array_like, shape (3,)
         Resultant force of the traction (file units).
+    solver : {'auto', 'pardiso', 'cholmod', 'superlu'}
 
     Returns
     -------
@@ -739,6 +675,8 @@ def static_analysis(model: SolidModel, fixed_nodes, load_nodes, total_force, *,
     ------
     SolidModelError
         No fixed node, or an invalid load.
+    fe_params.solver_backends.BackendError
+        Unknown, missing or non-factorising (``slepc``) backend.
     """
     if fixed_nodes is None or len(fixed_nodes) == 0:
         raise SolidModelError('static_analysis: fixed_nodes: expected at least one node, '
@@ -746,12 +684,13 @@ def static_analysis(model: SolidModel, fixed_nodes, load_nodes, total_force, *,
     timings: dict = {}
     t0 = time.perf_counter()
     f, area = surface_traction_load(model, load_nodes, total_force)
-    free = _free_dofs(model, fixed_nodes)
-    a = model.stiffness[free][:, free].tocsr()
-    solve = _Solver(model, free, a, _choose(solver, free.size), log, timings)
-    u = np.zeros(model.n_dofs)
-    u[free] = solve(f[free])
-    u3 = u.reshape(-1, 3)
+    free = model.free_scalar(fixed_nodes)
+    backend = solver_backends.choose(solver, 3 * int(free.sum()), log)
+    k_upper, _m = model.free_system(free)
+    fact = solver_backends.factorise(backend, k_upper, log, timings)
+    u3 = np.zeros((model.dof_coords.shape[0], 3))
+    u3[free] = fact.solve(f.reshape(-1, 3)[free].ravel()).reshape(-1, 3)
+    fact.close()
     _stage(log, timings, 'static solve', t0)
     return StaticResult(displacement=u3[model.node_dof], dof_displacement=u3,
                         load_area=area, solve_s=time.perf_counter() - t0)
@@ -759,20 +698,22 @@ def static_analysis(model: SolidModel, fixed_nodes, load_nodes, total_force, *,
 
 # --- benchmark ------------------------------------------------------------------------
 
-def bench_modal(n_elements_targets=(10_000, 30_000, 100_000), n_modes: int = 6, *,
-                solver: str = 'auto', log: Log = None) -> list[dict]:
+def bench_modal(n_elements_targets=(12_000, 50_000, 100_000), n_modes: int = 6, *,
+                solver: str = 'auto', free: bool = False, log: Log = None) -> list[dict]:
     """Time mesh generation, assembly and modal solution of the parametric arm.
 
     For each target, the arm solid (:func:`fe_params.mesh.arm_mesh`, Table 1 links,
     Table 2 aluminium) is meshed with about that many tetrahedra, promoted to 10-node
-    elements, clamped at the base and solved for ``n_modes`` modes. Called by
-    ``twin bench``; a 100 000-element case takes minutes on 2 cores.
+    elements, clamped at the base (or free, rigid-body modes deflated) and solved for
+    ``n_modes`` modes. Called by ``twin bench``.
 
     Returns
     -------
     list of dict
-        Per target: ``target_elements``, ``n_elements``, ``n_dofs``, ``mesh_s``,
-        ``assemble_s``, ``solve_s``, ``total_s``, ``solver``, ``frequencies_hz``.
+        Per target: ``target_elements``, ``n_elements``, ``n_dofs``, ``boundary``,
+        ``mesh_s``, ``assemble_s``, ``solve_s``, ``total_s`` (mesh to frequencies),
+        ``solver``, ``stages_s`` (mesh, assemble, factor, iterate), ``frequencies_hz``,
+        ``rigid_body_modes``.
     """
     from twin_common.params_file import read_node_params
     from twin_description.structure import StructuralParams, package_config
@@ -790,14 +731,20 @@ def bench_modal(n_elements_targets=(10_000, 30_000, 100_000), n_modes: int = 6, 
         mesh = arm_mesh(geometry, int(target))
         t1 = time.perf_counter()
         if log is not None:
-            log(f'[fe] bench: mesh {mesh.n_elements} elements in {t1 - t0:.1f} s')
+            log(f'[fe] mesh: {t1 - t0:.2f} s  {mesh.n_elements} elements (gmsh)')
         model = assemble(mesh, material, log=log)
         t2 = time.perf_counter()
-        result = modal_analysis(model, n_modes, mesh.select_nodes('base'), solver=solver,
-                                log=log)
+        result = modal_analysis(model, n_modes, None if free else mesh.select_nodes('base'),
+                                solver=solver, log=log)
         t3 = time.perf_counter()
+        stages = {'mesh': t1 - t0, 'assemble': t2 - t1,
+                  'factor': result.timings_s.get('factor', 0.0),
+                  'iterate': result.timings_s.get('iterate', 0.0)}
         rows.append({'target_elements': int(target), 'n_elements': mesh.n_elements,
-                     'n_dofs': model.n_dofs, 'mesh_s': t1 - t0, 'assemble_s': t2 - t1,
+                     'n_dofs': model.n_dofs, 'boundary': 'free' if free else 'base clamped',
+                     'n_modes': int(n_modes), 'mesh_s': t1 - t0, 'assemble_s': t2 - t1,
                      'solve_s': t3 - t2, 'total_s': t3 - t0, 'solver': result.solver,
+                     'stages_s': stages, 'rigid_body_modes': result.rigid_body_modes,
                      'frequencies_hz': [float(f) for f in result.frequencies_hz]})
+        del model, result
     return rows

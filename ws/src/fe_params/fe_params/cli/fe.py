@@ -18,6 +18,7 @@ from twin_common.params_file import ParamsError, read_node_params, write_params_
 from twin_description.structure import package_config
 
 from fe_params.cli import fe_frame
+from fe_params.solver_backends import CHOICES
 
 DEFAULT_XI = 0.01
 
@@ -127,7 +128,14 @@ def _solid_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--integration', choices=('auto', 'full', 'reduced'), default='auto',
                         help='hexahedron stiffness quadrature (auto: the .cdb element '
                         "type's, SOLID186 default reduced; full otherwise)")
-    parser.add_argument('--solver', choices=('auto', 'direct', 'iterative'), default='auto')
+    parser.add_argument('--solver', choices=CHOICES, default='auto',
+                        help='eigen solver backend (auto: the fastest installed one that fits '
+                        'in memory, printed; slepc: SLEPc + MUMPS under MPI)')
+    parser.add_argument('--mpi', type=int, default=1, metavar='N',
+                        help='MPI ranks of --solver slepc (default 1)')
+    parser.add_argument('--hostfile', type=Path, default=None, metavar='FILE',
+                        help='MPI hostfile for --solver slepc across machines '
+                        '(docs/performance.md, FE section)')
 
 
 def _material(args, mesh):
@@ -176,8 +184,16 @@ def _solve(args, mesh, material, fixed, n_modes: int):
         integration = mesh.integration_hint or 'full'
     _say(f'[fe] {mesh.source}: {mesh.n_elements} {mesh.kind} elements, {mesh.n_nodes} '
          f'nodes; {"free" if fixed is None else f"{len(fixed)} nodes clamped"}')
+    if args.mpi < 1:
+        raise ParamsError(f'--mpi: expected >= 1 ranks, found {args.mpi}')
+    if (args.mpi > 1 or args.hostfile is not None) and args.solver != 'slepc':
+        raise ParamsError(f'--mpi/--hostfile: expected --solver slepc, found --solver '
+                          f'{args.solver}')
+    if args.hostfile is not None and not args.hostfile.is_file():
+        raise ParamsError(f'--hostfile {args.hostfile}: file not found')
     model = assemble(mesh, material, integration=integration, log=_say)
-    return model, modal_analysis(model, n_modes, fixed, solver=args.solver, log=_say)
+    return model, modal_analysis(model, n_modes, fixed, solver=args.solver, ranks=args.mpi,
+                                 hostfile=args.hostfile, log=_say)
 
 
 def _modal(args) -> int:
@@ -225,7 +241,7 @@ def _report(args) -> int:
     solid = None
     if args.solid_elements > 0:
         ns = argparse.Namespace(material=None, free=False, fix=None, integration='auto',
-                                solver='auto')
+                                solver='auto', mpi=1, hostfile=None)
         mesh, material, _src, fixed, desc = _load_solid(ns, None, args.solid_elements)
         model, result = _solve(ns, mesh, material, fixed, 6)
         solid = {'description': 'one solid aluminium cylinder per link, Table 1 length, '

@@ -1,0 +1,118 @@
+"""Solver backends of the solid model: each installed one agrees with SuperLU; the free
+system is the upper triangle of the sliced global matrices; a missing backend says what to
+install in one line."""
+
+from fe_params import solver_backends
+from fe_params.block_pattern import symmetric_from_upper, upper_matvec
+from fe_params.mesh import beam_mesh
+from fe_params.solid import Material, assemble, modal_analysis, static_analysis
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+ALU = Material(7.0e10, 0.33, 2700.0)
+
+
+@pytest.fixture(scope='module')
+def beam():
+    mesh = beam_mesh(0.5, 0.05, 0.03, target_elements=600)
+    return mesh, assemble(mesh, ALU)
+
+
+@pytest.fixture(scope='module')
+def reference(beam):
+    mesh, model = beam
+    return {'clamped': modal_analysis(model, 6, mesh.select_nodes('root'), solver='superlu'),
+            'free': modal_analysis(model, 6, None, solver='superlu')}
+
+
+def _installed_or_skip(name):
+    if not solver_backends.is_installed(name):
+        pytest.skip(f'{name} not installed here ({solver_backends.INSTALL[name]})')
+
+
+@pytest.mark.parametrize('backend', ['pardiso', 'cholmod'])
+@pytest.mark.parametrize('boundary', ['clamped', 'free'])
+def test_backend_agrees_with_superlu(beam, reference, backend, boundary):
+    _installed_or_skip(backend)
+    mesh, model = beam
+    fixed = mesh.select_nodes('root') if boundary == 'clamped' else None
+    result = modal_analysis(model, 6, fixed, solver=backend)
+    ref = reference[boundary]
+    assert result.solver == backend
+    assert result.rigid_body_modes == ref.rigid_body_modes == (6 if fixed is None else 0)
+    np.testing.assert_allclose(result.frequencies_hz, ref.frequencies_hz, rtol=1e-8)
+    # Same mode shapes up to sign.
+    dots = np.einsum('nck,nck->k', result.shapes, ref.shapes)
+    norms = np.linalg.norm(result.shapes, axis=(0, 1)) * np.linalg.norm(ref.shapes, axis=(0, 1))
+    distinct = np.r_[True, np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[1:]] & \
+        np.r_[np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[:-1], True]
+    np.testing.assert_allclose(np.abs(dots / norms)[distinct], 1.0, atol=1e-6)
+
+
+@pytest.mark.parametrize('backend', ['pardiso', 'cholmod'])
+def test_backend_static_agrees_with_superlu(beam, backend):
+    _installed_or_skip(backend)
+    mesh, model = beam
+    args = (model, mesh.select_nodes('root'), mesh.select_nodes('tip'), [0.0, 0.0, -50.0])
+    ref = static_analysis(*args, solver='superlu')
+    ours = static_analysis(*args, solver=backend)
+    np.testing.assert_allclose(ours.dof_displacement, ref.dof_displacement, rtol=0,
+                               atol=1e-9 * np.abs(ref.dof_displacement).max())
+
+
+def test_free_system_is_the_upper_triangle_of_the_sliced_matrices(beam):
+    mesh, model = beam
+    free = model.free_scalar(mesh.select_nodes('root'))
+    dofs = (3 * np.flatnonzero(free)[:, None] + np.arange(3)).ravel()
+    sigma = -123.0
+    upper, m_scalar = model.free_system(free, sigma)
+    k_ff = model.stiffness[dofs][:, dofs]
+    m_ff = model.mass[dofs][:, dofs]
+    expected = sp.triu(k_ff - sigma * m_ff).tocsr()
+    assert upper.has_sorted_indices
+    assert abs(upper - expected).max() <= 1e-12 * abs(expected).max()
+    assert abs(sp.kron(m_scalar, sp.eye(3)) - m_ff).max() <= 1e-15 * abs(m_ff).max()
+    x = np.random.default_rng(1).standard_normal((upper.shape[0], 2))
+    np.testing.assert_allclose(upper_matvec(upper, x), symmetric_from_upper(upper) @ x,
+                               rtol=1e-12, atol=1e-12 * abs(upper).max())
+    # K is symmetric and positive semi-definite: the global assembly checks itself.
+    assert abs(model.stiffness - model.stiffness.T).max() <= 1e-12 * abs(model.stiffness).max()
+
+
+def test_missing_backend_names_what_to_install(beam, monkeypatch):
+    mesh, model = beam
+    monkeypatch.setattr(solver_backends, 'is_installed', lambda name: name == 'superlu')
+    with pytest.raises(solver_backends.BackendError) as info:
+        modal_analysis(model, 2, mesh.select_nodes('root'), solver='pardiso')
+    message = str(info.value)
+    assert '\n' not in message
+    assert message.startswith('solver pardiso: not installed here; install it with: '
+                              'pip install pypardiso==')
+    with pytest.raises(solver_backends.BackendError,
+                       match=r'solver cholmod: .*apt-get install -y libsuitesparse-dev && '
+                       r'pip install scikit-sparse==0.4.16'):
+        solver_backends.require('cholmod')
+    lines = []
+    result = modal_analysis(model, 2, mesh.select_nodes('root'), log=lines.append)
+    assert result.solver == 'superlu'
+    pick = [line for line in lines if 'solver auto' in line]
+    assert pick and 'superlu' in pick[0] and 'pardiso not installed (pip install' in pick[0]
+
+
+def test_auto_picks_pardiso_and_refuses_what_does_not_fit(monkeypatch):
+    if solver_backends.is_installed('pardiso'):
+        lines = []
+        assert solver_backends.choose('auto', 10_000, lines.append) == 'pardiso'
+        assert lines[0].startswith('[fe] solver auto: pardiso, ~')
+    monkeypatch.setattr(solver_backends, 'available_memory_bytes', lambda: 2e9)
+    with pytest.raises(solver_backends.BackendError,
+                       match=r'solver auto: 4000000 DOFs need ~\d+.\d GB to factorise, 2.0 GB '
+                       r'available .*--solver slepc --mpi N --hostfile FILE'):
+        solver_backends.choose('auto', 4_000_000)
+    # A superlu run far beyond its size is never silent.
+    monkeypatch.setattr(solver_backends, 'available_memory_bytes', lambda: 1e12)
+    monkeypatch.setattr(solver_backends, 'is_installed', lambda name: name == 'superlu')
+    lines = []
+    assert solver_backends.choose('auto', 500_000, lines.append) == 'superlu'
+    assert any('~30x slower than pardiso' in line for line in lines)
