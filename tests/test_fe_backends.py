@@ -116,3 +116,39 @@ def test_auto_picks_pardiso_and_refuses_what_does_not_fit(monkeypatch):
     lines = []
     assert solver_backends.choose('auto', 500_000, lines.append) == 'superlu'
     assert any('~30x slower than pardiso' in line for line in lines)
+
+
+@pytest.mark.parametrize('boundary', ['clamped', 'free'])
+def test_slepc_on_two_mpi_ranks_agrees_with_serial(beam, reference, boundary):
+    """The distributed path (2 MPI ranks, each assembling its own rows) gives the serial
+    frequencies and mode shapes."""
+    _installed_or_skip('slepc')
+    mesh, model = beam
+    fixed = mesh.select_nodes('root') if boundary == 'clamped' else None
+    lines = []
+    result = modal_analysis(model, 6, fixed, solver='slepc', ranks=2, log=lines.append)
+    ref = reference[boundary]
+    assert result.solver == 'slepc'
+    assert any(line.startswith('[fe] mpi: ') and ' -n 2 ' in line for line in lines)
+    assert any('2 ranks' in line for line in lines)
+    assert result.rigid_body_modes == ref.rigid_body_modes
+    np.testing.assert_allclose(result.frequencies_hz, ref.frequencies_hz, rtol=1e-8)
+    if fixed is None:
+        assert np.all(np.abs(result.rigid_eigenvalues) < 1e-3 * result.omega_rad_s[0] ** 2)
+    dots = np.abs(np.einsum('nck,nck->k', result.shapes, ref.shapes))
+    norms = np.linalg.norm(result.shapes, axis=(0, 1)) * np.linalg.norm(ref.shapes, axis=(0, 1))
+    single = np.r_[True, np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[1:]] & \
+        np.r_[np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[:-1], True]
+    np.testing.assert_allclose((dots / norms)[single], 1.0, atol=1e-6)
+
+
+def test_slepc_rejects_hexahedra_in_one_line():
+    from ansys.mapdl.reader import examples
+    from fe_params.mesh import read_mesh
+
+    _installed_or_skip('slepc')
+    hexbeam = read_mesh(examples.hexarchivefile)
+    model = assemble(hexbeam, ALU, integration='reduced')
+    with pytest.raises(ValueError, match=r'solver slepc: expected straight 10-node tetrahedra, '
+                       r'found 20-node serendipity hexahedron \(S2\)'):
+        modal_analysis(model, 2, hexbeam.select_nodes('zmin'), solver='slepc')

@@ -52,15 +52,16 @@ class BlockPattern:
     def add(self, out: np.ndarray, start: int, values: np.ndarray) -> None:
         """Sum element values of elements ``start .. start + len(values)`` into ``out``.
 
-        ``values`` has shape (m, nb, nb, *block) (entry ``[e, a, b]`` couples local DOFs
-        ``a`` and ``b``), ``out`` shape (n_slots, *block).
+        ``values`` has shape (m, nb, nb, *block) or (m, nb * nb, *block) (entry
+        ``[e, a, b]`` couples local DOFs ``a`` and ``b``), ``out`` shape (n_slots, *block).
         """
         m = values.shape[0]
         flat = values.reshape(m, self.nb * self.nb, -1)[self._keep[start:start + m]]
+        width = flat.shape[1]
         slots = self._slot[self._offset[start]:self._offset[start + m]]
-        target = out.reshape(self.n_slots, -1)
-        for c in range(flat.shape[1]):
-            target[:, c] += np.bincount(slots, weights=flat[:, c], minlength=self.n_slots)
+        index = (slots[:, None] * width + np.arange(width)).ravel()
+        out.reshape(-1)[:] += np.bincount(index, weights=flat.ravel(),
+                                          minlength=self.n_slots * width)
 
     def free_index(self, free: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int]:
         """(slot mask, new scalar index of every scalar DOF (-1 if fixed), n_free)."""

@@ -66,6 +66,72 @@ def _reference_p2_mass() -> np.ndarray:
 TET_P2_MASS = _reference_p2_mass()
 
 
+def _integral(poly: dict) -> float:
+    """``(1/V) ∫ p dV`` of a polynomial in barycentric coordinates."""
+    return sum(c * 6.0 * np.prod([factorial(x) for x in alpha]) / factorial(sum(alpha) + 3)
+               for alpha, c in poly.items())
+
+
+def _times(p: dict, q: dict) -> dict:
+    out: dict = {}
+    for ea, ca in p.items():
+        for eb, cb in q.items():
+            key = tuple(x + y for x, y in zip(ea, eb))
+            out[key] = out.get(key, 0.0) + ca * cb
+    return out
+
+
+def _reference_p2_gradients() -> np.ndarray:
+    """``G[a b, k l] = (1/V) ∫ c_ak c_bl dV`` where ``∇φ_a = Σ_k c_ak ∇λ_k``, (100, 16)."""
+    unit = [tuple(int(i == k) for i in range(4)) for k in range(4)]
+    zero = (0, 0, 0, 0)
+    coeff = [[{} for _ in range(4)] for _ in range(10)]
+    for k in range(4):
+        coeff[k][k] = {unit[k]: 4.0, zero: -1.0}  # ∇(λ(2λ − 1)) = (4λ − 1)∇λ
+    for j, (a, b) in enumerate(TET_P2_EDGES):
+        coeff[4 + j][a] = {unit[b]: 4.0}  # ∇(4 λ_a λ_b) = 4 λ_b ∇λ_a + 4 λ_a ∇λ_b
+        coeff[4 + j][b] = {unit[a]: 4.0}
+    g = np.zeros((10, 10, 4, 4))
+    for a in range(10):
+        for b in range(10):
+            for k in range(4):
+                for m in range(4):
+                    if coeff[a][k] and coeff[b][m]:
+                        g[a, b, k, m] = _integral(_times(coeff[a][k], coeff[b][m]))
+    return g.reshape(100, 16)
+
+
+TET_P2_GRADIENTS = _reference_p2_gradients()
+_BLOCK_TRANSPOSE = [0, 3, 6, 1, 4, 7, 2, 5, 8]
+
+
+def tet_p2_stiffness_pairs(corners: np.ndarray, lam: float, mu: float
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """Exact stiffness of straight P2 tetrahedra by local DOF pair, and their volumes.
+
+    ``A_{a i, b j} = V Σ_kl G[a b, k l] ∂_i λ_k ∂_j λ_l``; ``K`` (module docstring) is
+    linear in ``O[k l, i j] = ∂_i λ_k ∂_j λ_l``, so ``λ``, ``μ`` are folded into ``O``
+    first and all elements take one matrix product with ``G``.
+
+    Returns
+    -------
+    stiffness : numpy.ndarray, shape (ne, 9, 100)
+        ``K[e, 3 i + j, 10 a + b]``.
+    volume : numpy.ndarray, shape (ne,)
+    """
+    glam, volume = tet_barycentric_gradients(corners)
+    ne = corners.shape[0]
+    outer = (glam[:, :, None, :, None] * glam[:, None, :, None, :]).reshape(ne, 16, 9)
+    folded = lam * outer + mu * outer[:, :, _BLOCK_TRANSPOSE]
+    trace = outer[:, :, 0] + outer[:, :, 4] + outer[:, :, 8]
+    for d in (0, 4, 8):
+        folded[:, :, d] += mu * trace
+    folded *= volume[:, None, None]
+    ke = np.ascontiguousarray(folded.transpose(0, 2, 1)).reshape(ne * 9, 16) @ \
+        TET_P2_GRADIENTS.T
+    return ke.reshape(ne, 9, 100), volume
+
+
 def tet_barycentric_gradients(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``∇λ_k`` (ne, 4, 3) and volume (ne,) of straight tetrahedra from corners (ne, 4, 3)."""
     jac = np.stack([corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0],

@@ -18,6 +18,7 @@ solver only needs them consistent with the material.
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
 import re
 
@@ -442,7 +443,9 @@ def _gmsh_session():
 
     gmsh.initialize(interruptible=False)
     gmsh.option.setNumber('General.Terminal', 0)
-    gmsh.option.setNumber('General.NumThreads', 1)
+    # HXT: gmsh's parallel Delaunay mesher, 2-4x faster than the default one here.
+    gmsh.option.setNumber('Mesh.Algorithm3D', 10)
+    gmsh.option.setNumber('General.NumThreads', len(os.sched_getaffinity(0)))
     gmsh.model.add('fe_params')
     return gmsh
 
@@ -470,9 +473,9 @@ def _collect(gmsh, source: str, groups: Mapping[str, list[tuple[int, int]]]) -> 
 
 def _mesh_to_target(gmsh, volume: float, target_elements: int, source: str,
                     groups_fn) -> SolidMesh:
-    # A regular tetrahedron of edge h has volume h³/(6√2); gmsh's Delaunay tets are about
-    # 3x more numerous than that estimate at the same size, hence the factor.
-    size = (6.0 * np.sqrt(2.0) * volume / (3.0 * target_elements)) ** (1.0 / 3.0)
+    # A regular tetrahedron of edge h has volume h³/(6√2); gmsh's tets at sizes in
+    # [h/2, h] are about 4.6x more numerous than that estimate, hence the factor.
+    size = (6.0 * np.sqrt(2.0) * volume / (4.6 * target_elements)) ** (1.0 / 3.0)
     groups = groups_fn()
     mesh = None
     for _ in range(3):

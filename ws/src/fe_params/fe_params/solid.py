@@ -42,7 +42,7 @@ _HEX_SKFEM_FROM_VTK = [0, 4, 3, 1, 7, 5, 2, 6]
 # Modes with ω² below this fraction of |σ| are rigid-body modes (see modal_analysis).
 _RIGID_FRACTION = 1e-3
 _SHIFT_FRACTION = 1e-7
-_CHUNK = 8000
+_CHUNK = 16000
 
 Log = Callable[[str], None] | None
 
@@ -329,13 +329,17 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
     if is_tet and not curved:
         p = np.ascontiguousarray(sk.p.T)
         t = np.ascontiguousarray(sk.t.T)
+        both = np.zeros((pattern.n_slots, 10))  # 9 stiffness components, then mass
         for start in range(0, mesh.n_elements, _CHUNK):
-            grads, weights = fe_kernels.tet_p2_gradients(p[t[start:start + _CHUNK]])
-            ke = fe_kernels.stiffness_blocks(grads, weights, lam, mu)
-            pattern.add(k_blocks, start, ke.transpose(0, 1, 3, 2, 4))
-            volume = weights.sum(axis=1)
-            pattern.add(m_slots, start, fe_kernels.tet_p2_mass_blocks(volume,
-                                                                        material.density))
+            ke, volume = fe_kernels.tet_p2_stiffness_pairs(p[t[start:start + _CHUNK]], lam, mu)
+            values = np.empty((ke.shape[0], 100, 10))
+            values[:, :, :9] = ke.transpose(0, 2, 1)
+            values[:, :, 9] = fe_kernels.tet_p2_mass_blocks(volume, material.density
+                                                            ).reshape(-1, 100)
+            pattern.add(both, start, values)
+        k_blocks = both[:, :9].reshape(-1, 3, 3).copy()
+        m_slots = both[:, 9].copy()
+        del both
         coords = np.empty((n_scalar, 3))
         coords[vertex_dof] = p
         coords[edge_dof] = 0.5 * (p[sk.edges[0]] + p[sk.edges[1]])
@@ -528,8 +532,13 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
             model, free, k, sigma, deflate=deflate, ranks=ranks,
             hostfile=hostfile, log=log)
         timings.update(stage_times)
-        rigid_lam = np.zeros(0)
-        rq = np.zeros(n_rigid_deflated)
+        rq = np.zeros(0)
+        if n_rigid_deflated:
+            from fe_params.block_pattern import upper_matvec
+
+            k_upper, m_scalar = model.free_system(free)
+            motions = _m_orthonormal(rigid_body_motions(model), m_scalar)
+            rq = np.einsum('ij,ij->j', motions, upper_matvec(k_upper, motions))
     else:
         a_upper, m_scalar = model.free_system(free, sigma)
         t0 = _stage(log, timings, 'system', t0, f'{n_free} free DOFs, nnz {a_upper.nnz} '

@@ -39,8 +39,8 @@ INSTALL = {
                'installs them)',
     'cholmod': 'apt-get install -y libsuitesparse-dev && pip install scikit-sparse==0.4.16',
     'superlu': 'scipy (requirements.txt)',
-    'slepc': 'scripts/setup --mpi (as root: apt-get install -y python3-petsc4py '
-             'python3-slepc4py python3-mpi4py)',
+    'slepc': 'apt-get install -y python3-petsc4py python3-slepc4py python3-mpi4py '
+             '(scripts/setup does it when run as root)',
 }
 SUPERLU_WARN_DOFS = 100_000
 # Peak factor memory [bytes] ≈ C (n / 10⁵)^(4/3) (nested dissection in 3D: nnz(L) ~ n^(4/3)),
@@ -213,7 +213,8 @@ class _Pardiso(Factorisation):
     backend = 'pardiso'
     _MTYPE_SPD = 2
 
-    def __init__(self, upper: sp.csr_matrix, threads: int | None = None):
+    def __init__(self, upper: sp.csr_matrix, threads: int | None = None,
+                 iparm: dict | None = None):
         from pypardiso.pardiso_wrapper import PyPardisoSolver
 
         super().__init__(upper.shape[0])
@@ -230,6 +231,8 @@ class _Pardiso(Factorisation):
         self._iparm[1] = 2    # iparm(2): METIS nested dissection
         self._iparm[17] = -1  # iparm(18): report non-zeros of the factor
         self._iparm[34] = 1   # iparm(35): zero-based ia, ja
+        for index, value in (iparm or {}).items():
+            self._iparm[index] = value
         # Hold the arrays PARDISO reads for the factor's lifetime (phase 33 reads them).
         self._data = np.ascontiguousarray(upper.data, dtype=np.float64)
         self._indptr = np.ascontiguousarray(upper.indptr, dtype=np.int32)
