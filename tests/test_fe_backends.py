@@ -22,8 +22,19 @@ def beam():
 @pytest.fixture(scope='module')
 def reference(beam):
     mesh, model = beam
-    return {'clamped': modal_analysis(model, 6, mesh.select_nodes('root'), solver='superlu'),
-            'free': modal_analysis(model, 6, None, solver='superlu')}
+    return {
+        'clamped': modal_analysis(model, 6, mesh.select_nodes('root'), solver='superlu'),
+        'free': modal_analysis(model, 6, None, solver='superlu'),
+    }
+
+
+def _assert_same_shapes(result, ref):
+    """Mode shapes equal up to sign (modes of a repeated frequency may mix: skipped)."""
+    f = ref.frequencies_hz
+    single = np.r_[True, np.diff(f) > 1e-6 * f[1:]] & np.r_[np.diff(f) > 1e-6 * f[:-1], True]
+    dots = np.abs(np.einsum('nck,nck->k', result.shapes, ref.shapes))
+    norms = np.linalg.norm(result.shapes, axis=(0, 1)) * np.linalg.norm(ref.shapes, axis=(0, 1))
+    np.testing.assert_allclose((dots / norms)[single], 1.0, atol=1e-6)
 
 
 def _installed_or_skip(name):
@@ -42,12 +53,7 @@ def test_backend_agrees_with_superlu(beam, reference, backend, boundary):
     assert result.solver == backend
     assert result.rigid_body_modes == ref.rigid_body_modes == (6 if fixed is None else 0)
     np.testing.assert_allclose(result.frequencies_hz, ref.frequencies_hz, rtol=1e-8)
-    # Same mode shapes up to sign.
-    dots = np.einsum('nck,nck->k', result.shapes, ref.shapes)
-    norms = np.linalg.norm(result.shapes, axis=(0, 1)) * np.linalg.norm(ref.shapes, axis=(0, 1))
-    distinct = np.r_[True, np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[1:]] & \
-        np.r_[np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[:-1], True]
-    np.testing.assert_allclose(np.abs(dots / norms)[distinct], 1.0, atol=1e-6)
+    _assert_same_shapes(result, ref)
 
 
 @pytest.mark.parametrize('backend', ['pardiso', 'cholmod'])
@@ -57,8 +63,12 @@ def test_backend_static_agrees_with_superlu(beam, backend):
     args = (model, mesh.select_nodes('root'), mesh.select_nodes('tip'), [0.0, 0.0, -50.0])
     ref = static_analysis(*args, solver='superlu')
     ours = static_analysis(*args, solver=backend)
-    np.testing.assert_allclose(ours.dof_displacement, ref.dof_displacement, rtol=0,
-                               atol=1e-9 * np.abs(ref.dof_displacement).max())
+    np.testing.assert_allclose(
+        ours.dof_displacement,
+        ref.dof_displacement,
+        rtol=0,
+        atol=1e-9 * np.abs(ref.dof_displacement).max(),
+    )
 
 
 def test_free_system_is_the_upper_triangle_of_the_sliced_matrices(beam):
@@ -74,8 +84,12 @@ def test_free_system_is_the_upper_triangle_of_the_sliced_matrices(beam):
     assert abs(upper - expected).max() <= 1e-12 * abs(expected).max()
     assert abs(sp.kron(m_scalar, sp.eye(3)) - m_ff).max() <= 1e-15 * abs(m_ff).max()
     x = np.random.default_rng(1).standard_normal((upper.shape[0], 2))
-    np.testing.assert_allclose(upper_matvec(upper, x), symmetric_from_upper(upper) @ x,
-                               rtol=1e-12, atol=1e-12 * abs(upper).max())
+    np.testing.assert_allclose(
+        upper_matvec(upper, x),
+        symmetric_from_upper(upper) @ x,
+        rtol=1e-12,
+        atol=1e-12 * abs(upper).max(),
+    )
     # K is symmetric and positive semi-definite: the global assembly checks itself.
     assert abs(model.stiffness - model.stiffness.T).max() <= 1e-12 * abs(model.stiffness).max()
 
@@ -87,11 +101,14 @@ def test_missing_backend_names_what_to_install(beam, monkeypatch):
         modal_analysis(model, 2, mesh.select_nodes('root'), solver='pardiso')
     message = str(info.value)
     assert '\n' not in message
-    assert message.startswith('solver pardiso: not installed here; install it with: '
-                              'pip install pypardiso==')
-    with pytest.raises(solver_backends.BackendError,
-                       match=r'solver cholmod: .*apt-get install -y libsuitesparse-dev && '
-                       r'pip install scikit-sparse==0.4.16'):
+    assert message.startswith(
+        'solver pardiso: not installed here; install it with: pip install pypardiso=='
+    )
+    with pytest.raises(
+        solver_backends.BackendError,
+        match=r'solver cholmod: .*apt-get install -y libsuitesparse-dev && '
+        r'pip install scikit-sparse==0.4.16',
+    ):
         solver_backends.require('cholmod')
     lines = []
     result = modal_analysis(model, 2, mesh.select_nodes('root'), log=lines.append)
@@ -106,9 +123,11 @@ def test_auto_picks_pardiso_and_refuses_what_does_not_fit(monkeypatch):
         assert solver_backends.choose('auto', 10_000, lines.append) == 'pardiso'
         assert lines[0].startswith('[fe] solver auto: pardiso, ~')
     monkeypatch.setattr(solver_backends, 'available_memory_bytes', lambda: 2e9)
-    with pytest.raises(solver_backends.BackendError,
-                       match=r'solver auto: 4000000 DOFs need ~\d+.\d GB to factorise, 2.0 GB '
-                       r'available .*--solver slepc --mpi N --hostfile FILE'):
+    with pytest.raises(
+        solver_backends.BackendError,
+        match=r'solver auto: 4000000 DOFs need ~\d+.\d GB to factorise, 2.0 GB '
+        r'available .*--solver slepc --mpi N --hostfile FILE',
+    ):
         solver_backends.choose('auto', 4_000_000)
     # A superlu run far beyond its size is never silent.
     monkeypatch.setattr(solver_backends, 'available_memory_bytes', lambda: 1e12)
@@ -135,11 +154,7 @@ def test_slepc_on_two_mpi_ranks_agrees_with_serial(beam, reference, boundary):
     np.testing.assert_allclose(result.frequencies_hz, ref.frequencies_hz, rtol=1e-8)
     if fixed is None:
         assert np.all(np.abs(result.rigid_eigenvalues) < 1e-3 * result.omega_rad_s[0] ** 2)
-    dots = np.abs(np.einsum('nck,nck->k', result.shapes, ref.shapes))
-    norms = np.linalg.norm(result.shapes, axis=(0, 1)) * np.linalg.norm(ref.shapes, axis=(0, 1))
-    single = np.r_[True, np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[1:]] & \
-        np.r_[np.diff(ref.frequencies_hz) > 1e-6 * ref.frequencies_hz[:-1], True]
-    np.testing.assert_allclose((dots / norms)[single], 1.0, atol=1e-6)
+    _assert_same_shapes(result, ref)
 
 
 def test_slepc_rejects_hexahedra_in_one_line():
@@ -149,6 +164,9 @@ def test_slepc_rejects_hexahedra_in_one_line():
     _installed_or_skip('slepc')
     hexbeam = read_mesh(examples.hexarchivefile)
     model = assemble(hexbeam, ALU, integration='reduced')
-    with pytest.raises(ValueError, match=r'solver slepc: expected straight 10-node tetrahedra, '
-                       r'found 20-node serendipity hexahedron \(S2\)'):
+    with pytest.raises(
+        ValueError,
+        match=r'solver slepc: expected straight 10-node tetrahedra, '
+        r'found 20-node serendipity hexahedron \(S2\)',
+    ):
         modal_analysis(model, 2, hexbeam.select_nodes('zmin'), solver='slepc')

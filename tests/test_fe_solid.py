@@ -34,14 +34,17 @@ def beam():
 
 def _eb(inertia, roots=EB_ROOTS):
     area = B * H
-    return roots ** 2 * np.sqrt(ALU.youngs_modulus * inertia /
-                                (ALU.density * area * L ** 4)) / (2 * np.pi)
+    return (
+        roots**2
+        * np.sqrt(ALU.youngs_modulus * inertia / (ALU.density * area * L**4))
+        / (2 * np.pi)
+    )
 
 
 def _z_bending(result, tol=0.9):
     """Frequencies of the modes whose displacement is mostly along z."""
     phi = result.shapes
-    share = (phi[:, 2, :] ** 2).sum(axis=0) / (phi ** 2).sum(axis=(0, 1))
+    share = (phi[:, 2, :] ** 2).sum(axis=0) / (phi**2).sum(axis=(0, 1))
     return result.frequencies_hz[share > tol]
 
 
@@ -66,8 +69,9 @@ def test_assembly_equals_scikit_fem_generic_forms():
     for c in range(3):
         perm[3 * sb.nodal_dofs[0] + c] = vb.nodal_dofs[c]
         perm[3 * sb.edge_dofs[0] + c] = vb.edge_dofs[c]
-    k_ref = asm(linear_elasticity(*lame_parameters(ALU.youngs_modulus, ALU.poisson_ratio)),
-                vb)[perm][:, perm]
+    k_ref = asm(linear_elasticity(*lame_parameters(ALU.youngs_modulus, ALU.poisson_ratio)), vb)[
+        perm
+    ][:, perm]
 
     @BilinearForm
     def mass(u, v, w):
@@ -83,7 +87,7 @@ def test_cantilever_bending_frequencies_within_2_percent_of_beam_theory(beam):
     result = modal_analysis(model, 8, mesh.select_nodes('root'))
     assert result.rigid_body_modes == 0
     fz = _z_bending(result)[:3]
-    expected = _eb(B * H ** 3 / 12)
+    expected = _eb(B * H**3 / 12)
     assert fz.size == 3
     np.testing.assert_allclose(fz, expected, rtol=0.02)
     assert result.n_elements == mesh.n_elements
@@ -93,12 +97,14 @@ def test_cantilever_bending_frequencies_within_2_percent_of_beam_theory(beam):
 def test_cantilever_tip_deflection_within_1_percent(beam):
     mesh, model = beam
     force = -100.0
-    result = static_analysis(model, mesh.select_nodes('root'), mesh.select_nodes('tip'),
-                             [0.0, 0.0, force])
-    inertia = B * H ** 3 / 12
+    result = static_analysis(
+        model, mesh.select_nodes('root'), mesh.select_nodes('tip'), [0.0, 0.0, force]
+    )
+    inertia = B * H**3 / 12
     kappa = 10 * (1 + ALU.poisson_ratio) / (12 + 11 * ALU.poisson_ratio)
-    expected = (force * L ** 3 / (3 * ALU.youngs_modulus * inertia)
-                + force * L / (kappa * ALU.shear_modulus * B * H))
+    expected = force * L**3 / (3 * ALU.youngs_modulus * inertia) + force * L / (
+        kappa * ALU.shear_modulus * B * H
+    )
     tip = mesh.select_nodes('tip')
     assert result.load_area == pytest.approx(B * H, rel=1e-10)
     assert result.displacement[tip, 2].mean() == pytest.approx(expected, rel=0.01)
@@ -112,8 +118,7 @@ def test_free_beam_reports_six_rigid_body_modes_apart(beam):
     assert result.rigid_body_modes == 6
     assert np.all(np.abs(result.rigid_eigenvalues) < 1e-3 * result.omega_rad_s[0] ** 2)
     assert result.frequencies_hz.size == 3
-    assert result.frequencies_hz[0] == pytest.approx(_eb(B * H ** 3 / 12, FREE_ROOT),
-                                                     rel=0.02)
+    assert result.frequencies_hz[0] == pytest.approx(_eb(B * H**3 / 12, FREE_ROOT), rel=0.02)
 
 
 def test_gmsh_msh_round_trip(tmp_path, beam):
@@ -145,6 +150,7 @@ def test_quadratic_tetrahedra_from_a_file_keep_their_midside_nodes():
 
 # --- bad input ----------------------------------------------------------------------------
 
+
 def _one_tet(points):
     return SolidMesh(np.asarray(points, dtype=float), [[0, 1, 2, 3]], 'tet4', source='t.msh')
 
@@ -152,8 +158,11 @@ def _one_tet(points):
 def test_inverted_and_degenerate_elements_are_rejected():
     good = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
     _one_tet(good)
-    with pytest.raises(MeshError, match=r't.msh: 1 inverted \(negative Jacobian determinant'
-                       r'\) element\(s\) of 1, e.g. element\(s\) \[1\]'):
+    with pytest.raises(
+        MeshError,
+        match=r't.msh: 1 inverted \(negative Jacobian determinant'
+        r'\) element\(s\) of 1, e.g. element\(s\) \[1\]',
+    ):
         _one_tet([good[1], good[0], good[2], good[3]])
     with pytest.raises(MeshError, match=r'degenerate \(zero volume\)'):
         _one_tet([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]])
@@ -162,20 +171,25 @@ def test_inverted_and_degenerate_elements_are_rejected():
 
 
 def test_inverted_hexahedron_is_rejected():
-    cube = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
-                     [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
+    cube = np.array(
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]],
+        dtype=float,
+    )
     SolidMesh(cube, [list(range(8))], 'hex8')
     with pytest.raises(MeshError, match='inverted'):
         SolidMesh(cube, [[4, 5, 6, 7, 0, 1, 2, 3]], 'hex8')
 
 
-@pytest.mark.parametrize('e, nu, rho, match', [
-    (0.0, 0.3, 2700.0, r'youngs_modulus: expected a finite value > 0, found 0.0'),
-    (-7e10, 0.3, 2700.0, 'youngs_modulus: expected a finite value > 0'),
-    (7e10, 0.3, 0.0, r'density: expected a finite value > 0, found 0.0'),
-    (7e10, 0.5, 2700.0, r'poisson_ratio: expected a finite value in \(-1, 0.5\)'),
-    (float('nan'), 0.3, 2700.0, 'youngs_modulus'),
-])
+@pytest.mark.parametrize(
+    'e, nu, rho, match',
+    [
+        (0.0, 0.3, 2700.0, r'youngs_modulus: expected a finite value > 0, found 0.0'),
+        (-7e10, 0.3, 2700.0, 'youngs_modulus: expected a finite value > 0'),
+        (7e10, 0.3, 0.0, r'density: expected a finite value > 0, found 0.0'),
+        (7e10, 0.5, 2700.0, r'poisson_ratio: expected a finite value in \(-1, 0.5\)'),
+        (float('nan'), 0.3, 2700.0, 'youngs_modulus'),
+    ],
+)
 def test_material_rejects_non_physical_values(e, nu, rho, match):
     with pytest.raises(SolidModelError, match=match):
         Material(e, nu, rho)
@@ -191,8 +205,10 @@ def test_bad_requests(beam):
         mesh.select_nodes('nowhere')
     with pytest.raises(MeshError, match=r"selection 'x=5': expected at least one node"):
         mesh.select_nodes('x=5')
-    with pytest.raises(ValueError, match="solver: expected one of auto, pardiso, cholmod, "
-                       "superlu, slepc, found 'magic'"):
+    with pytest.raises(
+        ValueError,
+        match="solver: expected one of auto, pardiso, cholmod, superlu, slepc, found 'magic'",
+    ):
         modal_analysis(model, 2, None, solver='magic')
 
 
@@ -209,7 +225,13 @@ def test_bench_modal_returns_one_row_per_target():
     rows = bench_modal([600], n_modes=2)
     assert len(rows) == 1
     row = rows[0]
-    assert set(row) >= {'target_elements', 'n_elements', 'n_dofs', 'solve_s', 'total_s',
-                        'frequencies_hz'}
+    assert set(row) >= {
+        'target_elements',
+        'n_elements',
+        'n_dofs',
+        'solve_s',
+        'total_s',
+        'frequencies_hz',
+    }
     assert 300 < row['n_elements'] < 1200
     assert len(row['frequencies_hz']) == 2 and row['frequencies_hz'][0] > 0

@@ -56,24 +56,23 @@ class BlockPattern:
         ``[e, a, b]`` couples local DOFs ``a`` and ``b``), ``out`` shape (n_slots, *block).
         """
         m = values.shape[0]
-        flat = values.reshape(m, self.nb * self.nb, -1)[self._keep[start:start + m]]
+        flat = values.reshape(m, self.nb * self.nb, -1)[self._keep[start : start + m]]
         width = flat.shape[1]
-        slots = self._slot[self._offset[start]:self._offset[start + m]]
+        slots = self._slot[self._offset[start] : self._offset[start + m]]
         index = (slots[:, None] * width + np.arange(width)).ravel()
-        out.reshape(-1)[:] += np.bincount(index, weights=flat.ravel(),
-                                          minlength=self.n_slots * width)
+        out.reshape(-1)[:] += np.bincount(
+            index, weights=flat.ravel(), minlength=self.n_slots * width
+        )
 
     def free_index(self, free: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int]:
         """(slot mask, new scalar index of every scalar DOF (-1 if fixed), n_free)."""
         if free is None:
-            return (np.ones(self.n_slots, dtype=bool), np.arange(self.n_scalar),
-                    self.n_scalar)
+            return (np.ones(self.n_slots, dtype=bool), np.arange(self.n_scalar), self.n_scalar)
         free = np.asarray(free, dtype=bool)
         index = np.where(free, np.cumsum(free) - 1, -1)
         return free[self.rows] & free[self.cols], index, int(free.sum())
 
-    def upper_csr(self, blocks: np.ndarray, free: np.ndarray | None = None
-                  ) -> sp.csr_matrix:
+    def upper_csr(self, blocks: np.ndarray, free: np.ndarray | None = None) -> sp.csr_matrix:
         """Upper triangle (diagonal included) of the 3-component matrix of the free DOFs.
 
         Parameters
@@ -92,7 +91,7 @@ class BlockPattern:
         row_length = (3 * length[:, None] - np.arange(3)).ravel()
         indptr = np.concatenate([[0], np.cumsum(row_length)])
         nnz = int(indptr[-1])
-        itype = np.int32 if max(nnz, 3 * n_free) < 2 ** 31 - 1 else np.int64
+        itype = np.int32 if max(nnz, 3 * n_free) < 2**31 - 1 else np.int64
         data = np.empty(nnz)
         indices = np.empty(nnz, dtype=itype)
         for i in range(3):
@@ -104,8 +103,7 @@ class BlockPattern:
                 indices[pos] = 3 * c[valid] + j
         return sp.csr_matrix((data, indices, indptr.astype(itype)), shape=(3 * n_free,) * 2)
 
-    def scalar_csr(self, values: np.ndarray, free: np.ndarray | None = None
-                   ) -> sp.csr_matrix:
+    def scalar_csr(self, values: np.ndarray, free: np.ndarray | None = None) -> sp.csr_matrix:
         """The full symmetric scalar matrix of the free scalar DOFs from slot values."""
         keep, index, n_free = self.free_index(free)
         r, c, v = index[self.rows[keep]], index[self.cols[keep]], values[keep]

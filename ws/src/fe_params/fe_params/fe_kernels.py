@@ -27,8 +27,9 @@ TET_P2_EDGES = ((0, 1), (1, 2), (0, 2), (0, 3), (1, 3), (2, 3))
 _A4 = 0.5854101966249685
 _B4 = 0.1381966011250105
 # 4-point Gauss rule on the tetrahedron (barycentric points, weights sum to 1).
-_TET_POINTS = np.array([[_A4, _B4, _B4, _B4], [_B4, _A4, _B4, _B4], [_B4, _B4, _A4, _B4],
-                        [_B4, _B4, _B4, _A4]])
+_TET_POINTS = np.array(
+    [[_A4, _B4, _B4, _B4], [_B4, _A4, _B4, _B4], [_B4, _B4, _A4, _B4], [_B4, _B4, _B4, _A4]]
+)
 
 
 def _p2_polynomials():
@@ -56,9 +57,14 @@ def _reference_p2_mass() -> np.ndarray:
             total = 0.0
             for ea, ca in pa.items():
                 for eb, cb in pb.items():
-                    alpha = [x + y for x, y in zip(ea, eb)]
-                    total += ca * cb * 6.0 * np.prod([factorial(x) for x in alpha]) / \
-                        factorial(sum(alpha) + 3)
+                    alpha = [x + y for x, y in zip(ea, eb, strict=True)]
+                    total += (
+                        ca
+                        * cb
+                        * 6.0
+                        * np.prod([factorial(x) for x in alpha])
+                        / factorial(sum(alpha) + 3)
+                    )
             m[a, b] = total
     return m
 
@@ -68,15 +74,17 @@ TET_P2_MASS = _reference_p2_mass()
 
 def _integral(poly: dict) -> float:
     """``(1/V) ∫ p dV`` of a polynomial in barycentric coordinates."""
-    return sum(c * 6.0 * np.prod([factorial(x) for x in alpha]) / factorial(sum(alpha) + 3)
-               for alpha, c in poly.items())
+    return sum(
+        c * 6.0 * np.prod([factorial(x) for x in alpha]) / factorial(sum(alpha) + 3)
+        for alpha, c in poly.items()
+    )
 
 
 def _times(p: dict, q: dict) -> dict:
     out: dict = {}
     for ea, ca in p.items():
         for eb, cb in q.items():
-            key = tuple(x + y for x, y in zip(ea, eb))
+            key = tuple(x + y for x, y in zip(ea, eb, strict=True))
             out[key] = out.get(key, 0.0) + ca * cb
     return out
 
@@ -105,8 +113,9 @@ TET_P2_GRADIENTS = _reference_p2_gradients()
 _BLOCK_TRANSPOSE = [0, 3, 6, 1, 4, 7, 2, 5, 8]
 
 
-def tet_p2_stiffness_pairs(corners: np.ndarray, lam: float, mu: float
-                           ) -> tuple[np.ndarray, np.ndarray]:
+def tet_p2_stiffness_pairs(
+    corners: np.ndarray, lam: float, mu: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact stiffness of straight P2 tetrahedra by local DOF pair, and their volumes.
 
     ``A_{a i, b j} = V Σ_kl G[a b, k l] ∂_i λ_k ∂_j λ_l``; ``K`` (module docstring) is
@@ -127,15 +136,20 @@ def tet_p2_stiffness_pairs(corners: np.ndarray, lam: float, mu: float
     for d in (0, 4, 8):
         folded[:, :, d] += mu * trace
     folded *= volume[:, None, None]
-    ke = np.ascontiguousarray(folded.transpose(0, 2, 1)).reshape(ne * 9, 16) @ \
-        TET_P2_GRADIENTS.T
+    ke = np.ascontiguousarray(folded.transpose(0, 2, 1)).reshape(ne * 9, 16) @ TET_P2_GRADIENTS.T
     return ke.reshape(ne, 9, 100), volume
 
 
 def tet_barycentric_gradients(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``∇λ_k`` (ne, 4, 3) and volume (ne,) of straight tetrahedra from corners (ne, 4, 3)."""
-    jac = np.stack([corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0],
-                    corners[:, 3] - corners[:, 0]], axis=2)  # columns: edge vectors
+    jac = np.stack(
+        [
+            corners[:, 1] - corners[:, 0],
+            corners[:, 2] - corners[:, 0],
+            corners[:, 3] - corners[:, 0],
+        ],
+        axis=2,
+    )  # columns: edge vectors
     det = np.linalg.det(jac)
     inv = np.linalg.inv(jac)  # rows: ∇λ_1, ∇λ_2, ∇λ_3
     grad = np.empty((corners.shape[0], 4, 3))
@@ -152,13 +166,14 @@ def tet_p2_gradients(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     for k in range(4):
         grads[:, :, k] = (4.0 * lam[:, k] - 1.0)[None, :, None] * glam[:, None, k]
     for j, (a, b) in enumerate(TET_P2_EDGES):
-        grads[:, :, 4 + j] = 4.0 * (lam[:, a][None, :, None] * glam[:, None, b]
-                                    + lam[:, b][None, :, None] * glam[:, None, a])
+        grads[:, :, 4 + j] = 4.0 * (
+            lam[:, a][None, :, None] * glam[:, None, b]
+            + lam[:, b][None, :, None] * glam[:, None, a]
+        )
     return grads, np.repeat(volume[:, None] / 4.0, 4, axis=1)
 
 
-def stiffness_blocks(grads: np.ndarray, weights: np.ndarray, lam: float, mu: float
-                     ) -> np.ndarray:
+def stiffness_blocks(grads: np.ndarray, weights: np.ndarray, lam: float, mu: float) -> np.ndarray:
     """Element stiffness ``K[e, a, i, b, j]`` (module docstring), shape (ne, nb, 3, nb, 3).
 
     Parameters

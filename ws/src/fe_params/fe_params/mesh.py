@@ -27,12 +27,32 @@ import numpy as np
 KINDS = {'tet4': 4, 'tet10': 10, 'hex8': 8, 'hex20': 20}
 _VTK_KIND = {10: 'tet4', 24: 'tet10', 12: 'hex8', 25: 'hex20'}
 TET_EDGES = ((0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3))
-HEX_EDGES = ((0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4),
-             (0, 4), (1, 5), (2, 6), (3, 7))
+HEX_EDGES = (
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 0),
+    (4, 5),
+    (5, 6),
+    (6, 7),
+    (7, 4),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
+)
 # For each hex corner: the three corners joined to it by an edge, ordered so that the
 # triple product is positive for a right-handed (non-inverted) element.
-_HEX_CORNER_FRAMES = ((0, 1, 3, 4), (1, 2, 0, 5), (2, 3, 1, 6), (3, 0, 2, 7),
-                      (4, 7, 5, 0), (5, 4, 6, 1), (6, 5, 7, 2), (7, 6, 4, 3))
+_HEX_CORNER_FRAMES = (
+    (0, 1, 3, 4),
+    (1, 2, 0, 5),
+    (2, 3, 1, 6),
+    (3, 0, 2, 7),
+    (4, 7, 5, 0),
+    (5, 4, 6, 1),
+    (6, 5, 7, 2),
+    (7, 6, 4, 3),
+)
 # An element is degenerate when |det J| is below this fraction of (longest edge)^3.
 DEGENERATE_RATIO = 1e-8
 
@@ -74,10 +94,9 @@ def element_quality(nodes: np.ndarray, cells: np.ndarray, kind: str) -> np.ndarr
     -------
     numpy.ndarray, shape (ne,)
     """
-    corners = nodes[cells[:, :4 if kind.startswith('tet') else 8]]
+    corners = nodes[cells[:, : 4 if kind.startswith('tet') else 8]]
     edges = TET_EDGES if kind.startswith('tet') else HEX_EDGES
-    h = np.max([np.linalg.norm(corners[:, b] - corners[:, a], axis=1) for a, b in edges],
-               axis=0)
+    h = np.max([np.linalg.norm(corners[:, b] - corners[:, a], axis=1) for a, b in edges], axis=0)
     if kind.startswith('tet'):
         d1 = corners[:, 1] - corners[:, 0]
         d2 = corners[:, 2] - corners[:, 0]
@@ -86,12 +105,19 @@ def element_quality(nodes: np.ndarray, cells: np.ndarray, kind: str) -> np.ndarr
         if kind == 'tet10':
             det = np.minimum(det, _tet10_jacobians(nodes[cells]))
     else:
-        det = np.stack([np.einsum('ij,ij->i', np.cross(corners[:, a] - corners[:, o],
-                                                        corners[:, b] - corners[:, o]),
-                                  corners[:, c] - corners[:, o])
-                        for o, a, b, c in _HEX_CORNER_FRAMES], axis=1)
+        det = np.stack(
+            [
+                np.einsum(
+                    'ij,ij->i',
+                    np.cross(corners[:, a] - corners[:, o], corners[:, b] - corners[:, o]),
+                    corners[:, c] - corners[:, o],
+                )
+                for o, a, b, c in _HEX_CORNER_FRAMES
+            ],
+            axis=1,
+        )
     with np.errstate(divide='ignore', invalid='ignore'):
-        scaled = det.min(axis=1) / h ** 3
+        scaled = det.min(axis=1) / h**3
     return np.where(h > 0, scaled, 0.0)
 
 
@@ -137,33 +163,53 @@ class SolidMesh:
 
     def __post_init__(self):
         if self.kind not in KINDS:
-            raise MeshError(f'{self.source}: element kind: expected one of {sorted(KINDS)}, '
-                            f'found {self.kind!r}')
+            raise MeshError(
+                f'{self.source}: element kind: expected one of {sorted(KINDS)}, '
+                f'found {self.kind!r}'
+            )
         nodes = np.ascontiguousarray(self.nodes, dtype=float)
         cells = np.ascontiguousarray(self.cells, dtype=np.int64)
         if nodes.ndim != 2 or nodes.shape[1] != 3 or nodes.shape[0] == 0:
-            raise MeshError(f'{self.source}: nodes: expected shape (n, 3), found '
-                            f'{nodes.shape}')
+            raise MeshError(f'{self.source}: nodes: expected shape (n, 3), found {nodes.shape}')
         if not np.all(np.isfinite(nodes)):
             raise MeshError(f'{self.source}: nodes: expected finite coordinates')
         k = KINDS[self.kind]
         if cells.ndim != 2 or cells.shape[1] != k or cells.shape[0] == 0:
-            raise MeshError(f'{self.source}: cells: expected shape (ne, {k}) for '
-                            f'{self.kind}, found {cells.shape}')
+            raise MeshError(
+                f'{self.source}: cells: expected shape (ne, {k}) for '
+                f'{self.kind}, found {cells.shape}'
+            )
         if cells.min() < 0 or cells.max() >= nodes.shape[0]:
-            raise MeshError(f'{self.source}: cells: node index out of range 0..'
-                            f'{nodes.shape[0] - 1}')
-        ids = (np.arange(1, nodes.shape[0] + 1) if self.node_ids is None
-               else np.asarray(self.node_ids, dtype=np.int64))
-        eids = (np.arange(1, cells.shape[0] + 1) if self.element_ids is None
-                else np.asarray(self.element_ids, dtype=np.int64))
+            raise MeshError(
+                f'{self.source}: cells: node index out of range 0..{nodes.shape[0] - 1}'
+            )
+        ids = (
+            np.arange(1, nodes.shape[0] + 1)
+            if self.node_ids is None
+            else np.asarray(self.node_ids, dtype=np.int64)
+        )
+        eids = (
+            np.arange(1, cells.shape[0] + 1)
+            if self.element_ids is None
+            else np.asarray(self.element_ids, dtype=np.int64)
+        )
         if ids.shape != (nodes.shape[0],) or eids.shape != (cells.shape[0],):
-            raise MeshError(f'{self.source}: node/element ids: expected one per node and '
-                            f'element, found {ids.shape} and {eids.shape}')
-        constrained = (np.zeros(0, dtype=np.int64) if self.constrained_nodes is None
-                       else np.asarray(self.constrained_nodes, dtype=np.int64))
-        for name, value in (('nodes', nodes), ('cells', cells), ('node_ids', ids),
-                            ('element_ids', eids), ('constrained_nodes', constrained)):
+            raise MeshError(
+                f'{self.source}: node/element ids: expected one per node and '
+                f'element, found {ids.shape} and {eids.shape}'
+            )
+        constrained = (
+            np.zeros(0, dtype=np.int64)
+            if self.constrained_nodes is None
+            else np.asarray(self.constrained_nodes, dtype=np.int64)
+        )
+        for name, value in (
+            ('nodes', nodes),
+            ('cells', cells),
+            ('node_ids', ids),
+            ('element_ids', eids),
+            ('constrained_nodes', constrained),
+        ):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         sets = {str(n): np.asarray(v, dtype=np.int64) for n, v in self.node_sets.items()}
@@ -172,15 +218,17 @@ class SolidMesh:
 
     def _check_elements(self) -> None:
         quality = element_quality(self.nodes, self.cells, self.kind)
-        for label, bad in (('inverted (negative Jacobian determinant)',
-                            quality < -DEGENERATE_RATIO),
-                           ('degenerate (zero volume)',
-                            np.abs(quality) <= DEGENERATE_RATIO)):
+        for label, bad in (
+            ('inverted (negative Jacobian determinant)', quality < -DEGENERATE_RATIO),
+            ('degenerate (zero volume)', np.abs(quality) <= DEGENERATE_RATIO),
+        ):
             if bad.any():
                 which = self.element_ids[bad][:5].tolist()
-                raise MeshError(f'{self.source}: {int(bad.sum())} {label} element(s) of '
-                                f'{self.n_elements}, e.g. element(s) {which}; expected '
-                                f'every element right-handed with non-zero volume')
+                raise MeshError(
+                    f'{self.source}: {int(bad.sum())} {label} element(s) of '
+                    f'{self.n_elements}, e.g. element(s) {which}; expected '
+                    f'every element right-handed with non-zero volume'
+                )
 
     @property
     def n_elements(self) -> int:
@@ -197,7 +245,7 @@ class SolidMesh:
     @property
     def corner_cells(self) -> np.ndarray:
         """Corner nodes only, shape (ne, 4) or (ne, 8)."""
-        return self.cells[:, :4 if self.kind.startswith('tet') else 8]
+        return self.cells[:, : 4 if self.kind.startswith('tet') else 8]
 
     def midside_offset(self) -> float:
         """Largest distance of a midside node from its edge midpoint, relative to that
@@ -218,8 +266,14 @@ class SolidMesh:
         if self.kind.startswith('tet'):
             local = ((0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3))
         else:
-            local = ((0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6),
-                     (3, 0, 4, 7))
+            local = (
+                (0, 3, 2, 1),
+                (4, 5, 6, 7),
+                (0, 1, 5, 4),
+                (1, 2, 6, 5),
+                (2, 3, 7, 6),
+                (3, 0, 4, 7),
+            )
         faces = np.concatenate([self.cells[:, list(f)] for f in local])
         key = np.sort(faces, axis=1)
         _u, index, counts = np.unique(key, axis=0, return_index=True, return_counts=True)
@@ -229,16 +283,25 @@ class SolidMesh:
         """Total volume of the corner (straight-sided) elements [file units³]."""
         c = self.nodes[self.corner_cells]
         if self.kind.startswith('tet'):
-            return float(np.sum(np.einsum('ij,ij->i', np.cross(c[:, 1] - c[:, 0],
-                                                              c[:, 2] - c[:, 0]),
-                                          c[:, 3] - c[:, 0])) / 6.0)
+            return float(
+                np.sum(
+                    np.einsum(
+                        'ij,ij->i',
+                        np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]),
+                        c[:, 3] - c[:, 0],
+                    )
+                )
+                / 6.0
+            )
         # Hexahedron as 6 tetrahedra along the 0-6 diagonal (exact for trilinear parallel-
         # epipeds, second order otherwise).
         total = 0.0
         for a, b in ((1, 2), (2, 3), (3, 7), (7, 4), (4, 5), (5, 1)):
-            total += np.sum(np.einsum('ij,ij->i', np.cross(c[:, a] - c[:, 0],
-                                                          c[:, b] - c[:, 0]),
-                                      c[:, 6] - c[:, 0]))
+            total += np.sum(
+                np.einsum(
+                    'ij,ij->i', np.cross(c[:, a] - c[:, 0], c[:, b] - c[:, 0]), c[:, 6] - c[:, 0]
+                )
+            )
         return float(total / 6.0)
 
     def select_nodes(self, selection: str) -> np.ndarray:
@@ -270,21 +333,31 @@ class SolidMesh:
                 try:
                     value = float(match.group(3))
                 except ValueError:
-                    raise MeshError(f'{self.source}: selection {selection!r}: expected '
-                                    f'{match.group(1)}=NUMBER') from None
+                    raise MeshError(
+                        f'{self.source}: selection {selection!r}: expected {match.group(1)}=NUMBER'
+                    ) from None
             found = np.flatnonzero(np.abs(self.nodes[:, axis] - value) <= tol)
         else:
-            names = sorted(self.node_sets) + ['xmin', 'xmax', 'ymin', 'ymax', 'zmin',
-                                              'zmax', 'x=VALUE', 'cdb:D']
-            raise MeshError(f'{self.source}: selection {selection!r}: expected one of '
-                            f'{names}')
+            names = sorted(self.node_sets) + [
+                'xmin',
+                'xmax',
+                'ymin',
+                'ymax',
+                'zmin',
+                'zmax',
+                'x=VALUE',
+                'cdb:D',
+            ]
+            raise MeshError(f'{self.source}: selection {selection!r}: expected one of {names}')
         if len(found) == 0:
-            raise MeshError(f'{self.source}: selection {selection!r}: expected at least one '
-                            f'node, found none')
+            raise MeshError(
+                f'{self.source}: selection {selection!r}: expected at least one node, found none'
+            )
         return np.unique(np.asarray(found, dtype=np.int64))
 
 
 # --- readers ----------------------------------------------------------------------------
+
 
 def read_mesh(path: str | Path) -> SolidMesh:
     """Read a solid mesh from an ANSYS archive (``.cdb``) or a gmsh/meshio file (``.msh``,
@@ -351,8 +424,10 @@ def read_cdb(path: str | Path) -> SolidMesh:
         if int(vtk_type) in _VTK_KIND:
             kinds[_VTK_KIND[int(vtk_type)]] = (int(vtk_type), np.asarray(conn))
     if not kinds:
-        raise MeshError(f'{path}: expected solid elements (tetrahedra or hexahedra), found '
-                        f'VTK cell types {sorted(int(t) for t in grid.cells_dict)}')
+        raise MeshError(
+            f'{path}: expected solid elements (tetrahedra or hexahedra), found '
+            f'VTK cell types {sorted(int(t) for t in grid.cells_dict)}'
+        )
     if len(kinds) > 1:
         raise MeshError(f'{path}: expected one solid element kind, found {sorted(kinds)}')
     kind, (vtk_type, cells) = next(iter(kinds.items()))
@@ -376,15 +451,21 @@ def read_cdb(path: str | Path) -> SolidMesh:
         types = np.unique(np.asarray(grid.cell_data['ansys_elem_type_num'])[mask])
         full = [keyopts.get((int(t), 2), 0) == 1 for t in types]
         hint = 'full' if all(full) else 'reduced'
-    return SolidMesh(nodes=np.asarray(grid.points), cells=cells, kind=kind, source=str(path),
-                     node_ids=node_ids, element_ids=elem_ids, node_sets=sets,
-                     materials=materials,
-                     constrained_nodes=[index_of[n] for n in constrained if n in index_of],
-                     integration_hint=hint)
+    return SolidMesh(
+        nodes=np.asarray(grid.points),
+        cells=cells,
+        kind=kind,
+        source=str(path),
+        node_ids=node_ids,
+        element_ids=elem_ids,
+        node_sets=sets,
+        materials=materials,
+        constrained_nodes=[index_of[n] for n in constrained if n in index_of],
+        integration_hint=hint,
+    )
 
 
-_MESHIO_KIND = {'tetra': 'tet4', 'tetra10': 'tet10', 'hexahedron': 'hex8',
-                'hexahedron20': 'hex20'}
+_MESHIO_KIND = {'tetra': 'tet4', 'tetra10': 'tet10', 'hexahedron': 'hex8', 'hexahedron20': 'hex20'}
 
 
 def read_meshio(path: str | Path) -> SolidMesh:
@@ -404,12 +485,15 @@ def read_meshio(path: str | Path) -> SolidMesh:
     try:
         data = meshio.read(str(path))
     except (Exception, SystemExit) as exc:  # meshio raises assorted errors, or exits
-        raise MeshError(f'{path}: not a readable mesh file ({type(exc).__name__}: '
-                        f'{exc})') from None
+        raise MeshError(
+            f'{path}: not a readable mesh file ({type(exc).__name__}: {exc})'
+        ) from None
     solid = [(i, block) for i, block in enumerate(data.cells) if block.type in _MESHIO_KIND]
     if not solid:
-        raise MeshError(f'{path}: expected solid cells (tetra, tetra10, hexahedron, '
-                        f'hexahedron20), found {sorted({b.type for b in data.cells})}')
+        raise MeshError(
+            f'{path}: expected solid cells (tetra, tetra10, hexahedron, '
+            f'hexahedron20), found {sorted({b.type for b in data.cells})}'
+        )
     kinds = {_MESHIO_KIND[b.type] for _, b in solid}
     if len(kinds) > 1:
         raise MeshError(f'{path}: expected one solid element kind, found {sorted(kinds)}')
@@ -431,12 +515,18 @@ def read_meshio(path: str | Path) -> SolidMesh:
                 nodes = nodes[nodes >= 0]
                 if nodes.size:
                     sets[name] = np.union1d(sets.get(name, np.zeros(0, np.int64)), nodes)
-    return SolidMesh(nodes=np.asarray(data.points, dtype=float)[used, :3],
-                     cells=new_index[cells], kind=kinds.pop(), source=str(path),
-                     node_ids=used + 1, node_sets=sets)
+    return SolidMesh(
+        nodes=np.asarray(data.points, dtype=float)[used, :3],
+        cells=new_index[cells],
+        kind=kinds.pop(),
+        source=str(path),
+        node_ids=used + 1,
+        node_sets=sets,
+    )
 
 
 # --- gmsh generators --------------------------------------------------------------------
+
 
 def _gmsh_session():
     import gmsh
@@ -456,8 +546,11 @@ def _collect(gmsh, source: str, groups: Mapping[str, list[tuple[int, int]]]) -> 
     index = np.zeros(int(tags.max()) + 1, dtype=np.int64)
     index[tags.astype(np.int64)] = np.arange(tags.size)
     types, _etags, enodes = gmsh.model.mesh.getElements(3)
-    cells = [index[en.astype(np.int64)].reshape(-1, 4) for t, en in zip(types, enodes, strict=True)
-             if t == 4]
+    cells = [
+        index[en.astype(np.int64)].reshape(-1, 4)
+        for t, en in zip(types, enodes, strict=True)
+        if t == 4
+    ]
     if not cells:
         raise MeshError(f'{source}: gmsh produced no tetrahedra')
     sets = {}
@@ -467,12 +560,19 @@ def _collect(gmsh, source: str, groups: Mapping[str, list[tuple[int, int]]]) -> 
             ntags, _c = gmsh.model.mesh.getNodesForPhysicalGroup(dim, tag)
             found.append(index[ntags.astype(np.int64)])
         sets[name] = np.unique(np.concatenate(found))
-    return SolidMesh(nodes=coords.reshape(-1, 3), cells=np.concatenate(cells), kind='tet4',
-                     source=source, node_ids=tags.astype(np.int64), node_sets=sets)
+    return SolidMesh(
+        nodes=coords.reshape(-1, 3),
+        cells=np.concatenate(cells),
+        kind='tet4',
+        source=source,
+        node_ids=tags.astype(np.int64),
+        node_sets=sets,
+    )
 
 
-def _mesh_to_target(gmsh, volume: float, target_elements: int, source: str,
-                    groups_fn) -> SolidMesh:
+def _mesh_to_target(
+    gmsh, volume: float, target_elements: int, source: str, groups_fn
+) -> SolidMesh:
     # A regular tetrahedron of edge h has volume h³/(6√2); gmsh's tets at sizes in
     # [h/2, h] are about 4.6x more numerous than that estimate, hence the factor.
     size = (6.0 * np.sqrt(2.0) * volume / (4.6 * target_elements)) ** (1.0 / 3.0)
@@ -491,8 +591,9 @@ def _mesh_to_target(gmsh, volume: float, target_elements: int, source: str,
     return mesh
 
 
-def beam_mesh(length: float, width: float, height: float, target_elements: int = 5000
-              ) -> SolidMesh:
+def beam_mesh(
+    length: float, width: float, height: float, target_elements: int = 5000
+) -> SolidMesh:
     """A box beam ``[0, length] x [-width/2, width/2] x [-height/2, height/2]`` meshed with
     linear tetrahedra by gmsh (the solver promotes them to 10-node tetrahedra).
 
@@ -505,8 +606,10 @@ def beam_mesh(length: float, width: float, height: float, target_elements: int =
     """
     dims = np.array([length, width, height], dtype=float)
     if not np.all(np.isfinite(dims)) or np.any(dims <= 0) or target_elements < 1:
-        raise MeshError(f'beam_mesh: expected positive length, width, height and element '
-                        f'count, found {dims.tolist()}, {target_elements}')
+        raise MeshError(
+            f'beam_mesh: expected positive length, width, height and element '
+            f'count, found {dims.tolist()}, {target_elements}'
+        )
     gmsh = _gmsh_session()
     try:
         box = gmsh.model.occ.addBox(0.0, -width / 2, -height / 2, length, width, height)
@@ -517,14 +620,20 @@ def beam_mesh(length: float, width: float, height: float, target_elements: int =
             for name, x in (('root', 0.0), ('tip', length)):
                 eps = 1e-6 * length
                 faces = gmsh.model.getEntitiesInBoundingBox(
-                    x - eps, -width, -height, x + eps, width, height, 2)
+                    x - eps, -width, -height, x + eps, width, height, 2
+                )
                 tag = gmsh.model.addPhysicalGroup(2, [t for _d, t in faces])
                 out[name] = [(2, tag)]
             return out
 
         del box
-        return _mesh_to_target(gmsh, length * width * height, target_elements,
-                               f'beam {length}x{width}x{height}', groups)
+        return _mesh_to_target(
+            gmsh,
+            length * width * height,
+            target_elements,
+            f'beam {length}x{width}x{height}',
+            groups,
+        )
     finally:
         gmsh.finalize()
 
@@ -546,10 +655,16 @@ class ArmGeometry:
     def from_links(cls, length_m, mass_kg, density_kg_m3: float) -> 'ArmGeometry':
         length = np.asarray(length_m, dtype=float)
         mass = np.asarray(mass_kg, dtype=float)
-        if (length.shape != mass.shape or np.any(~(length > 0)) or np.any(~(mass > 0))
-                or not density_kg_m3 > 0):
-            raise MeshError(f'arm geometry: expected positive lengths, masses and density, '
-                            f'found {length.tolist()}, {mass.tolist()}, {density_kg_m3}')
+        if (
+            length.shape != mass.shape
+            or np.any(~(length > 0))
+            or np.any(~(mass > 0))
+            or not density_kg_m3 > 0
+        ):
+            raise MeshError(
+                f'arm geometry: expected positive lengths, masses and density, '
+                f'found {length.tolist()}, {mass.tolist()}, {density_kg_m3}'
+            )
         radius = np.sqrt(mass / (density_kg_m3 * np.pi * length))
         return cls(tuple(length.tolist()), tuple(radius.tolist()))
 
@@ -559,7 +674,7 @@ class ArmGeometry:
 
     def volume_m3(self) -> float:
         radius, length = np.asarray(self.radius_m), np.asarray(self.length_m)
-        return float(np.sum(np.pi * radius ** 2 * length))
+        return float(np.sum(np.pi * radius**2 * length))
 
 
 def arm_mesh(geometry: ArmGeometry, target_elements: int = 5000) -> SolidMesh:
@@ -568,8 +683,7 @@ def arm_mesh(geometry: ArmGeometry, target_elements: int = 5000) -> SolidMesh:
     Node sets: ``base`` (the bottom face, z = 0) and ``tool`` (the top face).
     """
     if target_elements < 1:
-        raise MeshError(f'arm_mesh: expected a positive element count, found '
-                        f'{target_elements}')
+        raise MeshError(f'arm_mesh: expected a positive element count, found {target_elements}')
     gmsh = _gmsh_session()
     try:
         z = 0.0
@@ -586,14 +700,16 @@ def arm_mesh(geometry: ArmGeometry, target_elements: int = 5000) -> SolidMesh:
             out = {}
             for name, zz in (('base', 0.0), ('tool', z)):
                 eps = 1e-6 * geometry.height_m
-                faces = gmsh.model.getEntitiesInBoundingBox(-big, -big, zz - eps, big, big,
-                                                            zz + eps, 2)
+                faces = gmsh.model.getEntitiesInBoundingBox(
+                    -big, -big, zz - eps, big, big, zz + eps, 2
+                )
                 tag = gmsh.model.addPhysicalGroup(2, [t for _d, t in faces])
                 out[name] = [(2, tag)]
             return out
 
-        return _mesh_to_target(gmsh, geometry.volume_m3(), target_elements, 'parametric arm',
-                               groups)
+        return _mesh_to_target(
+            gmsh, geometry.volume_m3(), target_elements, 'parametric arm', groups
+        )
     finally:
         gmsh.finalize()
 
@@ -603,5 +719,4 @@ def write_msh(mesh: SolidMesh, path: str | Path) -> None:
     import meshio
 
     cell_type = {v: k for k, v in _MESHIO_KIND.items()}[mesh.kind]
-    meshio.write(str(path), meshio.Mesh(mesh.nodes, [(cell_type, mesh.cells)]),
-                 file_format='gmsh')
+    meshio.write(str(path), meshio.Mesh(mesh.nodes, [(cell_type, mesh.cells)]), file_format='gmsh')

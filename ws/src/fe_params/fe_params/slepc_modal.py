@@ -49,14 +49,27 @@ def mpi_runtime() -> dict | None:
     petsc = sorted(glob.glob(_PETSC_GLOB))
     slepc = sorted(glob.glob(_SLEPC_GLOB))
     have_mpi4py = Path('/usr/lib/python3/dist-packages/mpi4py').is_dir()
-    if not (mpirun and Path(python).is_file() and petsc and slepc and have_mpi4py
-            and Path(petsc[-1], _DIST, 'petsc4py').is_dir()
-            and Path(slepc[-1], _DIST, 'slepc4py').is_dir()):
+    if not (
+        mpirun
+        and Path(python).is_file()
+        and petsc
+        and slepc
+        and have_mpi4py
+        and Path(petsc[-1], _DIST, 'petsc4py').is_dir()
+        and Path(slepc[-1], _DIST, 'slepc4py').is_dir()
+    ):
         return None
     package_root = str(Path(__file__).resolve().parent.parent)
-    return {'mpirun': mpirun, 'python': python,
-            'env': {'PETSC_DIR': petsc[-1], 'SLEPC_DIR': slepc[-1],
-                    'PYTHONPATH': package_root, 'OMP_NUM_THREADS': '1'}}
+    return {
+        'mpirun': mpirun,
+        'python': python,
+        'env': {
+            'PETSC_DIR': petsc[-1],
+            'SLEPC_DIR': slepc[-1],
+            'PYTHONPATH': package_root,
+            'OMP_NUM_THREADS': '1',
+        },
+    }
 
 
 def _axis_order(coords: np.ndarray) -> np.ndarray:
@@ -65,24 +78,33 @@ def _axis_order(coords: np.ndarray) -> np.ndarray:
     return np.argsort(coords[:, axis], kind='stable')
 
 
-def write_problem(path: Path, model, free: np.ndarray, n_modes: int, sigma: float,
-                  deflate: bool) -> np.ndarray:
+def write_problem(
+    path: Path, model, free: np.ndarray, n_modes: int, sigma: float, deflate: bool
+) -> np.ndarray:
     """The problem file of :func:`main`; returns ``order`` (new index → free index)."""
     from fe_params.solid import SolidModelError, rigid_body_motions
 
     if not model.element.startswith('10-node tetrahedron') or 'curved' in model.element:
-        raise SolidModelError(f'solver slepc: expected straight 10-node tetrahedra, found '
-                              f'{model.element} (use pardiso, cholmod or superlu)')
+        raise SolidModelError(
+            f'solver slepc: expected straight 10-node tetrahedra, found '
+            f'{model.element} (use pardiso, cholmod or superlu)'
+        )
     free_dofs = np.flatnonzero(free)
     order = _axis_order(model.dof_coords[free_dofs])  # new → free index
     new_of_scalar = -np.ones(free.size, dtype=np.int64)
     new_of_scalar[free_dofs[order]] = np.arange(order.size)
     element_dofs = new_of_scalar[model.element_dofs]
     sk = model.skfem_mesh
-    data = {'points': np.ascontiguousarray(sk.p.T), 'tets': np.ascontiguousarray(sk.t.T),
-            'element_dofs': element_dofs, 'n_free_scalar': np.array(order.size),
-            'lame': np.array(model.material.lame), 'density': np.array(model.material.density),
-            'sigma': np.array(sigma), 'n_modes': np.array(n_modes)}
+    data = {
+        'points': np.ascontiguousarray(sk.p.T),
+        'tets': np.ascontiguousarray(sk.t.T),
+        'element_dofs': element_dofs,
+        'n_free_scalar': np.array(order.size),
+        'lame': np.array(model.material.lame),
+        'density': np.array(model.material.density),
+        'sigma': np.array(sigma),
+        'n_modes': np.array(n_modes),
+    }
     if deflate:
         rigid = rigid_body_motions(model).reshape(free.size, 3, -1)
         data['rigid'] = rigid[free_dofs[order]].reshape(3 * order.size, -1)
@@ -90,8 +112,17 @@ def write_problem(path: Path, model, free: np.ndarray, n_modes: int, sigma: floa
     return order
 
 
-def solve(model, free: np.ndarray, n_modes: int, sigma: float, *, deflate: bool,
-          ranks: int = 1, hostfile=None, log=None):
+def solve(
+    model,
+    free: np.ndarray,
+    n_modes: int,
+    sigma: float,
+    *,
+    deflate: bool,
+    ranks: int = 1,
+    hostfile=None,
+    log=None,
+):
     """Run :func:`main` on ``ranks`` MPI ranks; returns what ``modal_analysis`` needs.
 
     Returns
@@ -113,11 +144,11 @@ def solve(model, free: np.ndarray, n_modes: int, sigma: float, *, deflate: bool,
 
     runtime = mpi_runtime()
     if runtime is None:
-        raise BackendError(f'solver slepc: not installed here; install it with: '
-                           f'{INSTALL["slepc"]}')
+        raise BackendError(
+            f'solver slepc: not installed here; install it with: {INSTALL["slepc"]}'
+        )
     t0 = time.perf_counter()
-    workdir = Path(tempfile.mkdtemp(prefix='twin-fe-mpi-', dir=os.environ.get(
-        'TWIN_MPI_WORKDIR')))
+    workdir = Path(tempfile.mkdtemp(prefix='twin-fe-mpi-', dir=os.environ.get('TWIN_MPI_WORKDIR')))
     try:
         problem, result = workdir / 'problem.npz', workdir / 'result.npz'
         order = write_problem(problem, model, free, n_modes, sigma, deflate)
@@ -134,8 +165,9 @@ def solve(model, free: np.ndarray, n_modes: int, sigma: float, *, deflate: bool,
         if log is not None:
             log(f'[fe] mpi: {shlex.join(cmd)}')
         env = {**os.environ, **runtime['env']}
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
+        proc = subprocess.Popen(
+            cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+        )
         tail = []
         for line in proc.stdout:
             line = line.rstrip()
@@ -143,13 +175,16 @@ def solve(model, free: np.ndarray, n_modes: int, sigma: float, *, deflate: bool,
             if log is not None and line.startswith('[fe]'):
                 log(line)
         if proc.wait() != 0 or not result.is_file():
-            raise BackendError(f'solver slepc: mpirun exited with {proc.returncode}: '
-                               + ' | '.join(tail))
+            raise BackendError(
+                f'solver slepc: mpirun exited with {proc.returncode}: ' + ' | '.join(tail)
+            )
         out = np.load(result)
         vectors = np.empty_like(out['vectors'])
         rows = (3 * order[:, None] + np.arange(3)).ravel()
         vectors[rows] = out['vectors']
-        timings = {k: float(v) for k, v in zip(out['timing_names'], out['timing_values'])}
+        timings = {
+            k: float(v) for k, v in zip(out['timing_names'], out['timing_values'], strict=True)
+        }
         timings['mpi'] = time.perf_counter() - t0
         n_deflated = 0 if not deflate else int(out['n_deflated'])
         return out['eigenvalues'], vectors, n_deflated, timings
@@ -158,6 +193,7 @@ def solve(model, free: np.ndarray, n_modes: int, sigma: float, *, deflate: bool,
 
 
 # --- MPI rank side (Debian python3, numpy 1.24, petsc4py, slepc4py) ---------------------
+
 
 def _owned_blocks(data, lo: int, hi: int):
     """Block CSR (upper triangle) of ``K`` and ``M`` for block rows ``lo .. hi``."""
@@ -172,9 +208,10 @@ def _owned_blocks(data, lo: int, hi: int):
     a, b = np.divmod(np.arange(100), 10)
     keys, values = [], []
     for start in range(0, dofs.shape[0], 16000):
-        d = dofs[start:start + 16000]
-        ke, volume = fe_kernels.tet_p2_stiffness_pairs(data['points'][tets[start:start + 16000]],
-                                                       lam, mu)
+        d = dofs[start : start + 16000]
+        ke, volume = fe_kernels.tet_p2_stiffness_pairs(
+            data['points'][tets[start : start + 16000]], lam, mu
+        )
         me = fe_kernels.tet_p2_mass_blocks(volume, float(data['density'])).reshape(-1, 100)
         ra, rb = d[:, a], d[:, b]
         keep = (ra >= lo) & (ra < hi) & (rb >= ra)  # owned row, upper triangle, both free
@@ -187,8 +224,9 @@ def _owned_blocks(data, lo: int, hi: int):
     values = np.concatenate(values)
     unique, slot = np.unique(keys, return_inverse=True)
     slot = slot.ravel()
-    summed = np.stack([np.bincount(slot, weights=values[:, c], minlength=unique.size)
-                       for c in range(10)], axis=1)
+    summed = np.stack(
+        [np.bincount(slot, weights=values[:, c], minlength=unique.size) for c in range(10)], axis=1
+    )
     row, col = np.divmod(unique, n)
     indptr = np.concatenate([[0], np.cumsum(np.bincount(row, minlength=hi - lo))])
     k_blocks = summed[:, :9].reshape(-1, 3, 3)
@@ -200,8 +238,9 @@ def main(argv=None) -> int:
     """One MPI rank: assemble owned rows, solve with SLEPc, rank 0 writes the result."""
     import petsc4py
 
-    petsc4py.init(sys.argv[:1] + ['-st_pc_factor_mat_solver_type', 'mumps',
-                                  '-mat_mumps_icntl_7', '5'])
+    petsc4py.init(
+        sys.argv[:1] + ['-st_pc_factor_mat_solver_type', 'mumps', '-mat_mumps_icntl_7', '5']
+    )
     from petsc4py import PETSc
     from slepc4py import SLEPc
 
@@ -223,16 +262,21 @@ def main(argv=None) -> int:
     pi = PETSc.IntType
     matrices = []
     for blocks in (k_blocks, m_blocks):
-        mat = PETSc.Mat().createSBAIJ(sizes, 3, csr=(indptr.astype(pi), col.astype(pi),
-                                                     np.ascontiguousarray(blocks).ravel()),
-                                      comm=comm)
+        mat = PETSc.Mat().createSBAIJ(
+            sizes,
+            3,
+            csr=(indptr.astype(pi), col.astype(pi), np.ascontiguousarray(blocks).ravel()),
+            comm=comm,
+        )
         mat.assemble()
         matrices.append(mat)
     stiffness, mass = matrices
     comm.tompi4py().Barrier()
     timings['assemble'] = time.perf_counter() - t0
-    say(f'assemble: {timings["assemble"]:.2f} s  {size} ranks, {3 * n} free DOFs, '
-        f'{3 * (hi - lo)} on rank 0')
+    say(
+        f'assemble: {timings["assemble"]:.2f} s  {size} ranks, {3 * n} free DOFs, '
+        f'{3 * (hi - lo)} on rank 0'
+    )
     sigma = float(data['sigma'])
     eps = SLEPc.EPS().create(comm)
     eps.setOperators(stiffness, mass)
@@ -250,7 +294,7 @@ def main(argv=None) -> int:
     ksp.getPC().setType(PETSc.PC.Type.CHOLESKY)
     n_deflated = 0
     if 'rigid' in data.files:
-        rigid = data['rigid'][3 * lo:3 * hi]
+        rigid = data['rigid'][3 * lo : 3 * hi]
         space = []
         for c in range(rigid.shape[1]):
             v = stiffness.createVecRight()
@@ -268,8 +312,10 @@ def main(argv=None) -> int:
     timings['iterate'] = time.perf_counter() - t0
     k = int(data['n_modes'])
     nconv = eps.getConverged()
-    say(f'iterate: {timings["iterate"]:.2f} s  Krylov-Schur, {nconv} converged, '
-        f'{eps.getIterationNumber()} restarts')
+    say(
+        f'iterate: {timings["iterate"]:.2f} s  Krylov-Schur, {nconv} converged, '
+        f'{eps.getIterationNumber()} restarts'
+    )
     if nconv < k:
         say(f'error: expected {k} converged modes, found {nconv}')
         return 1
@@ -285,9 +331,14 @@ def main(argv=None) -> int:
         whole.destroy()
     if rank == 0:
         names = sorted(timings)
-        np.savez(result, eigenvalues=np.array(values), vectors=np.column_stack(vectors),
-                 n_deflated=np.array(n_deflated), timing_names=np.array(names),
-                 timing_values=np.array([timings[x] for x in names]))
+        np.savez(
+            result,
+            eigenvalues=np.array(values),
+            vectors=np.column_stack(vectors),
+            n_deflated=np.array(n_deflated),
+            timing_names=np.array(names),
+            timing_values=np.array([timings[x] for x in names]),
+        )
     return 0
 
 

@@ -68,27 +68,32 @@ class Material:
 
     def __post_init__(self):
         for label, value, ok, need in (
-                ('youngs_modulus', self.youngs_modulus, lambda v: v > 0, '> 0'),
-                ('density', self.density, lambda v: v > 0, '> 0'),
-                ('poisson_ratio', self.poisson_ratio, lambda v: -1.0 < v < 0.5,
-                 'in (-1, 0.5)')):
+            ('youngs_modulus', self.youngs_modulus, lambda v: v > 0, '> 0'),
+            ('density', self.density, lambda v: v > 0, '> 0'),
+            ('poisson_ratio', self.poisson_ratio, lambda v: -1.0 < v < 0.5, 'in (-1, 0.5)'),
+        ):
             try:
                 number = float(value)
             except (TypeError, ValueError):
-                raise SolidModelError(f'material {label}: expected a number, found '
-                                      f'{value!r}') from None
+                raise SolidModelError(
+                    f'material {label}: expected a number, found {value!r}'
+                ) from None
             if not np.isfinite(number) or not ok(number):
-                raise SolidModelError(f'material {label}: expected a finite value {need}, '
-                                      f'found {value!r}')
+                raise SolidModelError(
+                    f'material {label}: expected a finite value {need}, found {value!r}'
+                )
             object.__setattr__(self, label, number)
 
     @classmethod
-    def from_params(cls, flat: Mapping[str, Any], prefix: str = 'fe.material.'
-                    ) -> 'Material':
+    def from_params(cls, flat: Mapping[str, Any], prefix: str = 'fe.material.') -> 'Material':
         """The material of a structural params file (Table 2: ``fe.material.*``)."""
         try:
-            return cls(flat[prefix + 'youngs_modulus_pa'], flat[prefix + 'poisson_ratio'],
-                       flat[prefix + 'density_kg_m3'], name='Table 2 aluminium alloy')
+            return cls(
+                flat[prefix + 'youngs_modulus_pa'],
+                flat[prefix + 'poisson_ratio'],
+                flat[prefix + 'density_kg_m3'],
+                name='Table 2 aluminium alloy',
+            )
         except KeyError as exc:
             raise SolidModelError(f'material: key {exc.args[0]!r}: missing') from None
 
@@ -96,11 +101,15 @@ class Material:
     def from_ansys(cls, table: Mapping[str, float], name: str = 'ANSYS') -> 'Material':
         """From an ANSYS material table (``EX``, ``NUXY`` or ``PRXY``, ``DENS``)."""
         nu = table.get('NUXY', table.get('PRXY'))
-        missing = [k for k, v in (('EX', table.get('EX')), ('NUXY/PRXY', nu),
-                                  ('DENS', table.get('DENS'))) if v is None]
+        missing = [
+            k
+            for k, v in (('EX', table.get('EX')), ('NUXY/PRXY', nu), ('DENS', table.get('DENS')))
+            if v is None
+        ]
         if missing:
-            raise SolidModelError(f'{name}: material: expected EX, NUXY/PRXY and DENS, '
-                                  f'missing {missing}')
+            raise SolidModelError(
+                f'{name}: material: expected EX, NUXY/PRXY and DENS, missing {missing}'
+            )
         return cls(float(table['EX']), float(nu), float(table['DENS']), name=name)
 
     @property
@@ -112,8 +121,6 @@ class Material:
     @property
     def shear_modulus(self) -> float:
         return self.lame[1]
-
-
 
 
 def _stage(log: Log, timings: dict, name: str, t0: float, detail: str = '') -> float:
@@ -217,8 +224,9 @@ class SolidModel:
             free[self.scalar_dofs_of_nodes(fixed_nodes)] = False
         return free
 
-    def free_system(self, free: np.ndarray, shift: float = 0.0
-                    ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    def free_system(
+        self, free: np.ndarray, shift: float = 0.0
+    ) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """``(upper triangle of K_ff − shift·M_ff, scalar m_ff)`` of the free DOFs.
 
         Free DOF ``3 f + c`` is component ``c`` of the ``f``-th free scalar DOF; the
@@ -227,8 +235,10 @@ class SolidModel:
         blocks = self.stiffness_blocks
         if shift != 0.0:
             blocks = blocks - shift * self.mass_slots[:, None, None] * np.eye(3)
-        return (self.pattern.upper_csr(blocks, free),
-                self.pattern.scalar_csr(self.mass_slots, free))
+        return (
+            self.pattern.upper_csr(blocks, free),
+            self.pattern.scalar_csr(self.mass_slots, free),
+        )
 
     def mass_total(self) -> float:
         """Total mass from the consistent mass matrix (``1ᵀ m 1``) [file units]."""
@@ -258,11 +268,12 @@ def _skfem_mesh(mesh: SolidMesh):
         return MeshTet1(p, t), ElementTetP2(), vertex_node, 'straight'
     offset = mesh.midside_offset()
     if offset > 1e-6:
-        raise MeshError(f'{mesh.source}: curved 20-node hexahedra (midside offset '
-                        f'{offset:.3g} of the edge length): expected straight-sided ones')
+        raise MeshError(
+            f'{mesh.source}: curved 20-node hexahedra (midside offset '
+            f'{offset:.3g} of the edge length): expected straight-sided ones'
+        )
     t = np.ascontiguousarray(local[corners][:, _HEX_SKFEM_FROM_VTK].T)
     return MeshHex1(p, t), ElementHexS2(), vertex_node, 'straight'
-
 
 
 def _basis_arrays(basis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -270,12 +281,16 @@ def _basis_arrays(basis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     nb = len(basis.basis)
     grads = np.stack([basis.basis[a][0].grad for a in range(nb)], axis=0)
     values = np.stack([np.asarray(basis.basis[a][0]) for a in range(nb)], axis=0)
-    return (np.ascontiguousarray(np.transpose(grads, (2, 3, 0, 1))),
-            np.ascontiguousarray(np.transpose(values, (1, 2, 0))), basis.dx)
+    return (
+        np.ascontiguousarray(np.transpose(grads, (2, 3, 0, 1))),
+        np.ascontiguousarray(np.transpose(values, (1, 2, 0))),
+        basis.dx,
+    )
 
 
-def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
-             log: Log = None) -> SolidModel:
+def assemble(
+    mesh: SolidMesh, material: Material, *, integration: str = 'full', log: Log = None
+) -> SolidModel:
     """Assemble stiffness and consistent mass of a solid on quadratic elements.
 
     Straight P2 tetrahedra use the closed-form kernels of :mod:`fe_params.fe_kernels`
@@ -309,8 +324,7 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
     from skfem.assembly import Dofs
 
     if integration not in ('full', 'reduced'):
-        raise SolidModelError(f"integration: expected 'full' or 'reduced', found "
-                              f'{integration!r}')
+        raise SolidModelError(f"integration: expected 'full' or 'reduced', found {integration!r}")
     timings: dict = {}
     t_start = t0 = time.perf_counter()
     sk, elem, vertex_node, geometry = _skfem_mesh(mesh)
@@ -320,8 +334,13 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
     sdofs = np.ascontiguousarray(dofs.element_dofs.T)
     n_scalar = int(dofs.N)
     pattern = BlockPattern(sdofs, n_scalar)
-    t0 = _stage(log, timings, 'pattern', t0, f'{mesh.n_elements} elements, '
-                f'{3 * n_scalar} DOFs, {pattern.n_slots} slots')
+    t0 = _stage(
+        log,
+        timings,
+        'pattern',
+        t0,
+        f'{mesh.n_elements} elements, {3 * n_scalar} DOFs, {pattern.n_slots} slots',
+    )
     lam, mu = material.lame
     k_blocks = np.zeros((pattern.n_slots, 3, 3))
     m_slots = np.zeros(pattern.n_slots)
@@ -331,11 +350,12 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
         t = np.ascontiguousarray(sk.t.T)
         both = np.zeros((pattern.n_slots, 10))  # 9 stiffness components, then mass
         for start in range(0, mesh.n_elements, _CHUNK):
-            ke, volume = fe_kernels.tet_p2_stiffness_pairs(p[t[start:start + _CHUNK]], lam, mu)
+            ke, volume = fe_kernels.tet_p2_stiffness_pairs(p[t[start : start + _CHUNK]], lam, mu)
             values = np.empty((ke.shape[0], 100, 10))
             values[:, :, :9] = ke.transpose(0, 2, 1)
-            values[:, :, 9] = fe_kernels.tet_p2_mass_blocks(volume, material.density
-                                                            ).reshape(-1, 100)
+            values[:, :, 9] = fe_kernels.tet_p2_mass_blocks(volume, material.density).reshape(
+                -1, 100
+            )
             pattern.add(both, start, values)
         k_blocks = both[:, :9].reshape(-1, 3, 3).copy()
         m_slots = both[:, 9].copy()
@@ -353,8 +373,9 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
             sel = slice(start, start + _CHUNK)
             ke = fe_kernels.stiffness_blocks(grads[sel], dx[sel], lam, mu)
             pattern.add(k_blocks, start, ke.transpose(0, 1, 3, 2, 4))
-            pattern.add(m_slots, start, fe_kernels.mass_blocks(values[sel], dxm[sel],
-                                                               material.density))
+            pattern.add(
+                m_slots, start, fe_kernels.mass_blocks(values[sel], dxm[sel], material.density)
+            )
         coords = basis_k.doflocs.T
     t0 = _stage(log, timings, 'element matrices', t0)
     tree = cKDTree(coords)
@@ -362,21 +383,36 @@ def assemble(mesh: SolidMesh, material: Material, *, integration: str = 'full',
     dist, node_dof = tree.query(mesh.nodes)
     if np.any(dist > 1e-8 * scale):
         worst = int(np.argmax(dist))
-        raise MeshError(f'{mesh.source}: node {int(mesh.node_ids[worst])} is not at a '
-                        f'vertex or edge midpoint of its elements (distance {dist[worst]:.3g})'
-                        f'; expected straight-sided elements with midside nodes at midpoints')
+        raise MeshError(
+            f'{mesh.source}: node {int(mesh.node_ids[worst])} is not at a '
+            f'vertex or edge midpoint of its elements (distance {dist[worst]:.3g})'
+            f'; expected straight-sided elements with midside nodes at midpoints'
+        )
     timings['assemble'] = time.perf_counter() - t_start
-    name = ('10-node tetrahedron (P2)' if is_tet else '20-node serendipity hexahedron (S2)')
+    name = '10-node tetrahedron (P2)' if is_tet else '20-node serendipity hexahedron (S2)'
     return SolidModel(
-        mesh=mesh, material=material, pattern=pattern, stiffness_blocks=k_blocks,
-        mass_slots=m_slots, dof_coords=coords, node_dof=node_dof.astype(np.int64),
-        vertex_dof=vertex_dof, edge_dof=edge_dof, edges=np.asarray(sk.edges),
-        vertex_node=vertex_node, element=name + (', curved' if curved else ''),
-        integration='exact' if is_tet else integration, element_dofs=sdofs, skfem_mesh=sk,
-        skfem_element=elem, timings_s=timings)
+        mesh=mesh,
+        material=material,
+        pattern=pattern,
+        stiffness_blocks=k_blocks,
+        mass_slots=m_slots,
+        dof_coords=coords,
+        node_dof=node_dof.astype(np.int64),
+        vertex_dof=vertex_dof,
+        edge_dof=edge_dof,
+        edges=np.asarray(sk.edges),
+        vertex_node=vertex_node,
+        element=name + (', curved' if curved else ''),
+        integration='exact' if is_tet else integration,
+        element_dofs=sdofs,
+        skfem_mesh=sk,
+        skfem_element=elem,
+        timings_s=timings,
+    )
 
 
 # --- modal analysis -------------------------------------------------------------------
+
 
 @dataclass(frozen=True, eq=False)
 class ModalResult:
@@ -425,14 +461,14 @@ class ModalResult:
         }
 
 
-
 def rigid_body_motions(model: SolidModel) -> np.ndarray:
     """Rigid-body motions of each connected piece (3 translations, 3 rotations about its
     centroid), columns of shape (3N,), not normalised."""
     from scipy.sparse.csgraph import connected_components
 
-    pieces, label = connected_components(model.pattern.scalar_csr(
-        np.ones(model.pattern.n_slots)), directed=False)
+    pieces, label = connected_components(
+        model.pattern.scalar_csr(np.ones(model.pattern.n_slots)), directed=False
+    )
     columns = []
     n = model.dof_coords.shape[0]
     for piece in range(pieces):
@@ -471,9 +507,16 @@ def _shift(model: SolidModel, free: np.ndarray) -> float:
     return -_SHIFT_FRACTION * float(np.median(ratio))
 
 
-def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
-                   solver: str = 'auto', ranks: int = 1, hostfile=None,
-                   log: Log = None) -> ModalResult:
+def modal_analysis(
+    model: SolidModel,
+    n_modes: int = 6,
+    fixed_nodes=None,
+    *,
+    solver: str = 'auto',
+    ranks: int = 1,
+    hostfile=None,
+    log: Log = None,
+) -> ModalResult:
     """Lowest natural frequencies and mode shapes, ``K φ = ω² M φ``.
 
     Shift-invert Lanczos about ``σ = −10⁻⁷ median(diag K / diag M)`` (a negative shift
@@ -519,8 +562,10 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
     n_free = 3 * int(free.sum())
     k = int(n_modes)
     if k >= n_free - 1:
-        raise SolidModelError(f'n_modes: expected fewer than {n_free - 1} modes for '
-                              f'{n_free} free DOFs, found {n_modes}')
+        raise SolidModelError(
+            f'n_modes: expected fewer than {n_free - 1} modes for '
+            f'{n_free} free DOFs, found {n_modes}'
+        )
     backend = solver_backends.choose(solver, n_free, log)
     sigma = _shift(model, free)
     deflate = fixed_nodes is None
@@ -529,8 +574,8 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
         from fe_params import slepc_modal
 
         lam, vec, n_rigid_deflated, stage_times = slepc_modal.solve(
-            model, free, k, sigma, deflate=deflate, ranks=ranks,
-            hostfile=hostfile, log=log)
+            model, free, k, sigma, deflate=deflate, ranks=ranks, hostfile=hostfile, log=log
+        )
         timings.update(stage_times)
         rq = np.zeros(0)
         if n_rigid_deflated:
@@ -541,8 +586,7 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
             rq = np.einsum('ij,ij->j', motions, upper_matvec(k_upper, motions))
     else:
         a_upper, m_scalar = model.free_system(free, sigma)
-        t0 = _stage(log, timings, 'system', t0, f'{n_free} free DOFs, nnz {a_upper.nnz} '
-                    f'(upper)')
+        t0 = _stage(log, timings, 'system', t0, f'{n_free} free DOFs, nnz {a_upper.nnz} (upper)')
         if deflate:
             # A free structure's rigid-body modes are one exactly repeated eigenvalue (0),
             # which Lanczos may not resolve fully: deflate them and count them.
@@ -562,11 +606,11 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
             v0 = solve(np.random.default_rng(0).standard_normal(n_free))
         shape = (n_free, n_free)
         op = spla.LinearOperator(shape, matvec=solve, dtype=float)
-        m_op = spla.LinearOperator(shape, matvec=lambda x: _mass_matvec(m_scalar, x),
-                                   dtype=float)
+        m_op = spla.LinearOperator(shape, matvec=lambda x: _mass_matvec(m_scalar, x), dtype=float)
         a_op = spla.LinearOperator(shape, matvec=_unused, dtype=float)
-        lam, vec = spla.eigsh(a_op, k=k, M=m_op, sigma=sigma, OPinv=op, which='LM', v0=v0,
-                              tol=1e-10)
+        lam, vec = spla.eigsh(
+            a_op, k=k, M=m_op, sigma=sigma, OPinv=op, which='LM', v0=v0, tol=1e-10
+        )
         _stage(log, timings, 'iterate', t0, f'{k} modes, {fact.calls} solves')
         fact.close()
         rigid_lam = np.zeros(0)
@@ -575,8 +619,9 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
             # Rayleigh quotients of the deflated motions: ω² = rᵀ K r = rᵀ (A + σM) r.
             from fe_params.block_pattern import upper_matvec
 
-            rq = (np.einsum('ij,ij->j', rigid, upper_matvec(a_upper, rigid))
-                  + sigma * np.einsum('ij,ij->j', rigid, _mass_matvec(m_scalar, rigid)))
+            rq = np.einsum('ij,ij->j', rigid, upper_matvec(a_upper, rigid)) + sigma * np.einsum(
+                'ij,ij->j', rigid, _mass_matvec(m_scalar, rigid)
+            )
     order = np.argsort(lam)
     lam, vec = lam[order], vec[:, order]
     # Zero-energy modes that are not rigid motions of a piece (mechanisms) show up here.
@@ -589,10 +634,18 @@ def modal_analysis(model: SolidModel, n_modes: int = 6, fixed_nodes=None, *,
     omega = np.sqrt(np.clip(lam_e, 0.0, None))
     solve_s = time.perf_counter() - t_start
     return ModalResult(
-        frequencies_hz=omega / (2 * np.pi), omega_rad_s=omega, shapes=shapes,
-        rigid_body_modes=int(rigid_lam.size), rigid_eigenvalues=rigid_lam,
-        n_elements=model.n_elements, n_dofs=model.n_dofs, n_free_dofs=n_free,
-        solver=backend, solve_s=solve_s, timings_s={**model.timings_s, **timings})
+        frequencies_hz=omega / (2 * np.pi),
+        omega_rad_s=omega,
+        shapes=shapes,
+        rigid_body_modes=int(rigid_lam.size),
+        rigid_eigenvalues=rigid_lam,
+        n_elements=model.n_elements,
+        n_dofs=model.n_dofs,
+        n_free_dofs=n_free,
+        solver=backend,
+        solve_s=solve_s,
+        timings_s={**model.timings_s, **timings},
+    )
 
 
 def _unused(_x):
@@ -600,6 +653,7 @@ def _unused(_x):
 
 
 # --- static analysis ------------------------------------------------------------------
+
 
 @dataclass(frozen=True, eq=False)
 class StaticResult:
@@ -645,8 +699,10 @@ def surface_traction_load(model: SolidModel, nodes, total_force) -> tuple[np.nda
     boundary = sk.boundary_facets()
     facets = boundary[np.all(on_vertex[sk.facets[:, boundary]], axis=0)]
     if facets.size == 0:
-        raise SolidModelError(f'{model.mesh.source}: load selection: expected boundary '
-                              f'faces with all nodes selected, found none')
+        raise SolidModelError(
+            f'{model.mesh.source}: load selection: expected boundary '
+            f'faces with all nodes selected, found none'
+        )
     fb = FacetBasis(sk, model.skfem_element, facets=facets, intorder=4)
 
     @LinearForm
@@ -661,8 +717,15 @@ def surface_traction_load(model: SolidModel, nodes, total_force) -> tuple[np.nda
     return f, area
 
 
-def static_analysis(model: SolidModel, fixed_nodes, load_nodes, total_force, *,
-                    solver: str = 'auto', log: Log = None) -> StaticResult:
+def static_analysis(
+    model: SolidModel,
+    fixed_nodes,
+    load_nodes,
+    total_force,
+    *,
+    solver: str = 'auto',
+    log: Log = None,
+) -> StaticResult:
     """Static displacement under a uniform traction: ``K_ff u_f = f_f`` (27)'s FE step.
 
     Parameters
@@ -688,8 +751,10 @@ def static_analysis(model: SolidModel, fixed_nodes, load_nodes, total_force, *,
         Unknown, missing or non-factorising (``slepc``) backend.
     """
     if fixed_nodes is None or len(fixed_nodes) == 0:
-        raise SolidModelError('static_analysis: fixed_nodes: expected at least one node, '
-                              'found none (a free structure has no static solution)')
+        raise SolidModelError(
+            'static_analysis: fixed_nodes: expected at least one node, '
+            'found none (a free structure has no static solution)'
+        )
     timings: dict = {}
     t0 = time.perf_counter()
     f, area = surface_traction_load(model, load_nodes, total_force)
@@ -701,14 +766,25 @@ def static_analysis(model: SolidModel, fixed_nodes, load_nodes, total_force, *,
     u3[free] = fact.solve(f.reshape(-1, 3)[free].ravel()).reshape(-1, 3)
     fact.close()
     _stage(log, timings, 'static solve', t0)
-    return StaticResult(displacement=u3[model.node_dof], dof_displacement=u3,
-                        load_area=area, solve_s=time.perf_counter() - t0)
+    return StaticResult(
+        displacement=u3[model.node_dof],
+        dof_displacement=u3,
+        load_area=area,
+        solve_s=time.perf_counter() - t0,
+    )
 
 
 # --- benchmark ------------------------------------------------------------------------
 
-def bench_modal(n_elements_targets=(12_000, 50_000, 100_000), n_modes: int = 6, *,
-                solver: str = 'auto', free: bool = False, log: Log = None) -> list[dict]:
+
+def bench_modal(
+    n_elements_targets=(12_000, 50_000, 100_000),
+    n_modes: int = 6,
+    *,
+    solver: str = 'auto',
+    free: bool = False,
+    log: Log = None,
+) -> list[dict]:
     """Time mesh generation, assembly and modal solution of the parametric arm.
 
     For each target, the arm solid (:func:`fe_params.mesh.arm_mesh`, Table 1 links,
@@ -732,8 +808,9 @@ def bench_modal(n_elements_targets=(12_000, 50_000, 100_000), n_modes: int = 6, 
     path = package_config('paper_as_printed')
     structure = StructuralParams.from_files(path)
     material = Material.from_params(read_node_params([path], 'fe'))
-    geometry = ArmGeometry.from_links(structure.link_length_m, structure.link_mass_kg,
-                                      material.density)
+    geometry = ArmGeometry.from_links(
+        structure.link_length_m, structure.link_mass_kg, material.density
+    )
     rows = []
     for target in n_elements_targets:
         t0 = time.perf_counter()
@@ -743,17 +820,32 @@ def bench_modal(n_elements_targets=(12_000, 50_000, 100_000), n_modes: int = 6, 
             log(f'[fe] mesh: {t1 - t0:.2f} s  {mesh.n_elements} elements (gmsh)')
         model = assemble(mesh, material, log=log)
         t2 = time.perf_counter()
-        result = modal_analysis(model, n_modes, None if free else mesh.select_nodes('base'),
-                                solver=solver, log=log)
+        result = modal_analysis(
+            model, n_modes, None if free else mesh.select_nodes('base'), solver=solver, log=log
+        )
         t3 = time.perf_counter()
-        stages = {'mesh': t1 - t0, 'assemble': t2 - t1,
-                  'factor': result.timings_s.get('factor', 0.0),
-                  'iterate': result.timings_s.get('iterate', 0.0)}
-        rows.append({'target_elements': int(target), 'n_elements': mesh.n_elements,
-                     'n_dofs': model.n_dofs, 'boundary': 'free' if free else 'base clamped',
-                     'n_modes': int(n_modes), 'mesh_s': t1 - t0, 'assemble_s': t2 - t1,
-                     'solve_s': t3 - t2, 'total_s': t3 - t0, 'solver': result.solver,
-                     'stages_s': stages, 'rigid_body_modes': result.rigid_body_modes,
-                     'frequencies_hz': [float(f) for f in result.frequencies_hz]})
+        stages = {
+            'mesh': t1 - t0,
+            'assemble': t2 - t1,
+            'factor': result.timings_s.get('factor', 0.0),
+            'iterate': result.timings_s.get('iterate', 0.0),
+        }
+        rows.append(
+            {
+                'target_elements': int(target),
+                'n_elements': mesh.n_elements,
+                'n_dofs': model.n_dofs,
+                'boundary': 'free' if free else 'base clamped',
+                'n_modes': int(n_modes),
+                'mesh_s': t1 - t0,
+                'assemble_s': t2 - t1,
+                'solve_s': t3 - t2,
+                'total_s': t3 - t0,
+                'solver': result.solver,
+                'stages_s': stages,
+                'rigid_body_modes': result.rigid_body_modes,
+                'frequencies_hz': [float(f) for f in result.frequencies_hz],
+            }
+        )
         del model, result
     return rows

@@ -36,11 +36,11 @@ CHOICES = ('auto', *BACKENDS)
 SERIAL = ('pardiso', 'cholmod', 'superlu')
 INSTALL = {
     'pardiso': 'pip install pypardiso==0.4.7 mkl==2026.2.2 (requirements.txt; scripts/setup '
-               'installs them)',
+    'installs them)',
     'cholmod': 'apt-get install -y libsuitesparse-dev && pip install scikit-sparse==0.4.16',
     'superlu': 'scipy (requirements.txt)',
     'slepc': 'apt-get install -y python3-petsc4py python3-slepc4py python3-mpi4py '
-             '(scripts/setup does it when run as root)',
+    '(scripts/setup does it when run as root)',
 }
 SUPERLU_WARN_DOFS = 100_000
 # Peak factor memory [bytes] ≈ C (n / 10⁵)^(4/3) (nested dissection in 3D: nnz(L) ~ n^(4/3)),
@@ -87,14 +87,13 @@ def is_installed(name: str) -> bool:
         from fe_params.slepc_modal import mpi_runtime
 
         return mpi_runtime() is not None
-    raise BackendError(f"solver: expected one of {', '.join(CHOICES)}, found {name!r}")
+    raise BackendError(f'solver: expected one of {", ".join(CHOICES)}, found {name!r}')
 
 
 def require(name: str) -> None:
     """Raise one line naming what to install when backend ``name`` is missing."""
     if not is_installed(name):
-        raise BackendError(f'solver {name}: not installed here; install it with: '
-                           f'{INSTALL[name]}')
+        raise BackendError(f'solver {name}: not installed here; install it with: {INSTALL[name]}')
 
 
 def estimate_factor_bytes(n_dofs: int, backend: str) -> float:
@@ -113,7 +112,7 @@ def choose(solver: str, n_dofs: int, log: Log = None) -> str:
         needed, per MPI rank too).
     """
     if solver not in CHOICES:
-        raise BackendError(f"solver: expected one of {', '.join(CHOICES)}, found {solver!r}")
+        raise BackendError(f'solver: expected one of {", ".join(CHOICES)}, found {solver!r}')
     if solver != 'auto':
         require(solver)
         return solver
@@ -129,18 +128,23 @@ def choose(solver: str, n_dofs: int, log: Log = None) -> str:
             continue
         if log is not None:
             why = f' ({"; ".join(skipped)})' if skipped else ''
-            log(f'[fe] solver auto: {name}, ~{need / 1e9:.1f} GB estimated of '
-                f'{free / 1e9:.1f} GB available{why}')
+            log(
+                f'[fe] solver auto: {name}, ~{need / 1e9:.1f} GB estimated of '
+                f'{free / 1e9:.1f} GB available{why}'
+            )
             if name == 'superlu' and n_dofs > SUPERLU_WARN_DOFS:
-                log(f'[fe] warning: superlu on {n_dofs} DOFs is ~30x slower than pardiso: '
-                    f'{INSTALL["pardiso"]}')
+                log(
+                    f'[fe] warning: superlu on {n_dofs} DOFs is ~30x slower than pardiso: '
+                    f'{INSTALL["pardiso"]}'
+                )
         return name
     need = estimate_factor_bytes(n_dofs, 'pardiso')
     raise BackendError(
         f'solver auto: {n_dofs} DOFs need ~{need / 1e9:.1f} GB to factorise, '
         f'{free / 1e9:.1f} GB available ({"; ".join(skipped)}); run the slepc backend on '
         f'more machines: twin fe modal --solver slepc --mpi N --hostfile FILE '
-        f'(~{need / 1e9 / 2:.1f} GB per rank at N = 2)')
+        f'(~{need / 1e9 / 2:.1f} GB per rank at N = 2)'
+    )
 
 
 class Factorisation:
@@ -180,8 +184,12 @@ class _SuperLU(Factorisation):
         from fe_params.block_pattern import symmetric_from_upper
 
         super().__init__(upper.shape[0])
-        self.lu = spla.splu(symmetric_from_upper(upper).tocsc(), permc_spec='MMD_AT_PLUS_A',
-                            diag_pivot_thresh=0.0, options={'SymmetricMode': True})
+        self.lu = spla.splu(
+            symmetric_from_upper(upper).tocsc(),
+            permc_spec='MMD_AT_PLUS_A',
+            diag_pivot_thresh=0.0,
+            options={'SymmetricMode': True},
+        )
         self.factor_nnz = int(self.lu.L.nnz + self.lu.U.nnz)
         self.factor_bytes = 12.0 * self.factor_nnz
 
@@ -213,24 +221,27 @@ class _Pardiso(Factorisation):
     backend = 'pardiso'
     _MTYPE_SPD = 2
 
-    def __init__(self, upper: sp.csr_matrix, threads: int | None = None,
-                 iparm: dict | None = None):
+    def __init__(
+        self, upper: sp.csr_matrix, threads: int | None = None, iparm: dict | None = None
+    ):
         from pypardiso.pardiso_wrapper import PyPardisoSolver
 
         super().__init__(upper.shape[0])
-        if upper.nnz >= 2 ** 31 - 1:
-            raise BackendError(f'solver pardiso: {upper.nnz} non-zeros exceed the 32-bit '
-                               f'interface; use --solver slepc on several ranks')
+        if upper.nnz >= 2**31 - 1:
+            raise BackendError(
+                f'solver pardiso: {upper.nnz} non-zeros exceed the 32-bit '
+                f'interface; use --solver slepc on several ranks'
+            )
         lib = PyPardisoSolver().libmkl  # locates mkl_rt of the mkl wheel
         lib.MKL_Set_Num_Threads(ctypes.c_int(threads or usable_cores()))
         self._pardiso = lib.pardiso
         self._pardiso.restype = None
         self._pt = np.zeros(64, dtype=np.int64)
         self._iparm = np.zeros(64, dtype=np.int32)
-        self._iparm[0] = 1    # iparm(1): our values below, defaults elsewhere
-        self._iparm[1] = 2    # iparm(2): METIS nested dissection
+        self._iparm[0] = 1  # iparm(1): our values below, defaults elsewhere
+        self._iparm[1] = 2  # iparm(2): METIS nested dissection
         self._iparm[17] = -1  # iparm(18): report non-zeros of the factor
-        self._iparm[34] = 1   # iparm(35): zero-based ia, ja
+        self._iparm[34] = 1  # iparm(35): zero-based ia, ja
         for index, value in (iparm or {}).items():
             self._iparm[index] = value
         # Hold the arrays PARDISO reads for the factor's lifetime (phase 33 reads them).
@@ -251,18 +262,30 @@ class _Pardiso(Factorisation):
         f64 = ctypes.c_void_p
         self._pardiso(
             self._pt.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
-            ctypes.byref(ctypes.c_int32(1)), ctypes.byref(ctypes.c_int32(1)),
-            ctypes.byref(ctypes.c_int32(self._MTYPE_SPD)), ctypes.byref(ctypes.c_int32(phase)),
-            ctypes.byref(ctypes.c_int32(self.n)), ctypes.c_void_p(self._data.ctypes.data),
-            self._indptr.ctypes.data_as(i32), self._indices.ctypes.data_as(i32),
-            self._perm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(b.shape[1])),
-            self._iparm.ctypes.data_as(i32), ctypes.byref(ctypes.c_int32(0)),
-            f64(b.ctypes.data), f64(x.ctypes.data), ctypes.byref(error))
+            ctypes.byref(ctypes.c_int32(1)),
+            ctypes.byref(ctypes.c_int32(1)),
+            ctypes.byref(ctypes.c_int32(self._MTYPE_SPD)),
+            ctypes.byref(ctypes.c_int32(phase)),
+            ctypes.byref(ctypes.c_int32(self.n)),
+            ctypes.c_void_p(self._data.ctypes.data),
+            self._indptr.ctypes.data_as(i32),
+            self._indices.ctypes.data_as(i32),
+            self._perm.ctypes.data_as(i32),
+            ctypes.byref(ctypes.c_int32(b.shape[1])),
+            self._iparm.ctypes.data_as(i32),
+            ctypes.byref(ctypes.c_int32(0)),
+            f64(b.ctypes.data),
+            f64(x.ctypes.data),
+            ctypes.byref(error),
+        )
         if error.value != 0:
-            what = {-4: 'zero pivot: the matrix is not positive definite (a free mechanism?)',
-                    -2: 'not enough memory'}.get(error.value, 'see the MKL PARDISO manual')
-            raise BackendError(f'solver pardiso: phase {phase} failed with error '
-                               f'{error.value} ({what})')
+            what = {
+                -4: 'zero pivot: the matrix is not positive definite (a free mechanism?)',
+                -2: 'not enough memory',
+            }.get(error.value, 'see the MKL PARDISO manual')
+            raise BackendError(
+                f'solver pardiso: phase {phase} failed with error {error.value} ({what})'
+            )
         return x
 
     def solve(self, b):
@@ -283,8 +306,9 @@ class _Pardiso(Factorisation):
             pass
 
 
-def factorise(backend: str, upper: sp.csr_matrix, log: Log = None,
-              timings: dict | None = None) -> Factorisation:
+def factorise(
+    backend: str, upper: sp.csr_matrix, log: Log = None, timings: dict | None = None
+) -> Factorisation:
     """Factorise the SPD matrix given by its upper-triangle CSR with ``backend``.
 
     Raises
@@ -294,8 +318,9 @@ def factorise(backend: str, upper: sp.csr_matrix, log: Log = None,
         factorisation (not positive definite, out of memory).
     """
     if backend not in SERIAL:
-        raise BackendError(f"solver {backend}: expected one of {', '.join(SERIAL)} for a "
-                           f'factorisation')
+        raise BackendError(
+            f'solver {backend}: expected one of {", ".join(SERIAL)} for a factorisation'
+        )
     require(backend)
     t0 = time.perf_counter()
     cls = {'pardiso': _Pardiso, 'cholmod': _Cholmod, 'superlu': _SuperLU}[backend]
@@ -306,6 +331,8 @@ def factorise(backend: str, upper: sp.csr_matrix, log: Log = None,
     if log is not None:
         fill = '' if fact.factor_nnz is None else f', factor nnz {fact.factor_nnz}'
         mem = '' if fact.factor_bytes is None else f', ~{fact.factor_bytes / 1e9:.2f} GB'
-        log(f'[fe] factor: {elapsed:.2f} s  {backend}, {fact.n} DOFs, matrix nnz '
-            f'{upper.nnz} (upper){fill}{mem}')
+        log(
+            f'[fe] factor: {elapsed:.2f} s  {backend}, {fact.n} DOFs, matrix nnz '
+            f'{upper.nnz} (upper){fill}{mem}'
+        )
     return fact
