@@ -18,7 +18,6 @@ solver only needs them consistent with the material.
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-import os
 from pathlib import Path
 import re
 
@@ -533,9 +532,7 @@ def _gmsh_session():
 
     gmsh.initialize(interruptible=False)
     gmsh.option.setNumber('General.Terminal', 0)
-    # HXT: gmsh's parallel Delaunay mesher, 2-4x faster than the default one here.
-    gmsh.option.setNumber('Mesh.Algorithm3D', 10)
-    gmsh.option.setNumber('General.NumThreads', len(os.sched_getaffinity(0)))
+    gmsh.option.setNumber('General.NumThreads', 1)
     gmsh.model.add('fe_params')
     return gmsh
 
