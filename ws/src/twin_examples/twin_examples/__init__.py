@@ -1,0 +1,1 @@
+"""Templates to copy: your own controller against the twin (README.md)."""
