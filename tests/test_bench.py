@@ -8,10 +8,11 @@ import subprocess
 from conftest import TWIN
 
 KEYS = ('plant_rtf', 'mujoco_rtf', 'inprocess_rtf', 'graph_rtf', 'graph_rtf_recording',
-        'rclpy_roundtrip_us', 'fe_modal_s')
+        'rclpy_roundtrip_us', 'fe_modal_s', 'fe_modal_free_s')
 NOTE_OF = {'plant_rtf': 'plant', 'mujoco_rtf': 'mujoco', 'inprocess_rtf': 'inprocess',
            'graph_rtf': 'graph', 'graph_rtf_recording': 'graph_recording',
-           'rclpy_roundtrip_us': 'rclpy_roundtrip', 'fe_modal_s': 'fe_modal'}
+           'rclpy_roundtrip_us': 'rclpy_roundtrip', 'fe_modal_s': 'fe_modal',
+           'fe_modal_free_s': 'fe_modal'}
 
 
 def _positive_finite(value) -> bool:

@@ -170,3 +170,23 @@ def test_slepc_rejects_hexahedra_in_one_line():
         r'found 20-node serendipity hexahedron \(S2\)',
     ):
         modal_analysis(model, 2, hexbeam.select_nodes('zmin'), solver='slepc')
+
+
+def test_fe_bench_reports_backend_and_stage_times():
+    """``twin bench``'s FE part on a small arm: mesh to frequencies per case, with the
+    backend and the four stage times (the 100 000-element case runs in ``twin bench``)."""
+    from twin_analysis.bench import _fe_seconds, format_fe_table, machine, run_fe
+
+    fe, notes = run_fe([800], [800])
+    assert notes == {}
+    for boundary, modes in (('clamped', 6), ('free', 10)):
+        (row,) = fe[boundary]
+        assert row['n_modes'] == modes and len(row['frequencies_hz']) == modes
+        assert row['rigid_body_modes'] == (6 if boundary == 'free' else 0)
+        assert set(row['stages_s']) == {'mesh', 'assemble', 'factor', 'iterate'}
+        assert sum(row['stages_s'].values()) <= row['total_s'] + 1e-6
+        assert row['solver'] in solver_backends.SERIAL and row['peak_rss_gb'] > 0
+    assert list(_fe_seconds(fe, 'clamped')) == [str(fe['clamped'][0]['n_elements'])]
+    table = format_fe_table(fe, notes, machine())
+    assert 'clamped, 6 modes' in table and 'free, 10 modes' in table
+    assert f'{fe["free"][0]["solver"]}, ' in table and 'iterate' in table

@@ -76,6 +76,9 @@ def _inverted_msh(tmp_path):
     (['--material', '7e10', '0.33', '0'],
      '--material: material density: expected a finite value > 0, found 0.0'),
     (['--fix', 'nowhere'], "selection 'nowhere': expected one of"),
+    (['--solver', 'superlu', '--mpi', '2'],
+     '--mpi/--hostfile: expected --solver slepc, found --solver superlu'),
+    (['--solver', 'slepc', '--mpi', '0'], '--mpi: expected >= 1 ranks, found 0'),
 ])
 def test_modal_bad_arguments_fail_cleanly_and_write_nothing(tmp_path, extra, match):
     mesh = beam_mesh(0.2, 0.05, 0.05, target_elements=100)

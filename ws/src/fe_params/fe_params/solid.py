@@ -27,6 +27,7 @@ to stderr).
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+import resource
 import time
 from typing import Any
 
@@ -848,4 +849,6 @@ def bench_modal(
             }
         )
         del model, result
+        # The process's peak so far: targets run in ascending size give each its own peak.
+        rows[-1]['peak_rss_gb'] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     return rows

@@ -8,7 +8,8 @@ is what PARDISO (matrix type 2, real SPD) and CHOLMOD read; SuperLU gets the ful
 
 * ``pardiso``: Intel MKL PARDISO through the MKL runtime of the ``mkl`` wheel (found by
   ``pypardiso``), called directly: SPD Cholesky (mtype 2), METIS ordering, zero-based
-  indices, one factorisation (phase 12), solves with phase 33; threads = usable cores.
+  indices, one factorisation (phase 12), solves with phase 33; threads = usable cores
+  from :data:`THREADED_MIN_DOFS` on (one thread below: faster on a shared machine).
 * ``cholmod``: SuiteSparse CHOLMOD (``scikit-sparse`` 0.4.16, built against Debian's
   ``libsuitesparse-dev``): supernodal Cholesky.
 * ``superlu``: SciPy's SuperLU in symmetric mode (always there; slow and memory-hungry
@@ -43,6 +44,7 @@ INSTALL = {
     '(scripts/setup does it when run as root)',
 }
 SUPERLU_WARN_DOFS = 100_000
+THREADED_MIN_DOFS = 100_000
 # Peak factor memory [bytes] ≈ C (n / 10⁵)^(4/3) (nested dissection in 3D: nnz(L) ~ n^(4/3)),
 # C fitted to P2-tetrahedron arm meshes (docs/performance.md, FE section).
 _FACTOR_BYTES_AT_1E5 = {'pardiso': 0.55e9, 'cholmod': 0.6e9, 'superlu': 2.5e9}
@@ -233,7 +235,11 @@ class _Pardiso(Factorisation):
                 f'interface; use --solver slepc on several ranks'
             )
         lib = PyPardisoSolver().libmkl  # locates mkl_rt of the mkl wheel
-        lib.MKL_Set_Num_Threads(ctypes.c_int(threads or usable_cores()))
+        if threads is None:
+            # Threads pay off on large factors only; on a busy machine a small solve on
+            # several threads is several times slower than on one.
+            threads = usable_cores() if self.n >= THREADED_MIN_DOFS else 1
+        lib.MKL_Set_Num_Threads(ctypes.c_int(threads))
         self._pardiso = lib.pardiso
         self._pardiso.restype = None
         self._pt = np.zeros(64, dtype=np.int64)

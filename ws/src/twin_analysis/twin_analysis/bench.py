@@ -14,8 +14,11 @@ table that ``twin bench`` prints and writes as JSON:
   bag recorder;
 * ``rclpy_roundtrip_us``: median and p90 of a ping-pong of a ``sensor_msgs/JointState`` (6
   joints) between two processes (:func:`bench_roundtrip`), the floor of one lockstep hop;
-* ``fe_modal_s``: the FE modal solve time by element count
-  (``fe_params.solid.bench_modal``), or ``None`` with the reason;
+* ``fe_modal_s``: the FE modal analysis of the parametric arm, mesh to frequencies, by
+  element count (clamped base, 6 modes; ``fe_params.solid.bench_modal``), or ``None`` with
+  the reason; ``fe_modal_free_s`` the same free-free with 10 modes (rigid-body modes
+  deflated); ``details['fe_modal']`` has the backend, stage times (mesh, assemble, factor,
+  iterate) and peak memory of each case;
 * ``plant_rtf_fast``, ``inprocess_rtf_fast``, ``graph_rtf_fast``,
   ``graph_rtf_recording_fast``: the same with ``twin_plant/config/fast_plant.yaml`` (the
   plant's exponential RK4 at 2 sub-steps instead of 32 RK4 sub-steps).
@@ -277,24 +280,27 @@ def bench_roundtrip(count: int = 2000, warmup: int = 100, timeout_s: float = 60.
 
 
 # -- FE ----------------------------------------------------------------------------------
-def bench_fe(n_elements_targets: Sequence[int]) -> tuple[dict | None, str]:
-    """``fe_params.solid.bench_modal(targets)`` if it exists; else ``(None, reason)``."""
+def bench_fe(n_elements_targets: Sequence[int], free_targets: Sequence[int] = (),
+             solver: str = 'auto', say: Callable[[str], None] | None = None
+             ) -> tuple[dict | None, str]:
+    """The parametric arm's modal solve, mesh to frequencies (``fe_params.solid.bench_modal``):
+    clamped at the base with 6 modes at ``n_elements_targets``, free-free (rigid-body modes
+    deflated) with 10 modes at ``free_targets``; ``(None, reason)`` when FE is missing."""
     try:
-        from fe_params import solid
+        from fe_params.solid import bench_modal
     except ImportError as exc:
         return None, f'fe_params.solid not available ({exc})'
-    bench_modal = getattr(solid, 'bench_modal', None)
-    if bench_modal is None:
-        return None, 'fe_params.solid has no bench_modal'
-    result = bench_modal(list(n_elements_targets))
-    return result, ''
+    clamped = bench_modal(list(n_elements_targets), 6, solver=solver, log=say)
+    free = bench_modal(list(free_targets), 10, solver=solver, free=True, log=say)
+    return {'clamped': clamped, 'free': free}, ''
 
 
 # -- the table ---------------------------------------------------------------------------
 FULL = {'plant_s': 2.0, 'mujoco_s': 2.0, 'inprocess_s': 2.0, 'graph_s': 5.0,
-        'roundtrips': 2000, 'fe_targets': (3000, 6000, 12000)}
+        'roundtrips': 2000, 'fe_targets': (12_000, 50_000, 100_000),
+        'fe_free_targets': (100_000,)}
 QUICK = {'plant_s': 0.05, 'mujoco_s': 0.05, 'inprocess_s': 0.05, 'graph_s': 0.3,
-         'roundtrips': 100, 'fe_targets': (2000, 3000, 4000)}
+         'roundtrips': 100, 'fe_targets': (2000, 3000), 'fe_free_targets': (2000,)}
 
 
 def _attempt(name: str, notes: dict, func: Callable[[], dict], say) -> dict | None:
@@ -314,13 +320,15 @@ def _fast_files() -> list[Path]:
     return scenario_files(None, 'no_load', [fast_param_file()])
 
 
-def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None) -> dict:
+def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
+              params: dict | None = None, fe_solver: str = 'auto') -> dict:
     """Every layer in one run; keys as the module docstring, plus the same layers with
     ``config/fast_plant.yaml`` (``*_fast``: the exponential RK4 at 2 sub-steps),
-    ``details``, ``notes`` (reasons for ``None`` values) and ``machine``."""
+    ``details``, ``notes`` (reasons for ``None`` values) and ``machine``. ``params``
+    overrides :data:`FULL` / :data:`QUICK`."""
     from twin_plant.bench import bench_plant, default_param_files, fast_param_file
 
-    p = QUICK if quick else FULL
+    p = params or (QUICK if quick else FULL)
     notes: dict[str, str] = {}
     repeats = 1 if quick else 3
     plant = _attempt('plant', notes, lambda: bench_plant(p['plant_s'], repeats=repeats), say)
@@ -341,13 +349,8 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None)
         p['graph_s'], record=True, param_files=_fast_files()), say)
     roundtrip = _attempt('rclpy_roundtrip', notes, lambda: bench_roundtrip(
         p['roundtrips'], warmup=20 if quick else 100), say)
-    say('[twin bench] fe_modal ...')
-    try:
-        fe, reason = bench_fe(p['fe_targets'])
-    except Exception as exc:
-        fe, reason = None, f'{type(exc).__name__}: {exc}'
-    if fe is None:
-        notes['fe_modal'] = reason
+    fe, fe_notes = run_fe(p['fe_targets'], p['fe_free_targets'], fe_solver, say)
+    notes.update(fe_notes)
 
     def get(d, key):
         return None if d is None else d[key]
@@ -360,7 +363,8 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None)
         'graph_rtf_recording': get(graph_rec, 'rtf'),
         'rclpy_roundtrip_us': None if roundtrip is None else {
             'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
-        'fe_modal_s': _fe_seconds(fe),
+        'fe_modal_s': _fe_seconds(fe, 'clamped'),
+        'fe_modal_free_s': _fe_seconds(fe, 'free'),
         'plant_rtf_fast': get(plant_fast, 'rtf'),
         'inprocess_rtf_fast': get(inprocess_fast, 'rtf'),
         'graph_rtf_fast': get(graph_fast, 'rtf'),
@@ -376,21 +380,53 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None)
     }
 
 
-def _fe_seconds(fe) -> dict | None:
-    """``{n_elements: seconds}`` from what ``bench_modal`` returned (a mapping, or a list of
-    records with ``n_elements`` and a time key)."""
-    if fe is None:
+def run_fe(targets: Sequence[int], free_targets: Sequence[int] = (), solver: str = 'auto',
+           say: Callable[[str], None] = lambda _s: None) -> tuple[dict | None, dict]:
+    """``bench_fe`` with a failure turned into a note: ``(fe or None, notes)``."""
+    say('[twin bench] fe_modal ...')
+    try:
+        fe, reason = bench_fe(targets, free_targets, solver, say)
+    except Exception as exc:  # a failed layer is reported in the table, not fatal
+        fe, reason = None, f'{type(exc).__name__}: {" ".join(str(exc).split())[:3000]}'
+    return fe, ({} if fe is not None else {'fe_modal': reason})
+
+
+def _fe_seconds(fe: dict | None, boundary: str) -> dict | None:
+    """``{n_elements: mesh-to-frequencies seconds}`` of one boundary condition."""
+    if fe is None or not fe[boundary]:
         return None
-    if isinstance(fe, dict) and all(isinstance(v, (int, float)) for v in fe.values()):
-        return {str(k): float(v) for k, v in fe.items()}
-    rows = fe.get('rows', fe) if isinstance(fe, dict) else fe
-    out = {}
-    for row in rows:
-        n = row.get('n_elements')
-        seconds = next((row[k] for k in ('modal_s', 'solve_s', 'seconds', 'time_s', 'wall_s')
-                        if k in row), None)
-        out[str(n)] = None if seconds is None else float(seconds)
-    return out
+    return {str(row['n_elements']): float(row['total_s']) for row in fe[boundary]}
+
+
+def fe_rows(fe: dict | None, notes: dict) -> list[tuple[str, str, str]]:
+    """Table rows of the FE benchmark: one per case, with backend and stage times."""
+    if fe is None:
+        return [('FE modal, mesh to frequencies [s]', 'null', notes.get('fe_modal', ''))]
+    rows = []
+    for boundary in ('clamped', 'free'):
+        for row in fe[boundary]:
+            st = row['stages_s']
+            rows.append((f'FE modal {row["n_elements"]} tets, {boundary}, {row["n_modes"]} '
+                         f'modes [s]', f'{row["total_s"]:.1f}',
+                         f'{row["solver"]}, {row["n_dofs"]} DOFs; mesh {st["mesh"]:.1f}, '
+                         f'assemble {st["assemble"]:.1f}, factor {st["factor"]:.1f}, iterate '
+                         f'{st["iterate"]:.1f} s; peak RSS {row["peak_rss_gb"]:.1f} GB'))
+    return rows
+
+
+def format_fe_table(fe: dict | None, notes: dict, machine_info: dict) -> str:
+    """The table of ``twin bench --fe-only``."""
+    return _table(fe_rows(fe, notes), machine_info)
+
+
+def _table(rows: list[tuple[str, str, str]], m: dict) -> str:
+    width = max(len(r[0]) for r in rows)
+    lines = [f'{"quantity":<{width}}  {"value":>8}  notes',
+             f'{"-" * width}  {"-" * 8}  -----']
+    lines += [f'{a:<{width}}  {b:>8}  {c}' for a, b, c in rows]
+    lines.append(f'(real-time factors = sim s / wall s; {m["nproc"]} CPUs, {m["cpu_model"]}, '
+                 f'load average {m["load_average"]})')
+    return '\n'.join(lines)
 
 
 def format_table(result: dict) -> str:
@@ -439,20 +475,8 @@ def format_table(result: dict) -> str:
                  'null' if rt is None else f'{rt["median"]:.0f}',
                  notes.get('rclpy_roundtrip') or f'median; p90 {rt["p90"]:.0f} us, '
                  f'{d["rclpy_roundtrip"]["count"]} pings'))
-    fe = result['fe_modal_s']
-    if fe is None:
-        rows.append(('FE modal solve [s]', 'null', notes.get('fe_modal', '')))
-    else:
-        for n, seconds in fe.items():
-            rows.append((f'FE modal solve, {n} elements [s]', num(seconds, '{:.3g}'), ''))
-    width = max(len(r[0]) for r in rows)
-    lines = [f'{"quantity":<{width}}  {"value":>8}  notes',
-             f'{"-" * width}  {"-" * 8}  -----']
-    lines += [f'{a:<{width}}  {b:>8}  {c}' for a, b, c in rows]
-    m = result['machine']
-    lines.append(f'(real-time factors = sim s / wall s; {m["nproc"]} CPUs, {m["cpu_model"]}, '
-                 f'load average {m["load_average"]})')
-    return '\n'.join(lines)
+    rows += fe_rows(d['fe_modal'], notes)
+    return _table(rows, result['machine'])
 
 
 def write_json(result: dict, path: Path) -> None:
