@@ -156,3 +156,42 @@ def test_eigenvalue_report_is_consistent():
         _structure('paper_as_printed'), Q_POSE, LoopGains.from_lambda(20.0), delay_ticks=1
     ).report()
     assert delayed.z.size == z.size + 6
+
+
+@pytest.mark.parametrize('pset', ['paper_as_printed', 'paper_self_consistent'])
+def test_shipped_gains_are_stable_at_every_pose_of_the_trajectory(pset):
+    """The shipped controller files of each parameter set (its mode: the paper's law for the
+    printed set, plus the flexible-joint term for the self-consistent one) give a stable
+    sampled loop at 16 poses of the shipped trajectory, without payload and with the 5 kg
+    unknown and known to the controller."""
+    from trajectory.reference import ReferenceConfig, ReferenceGenerator
+    from twin_bringup.scenarios import param_files
+    from twin_controller.analysis import PAPER_CASES
+
+    files = param_files(pset, 'no_load')
+    flat = read_node_params(files, 'controller_node')
+    structure = StructuralParams.from_params(flat)
+    config = ControllerConfig.from_params(flat, structure)
+    assert config.uses_motor_state == (pset == 'paper_self_consistent')
+    reference = ReferenceGenerator(
+        ReferenceConfig.from_params(read_node_params(files, 'reference_node'))
+    )
+    poses = reference.sample(np.linspace(reference.start_time_s, reference.end_time_s, 16))[0]
+    gains = LoopGains.from_config(config)
+    worst = 0.0
+    for q0 in poses:
+        for case in PAPER_CASES:
+            loop = linearise(
+                structure,
+                q0,
+                gains,
+                config.control_period_s,
+                payload=case.payload,
+                payload_known=case.payload_known,
+            )
+            rho = loop.report(duration_s=0.2).spectral_radius
+            assert rho < 1.0, f'{pset}, {case.name}, q0 = {q0}: max |z| = {rho}'
+            worst = max(worst, rho)
+    print(f'{pset}: worst max |z| = {worst:.5f}')
+    # and the margin the design asked for: every mode decays at >= 1 1/s
+    assert worst < np.exp(-1.0 * config.control_period_s)

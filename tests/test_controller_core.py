@@ -21,16 +21,26 @@ from twin_controller.computed_torque import (
 )
 
 CONTROLLER_YAML = ROOT / 'ws/src/twin_controller/config/controller.yaml'
+# The law's mechanics are tested with the moderate lambda = 20 gains (the named alternative):
+# on the random states below their commands stay inside the torque limit, while the shipped
+# design's stiffness (Kp = 161120 1/s^2) saturates them.
+TRIPLE_POLE_20 = ROOT / 'ws/src/twin_controller/config/controller_triple_pole_20.yaml'
 TS = 1e-3
 
 
 @pytest.fixture(scope='module')
 def flat():
-    return read_node_params([PAPER_PARAMS, CONTROLLER_YAML], 'controller_node')
+    return read_node_params([PAPER_PARAMS, CONTROLLER_YAML, TRIPLE_POLE_20], 'controller_node')
 
 
 @pytest.fixture(scope='module')
 def config(flat, structure):
+    return ControllerConfig.from_params(flat, structure, origin=str(TRIPLE_POLE_20))
+
+
+@pytest.fixture(scope='module')
+def shipped_config(structure):
+    flat = read_node_params([PAPER_PARAMS, CONTROLLER_YAML], 'controller_node')
     return ControllerConfig.from_params(flat, structure, origin=str(CONTROLLER_YAML))
 
 
@@ -41,11 +51,16 @@ def _state(seed: int = 0):
             rng.normal(size=6))
 
 
-def test_shipped_config_is_the_documented_design(config, structure):
+def test_shipped_config_is_the_documented_design(shipped_config, structure):
+    config = shipped_config
     assert config.mode == 'regression'
     assert config.control_period_s == TS
-    # critically damped triple pole at -20 rad/s on every joint
-    np.testing.assert_allclose(config.error_dynamics_poles, -20.0, atol=1e-3)
+    # the designed pole pattern (s + 2)(s^2 + 2 0.7 400 s + 400^2) on every joint
+    expected = np.sort_complex(np.roots(np.polymul([1.0, 2.0], [1.0, 560.0, 400.0 ** 2])))
+    for poles in config.error_dynamics_poles:
+        np.testing.assert_allclose(np.sort_complex(poles), expected, rtol=1e-9)
+    np.testing.assert_array_equal(config.motor_damping_nms_per_rad, 0.0)  # the paper's law
+    assert not config.uses_motor_state
     assert config.modal_omega_rad_s == tuple(structure.modal_omega_rad_s[:2])
     assert config.modal_damping_ratio == structure.modal_damping_ratio[0]
     w1, w2 = config.modal_omega_rad_s
@@ -345,3 +360,28 @@ def test_estimates_stay_bounded_under_a_bounded_disturbance(sigma, config, struc
         assert late <= 1.02 * early                   # not growing: ultimately bounded
     else:
         assert late > 1.2 * early                     # drift without the leakage
+
+
+def test_motor_damping_term_is_collocated_and_needs_the_motor_velocity(config, structure):
+    """The flexible-joint term (beyond the paper): tau gains -B_c (thd - qd) before the clip,
+    and the command refuses to run without thd."""
+    b_c = np.array([0.3, 0.2, 0.1, 0.05, 0.02, 0.005])
+    damped = replace(config, motor_damping_nms_per_rad=b_c)
+    assert damped.uses_motor_state and not config.uses_motor_state
+    q, qd, q_des, qd_des, qdd_des = _state(3)
+    q_des = q + 1e-4  # small errors: no saturation
+    thetad = qd + np.array([0.5, -0.4, 0.3, -0.2, 0.1, -0.05])
+    plain = ComputedTorqueController(config, structure).command(0.0, q, qd, q_des, qd_des,
+                                                                qdd_des)
+    law = ComputedTorqueController(damped, structure)
+    tau = law.command(0.0, q, qd, q_des, qd_des, qdd_des, thetad=thetad)
+    assert np.all(np.abs(plain) < config.torque_limit_nm)
+    np.testing.assert_allclose(tau, plain - b_c * (thetad - qd), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ControllerInputError, match='thetad: expected the motor velocity'):
+        ComputedTorqueController(damped, structure).command(0.0, q, qd, q_des, qd_des,
+                                                            qdd_des)
+    with pytest.raises(ControllerInputError, match=r'thetad\[1\]'):
+        bad = thetad.copy()
+        bad[1] = np.nan
+        ComputedTorqueController(damped, structure).command(0.0, q, qd, q_des, qd_des,
+                                                            qdd_des, thetad=bad)

@@ -10,6 +10,7 @@ from twin_bringup.scenarios import Disturbance, param_files
 from twin_common.params_file import ParamsError
 
 HOLD_FROM_S = 3.0      # 1.5 s after the 1.5 s motion ends: the "steady state" of a 5 s run
+TRIPLE_POLE_20 = ROOT / 'ws/src/twin_controller/config/controller_triple_pole_20.yaml'
 
 
 def _settling_time(t, q, q_final, step, band=0.02):
@@ -38,7 +39,8 @@ def test_no_load_settles_within_2_s_without_overshoot():
     np.testing.assert_allclose(settling, reference_settling, atol=0.005)
     assert np.all(overshoot < 1e-4)
     assert np.abs(result.e).max() < 1e-3 * np.abs(step).min()
-    assert np.abs(result.q[-1] - q_final).max() < 1e-9
+    # the integral pole of the design sits at -2 1/s: 3.5 s after the motion ~1e-8 rad remain
+    assert np.abs(result.q[-1] - q_final).max() < 1e-7
     # no load: the error stays inside the dead zone, so regression = conventional exactly
     assert not result.adapting.any()
     np.testing.assert_array_equal(result.theta_norm, 0.0)
@@ -73,8 +75,10 @@ def _linear_error_poles(cores, q):
     return np.linalg.eigvals(A)
 
 
-def test_unknown_payload_regression_vs_conventional(tmp_path):
-    """Same gains, 0.5 kg at the tool (about the arm's own mass) that the model does not know.
+def test_unknown_payload_regression_vs_conventional_with_the_previous_gains(tmp_path):
+    """The previous gains (lambda = 20 triple pole, ``controller_triple_pole_20.yaml``), the
+    same in both modes, 0.5 kg at the tool (about the arm's own mass) that the model does not
+    know.
 
     Physics: the computed-torque PID's torque-level stiffness is ``M_c Kp``: ~20 N m/rad at
     joint 2 but only ~0.6 N m/rad at the light wrist joints 4, 5. The unmodelled payload on the
@@ -88,12 +92,12 @@ def test_unknown_payload_regression_vs_conventional(tmp_path):
     """
     payload = tmp_path / 'payload_0.5kg.yaml'
     payload.write_text('plant_node:\n  ros__parameters:\n    plant.payload.mass_kg: 0.5\n')
-    files = param_files(scenario='payload', extra=[payload])
+    files = param_files(scenario='payload', extra=[TRIPLE_POLE_20, payload])
     cores = build_cores(files)
     assert cores.plant.config.payload.mass_kg == 0.5
     q_final = cores.reference.sample(HOLD_FROM_S)[0]
     assert _linear_error_poles(cores, q_final).real.max() > 0.1
-    no_load = build_cores(param_files(scenario='no_load'))
+    no_load = build_cores(param_files(scenario='no_load', extra=[TRIPLE_POLE_20]))
     assert _linear_error_poles(no_load, q_final).real.max() < -15.0
 
     steady = {}
@@ -112,6 +116,22 @@ def test_unknown_payload_regression_vs_conventional(tmp_path):
     assert conventional > 0.3            # the conventional loop is far off (unstable)
     assert regression < 0.15 * conventional
     assert np.all(steady['regression'] < steady['conventional'])
+
+
+def test_designed_gains_hold_the_unknown_5_kg_payload():
+    """The shipped (designed) gains: the paper's 5 kg, unknown to the controller, is held in
+    both modes (the rigid linearisation above is stable; the old gains lose the arm)."""
+    files = param_files(scenario='payload')
+    cores = build_cores(files)
+    assert cores.plant.config.payload.mass_kg == 5.0
+    q_final = cores.reference.sample(HOLD_FROM_S)[0]
+    assert _linear_error_poles(cores, q_final).real.max() < -1.0
+    result = run_inprocess(files, 3.5)
+    hold = result.t >= HOLD_FROM_S
+    print(f'5 kg, regression: max |e| {np.abs(result.e).max(axis=0)} rad, over t >= 3 s '
+          f'{np.abs(result.e[hold]).max(axis=0)} rad')
+    assert np.abs(result.e).max() < 0.05
+    assert np.abs(result.e[hold]).max() < 1e-3
 
 
 def test_estimates_bounded_under_the_10_nm_disturbance():

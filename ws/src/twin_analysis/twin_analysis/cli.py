@@ -18,6 +18,7 @@ _COMMANDS = (
     'twin_analysis.commands.foxglove',
     'twin_analysis.commands.sweep',
     'twin_analysis.commands.experiment',
+    'twin_analysis.commands.control',
     'twin_analysis.commands.bench',
     'fe_params.cli.fe',
 )

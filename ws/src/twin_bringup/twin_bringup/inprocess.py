@@ -5,8 +5,9 @@ function calls. For ticks ``k = 0 .. N-1``:
 
 1. the plant's state at ``t_k`` (``/joint_states``, ``/motor_states``);
 2. ``reference(t_k) = ReferenceGenerator.sample(t_k)`` (``/reference``);
-3. ``tau_k = ComputedTorqueController.command(t_k, q, qd, q_des, qd_des, qdd_des)``
-   (``/effort_command``, ``/controller/adaptation``);
+3. ``tau_k = ComputedTorqueController.command(t_k, q, qd, q_des, qd_des, qdd_des,
+   thetad=thd)`` (``/effort_command``, ``/controller/adaptation``; ``thd`` from
+   ``/motor_states``, used by the flexible-joint term only);
 4. ``plant.step(tau_k)``: ``[t_k, t_k + Ts]`` with ``tau_k`` and the disturbance of that
    period held (``/disturbance``).
 
@@ -188,7 +189,8 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
             plant.joint_torque, plant.theta, plant.thetad)
         q_des, qd_des, qdd_des = reference.sample(t_k)
         a['q_des'][k], a['qd_des'][k], a['qdd_des'][k] = q_des, qd_des, qdd_des
-        tau = controller.command(t_k, q, qd, q_des, qd_des, qdd_des, out=a['tau_cmd'][k])
+        tau = controller.command(t_k, q, qd, q_des, qd_des, qdd_des, out=a['tau_cmd'][k],
+                                 thetad=a['thetad'][k])
         diagnostics = controller.diagnostics
         a['theta_norm'][k] = diagnostics.theta_norm
         a['adapting'][k] = diagnostics.adapting

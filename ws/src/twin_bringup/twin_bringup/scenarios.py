@@ -19,6 +19,12 @@ DEFAULTS = (
     ('twin_controller', 'controller.yaml'),
 )
 PARAMETER_SETS = ('paper_as_printed', 'paper_self_consistent')
+# The controller mode a shipped parameter set runs in: files applied after controller.yaml.
+# The self-consistent set's lightly damped joints need the flexible-joint term (beyond the
+# paper; twin_controller/README.md, "Lightly damped joints").
+SET_CONTROLLER_FILES = {
+    'paper_self_consistent': (('twin_controller', 'controller_flexible_joint.yaml'),),
+}
 
 
 def scenario_dir() -> Path:
@@ -59,9 +65,12 @@ def structure_file(params: str | Path | None) -> Path:
 
 def param_files(params: str | Path | None = None, scenario: str | None = 'no_load',
                 extra: list[Path] | tuple = ()) -> list[Path]:
-    """The ordered params files of a run."""
+    """The ordered params files of a run: structure, package defaults, the set's controller
+    mode (:data:`SET_CONTROLLER_FILES`), scenario, extra."""
     files = [structure_file(params)]
     files += [share_file(pkg, 'config', name) for pkg, name in DEFAULTS]
+    files += [share_file(pkg, 'config', name)
+              for pkg, name in SET_CONTROLLER_FILES.get(str(params), ())]
     if scenario is not None:
         files.append(scenario_file(scenario))
     files += [Path(p) for p in extra]

@@ -12,18 +12,25 @@ controller_node:
       mode: regression
       # Ts of eqs. (17) and (23) [s]; equals the plant's control period (paper: 1 ms).
       control_period_s: 0.001
-      # PID gains of eq. (18) on the acceleration level. With a model equal to the plant the
-      # error obeys e''' + Kv e'' + Kp e' + Ki e = 0; we place a critically damped triple
-      # pole at s = -lambda: Kv = 3 lambda, Kp = 3 lambda^2, Ki = lambda^3, lambda = 20 rad/s
-      # for every joint (no overshoot of the error dynamics; 2 % settling of an initial
-      # error ~ 8.4 / lambda = 0.42 s, so tracking of the 1.5 s quintic is limited by the
-      # reference, not by the loop). lambda is kept well below the joint dynamics: the
-      # crossover ~ Kv = 60 rad/s is below the lowest link-on-spring mode sqrt(K2 / M22) =
-      # 72 rad/s, ~9x below the lowest motor-side mode (541 rad/s, joint 2) and ~7x below
-      # the paper's omega1 = 410 rad/s, and ~50x below the Nyquist frequency pi / Ts.
-      kp: [1200.0, 1200.0, 1200.0, 1200.0, 1200.0, 1200.0]   # 1/s^2
-      kv: [60.0, 60.0, 60.0, 60.0, 60.0, 60.0]               # 1/s
-      ki: [8000.0, 8000.0, 8000.0, 8000.0, 8000.0, 8000.0]   # 1/s^3
+      # PID gains of eq. (18) on the acceleration level, the same on every joint and in both
+      # modes, chosen by the closed-loop design (twin_controller/design.py, `twin tune`;
+      # ws/src/twin_controller/README.md, "Design"): the sampled (Ts, zero-order hold) loop of
+      # the two-mass plant linearised at 7 poses of the shipped trajectory, with no payload
+      # and with 5 kg unknown / known to the controller. Pole pattern of the nominal error
+      # dynamics (s + lambda_i)(s^2 + 2 zeta lambda s + lambda^2), lambda = 400 rad/s,
+      # zeta = 0.7, lambda_i = 2 1/s: Kv = lambda_i + 2 zeta lambda, Kp = lambda^2 +
+      # 2 zeta lambda lambda_i, Ki = lambda_i lambda^2. Of the 144 grid points this one
+      # rejects a 10 N m step on joint 2 best (linear peaks 0.016 / 0.032 / 0.059 rad at
+      # joints 1-3) while every loop has all modes decaying at >= 1 1/s (max |z| 0.9983), a
+      # gain margin >= 2 both ways, stays stable with the command one period late, and needs
+      # <= 13.9 N m of the 25 N m limit. The printed D = 0.02 K makes each joint a damper
+      # above K/D = 50 rad/s, which is why a link-side loop this stiff is stable at all.
+      kp: [161120.0, 161120.0, 161120.0, 161120.0, 161120.0, 161120.0]   # 1/s^2
+      kv: [562.0, 562.0, 562.0, 562.0, 562.0, 562.0]                     # 1/s
+      ki: [320000.0, 320000.0, 320000.0, 320000.0, 320000.0, 320000.0]   # 1/s^3
+      # Flexible-joint term tau -= B_c (thd - qd) [N m s/rad], beyond the paper: 0 here (the
+      # paper's law); config/controller_flexible_joint.yaml sets it for lightly damped joints.
+      motor_damping: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       # Diagonal of Gamma (eq. 23) for phi = [qdd_d, ed, e, w1^2 e, w2^2 e, 2 z w1 ed,
       # 2 z w2 ed] (eq. 20). Normalised so that the three copies of e and of ed adapt alike:
       # Gamma = [gM, gD, gP, gP / w1^4, gP / w2^4, gD / (2 z w1)^2, gD / (2 z w2)^2] with
@@ -31,10 +38,9 @@ controller_node:
       # gM = 10, gD = 10, gP = 3000. The estimates then act on the torque level as an
       # adaptive stiffness (rate 3 gP e^2), an adaptive damping (~ 3 gD e^2 / 2, its sign
       # not guaranteed: the ed e gradient) and an inertia feed-forward (times qdd_d).
-      # gP keeps the adaptive stiffness of the lightest joint below the sampling-delay
-      # limit kP / m_i < 2 Kv / Ts for errors up to 0.3 rad; in the disturbance run the
-      # wrist (joint 6, m = 3.9e-5 kg m^2) diverged at 10 gP and at 10 gD, so both sit a
-      # decade below the observed divergence.
+      # These adaptation settings were chosen with the earlier lambda = 20 gains
+      # (controller_triple_pole_20.yaml: there the wrist diverged at 10 gP and at 10 gD in
+      # the disturbance run, so both sit a decade below that) and are kept unchanged.
       gamma: [10.0, 10.0, 3000.0, 1.060418900704397e-07, 6.791899316678718e-08,
               0.14863398141522548, 0.11895289085634135]
       # Gamma_i = s_i Gamma: s_i = nominal inertia (M_ii(q=0) + J_i) / that of joint 2, so
@@ -52,11 +58,12 @@ controller_node:
       # above every torque a stable run needs (10 N m disturbance on joint 2 plus gravity,
       # 5 kg payload gravity <= 15 N m); it only bounds a misbehaving loop.
       torque_limit_nm: [25.0, 25.0, 25.0, 25.0, 25.0, 25.0]
-      # Anti-windup clamp of e_int [rad s]: holding the 10 N m disturbance on joint 2 at the
-      # final pose needs e_int = M(q_f)^-1 [0, 10, 0, 0, 0, 0] / Ki, up to 0.87 rad s (joint
-      # 3, through the coupling of M); the clamp is ~2x that. Plus conditional integration:
-      # no integration while saturated in the direction of e.
-      integral_limit: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
+      # Anti-windup clamp of e_int [rad s]: holding a pose with 5 kg unknown needs up to
+      # 0.011 rad s and the 10 N m disturbance up to 0.029 (M_c^-1 [0, 10, 0, 0, 0, 0] / Ki,
+      # joint 3 through the coupling of M); with the flexible-joint gains 0.046 and 0.12.
+      # The clamp is ~3x the larger need. Plus conditional integration: no integration while
+      # saturated in the direction of e.
+      integral_limit: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
       # M(q) + J: below the joint resonances motor and link move together, so the rigid
       # model of the two-mass joint has the rotor inertia J on the diagonal (Pinocchio
       # armature). false = links only, as in the paper's text.

@@ -8,7 +8,10 @@ reference ``q_des, qd_des, qdd_des`` of the same tick:
 3. ``a_eq = qdd_des + Kv ed + Kp e + Ki e_int`` (eq. 18);
 4. ``tau_base = M(q) a_eq + C(q, qd) qd_des`` (eq. 19);
 5. ``phi_i`` (eq. 20) and ``tau_reg_i = phi_i^T theta_hat_i(k)`` (eq. 21);
-6. ``tau = tau_base + alpha_reg tau_reg + G(q)`` (eq. 24), clipped to ``+-torque_limit``;
+6. ``tau = tau_base + alpha_reg tau_reg + G(q) - B_c (thd - qd)`` (eq. 24; the last term,
+   collocated motor-side damping on the measured motor velocity ``thd``, is *beyond the
+   paper*, a flexible-joint practice for lightly damped joints; ``B_c = 0`` is the paper's
+   law), clipped to ``+-torque_limit``;
 7. then the estimate moves to ``theta_hat(k+1)`` by eq. (23) with ``phi(k), e(k)``.
 
 Timing convention (the paper leaves it open): the torque of tick ``k`` uses the estimate
@@ -66,6 +69,8 @@ PARAMETERS = {
     'integral_limit': ('rad s', 'clamp of the integrated error per joint (anti-windup)'),
     'rotor_inertia_in_model': ('-', 'add the rotor inertias J to M(q) (rigid limit of the '
                                     'elastic joint)'),
+    'motor_damping': ('N m s/rad', 'collocated motor-side damping B_c per joint, '
+                                   'tau -= B_c (thd - qd) (beyond the paper; 0 = its law)'),
 }
 
 
@@ -128,6 +133,9 @@ class ControllerConfig:
         ``zeta`` of eq. (20): the structural set's first modal damping ratio [-].
     rotor_inertia_in_model : bool
         Whether ``M`` includes the rotor inertias ``J``.
+    motor_damping_nms_per_rad : ndarray, shape (6,)
+        ``B_c`` of the flexible-joint term ``-B_c (thd - qd)`` [N m s/rad] (beyond the
+        paper; all 0 = the paper's law, which needs no motor state).
     """
 
     mode: str
@@ -145,6 +153,7 @@ class ControllerConfig:
     modal_omega_rad_s: tuple[float, float]
     modal_damping_ratio: float
     rotor_inertia_in_model: bool = True
+    motor_damping_nms_per_rad: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
     origin: str = field(default='<params>', compare=False)
 
     def __post_init__(self):
@@ -179,6 +188,8 @@ class ControllerConfig:
                 self.modal_omega_rad_s, 'modal.omega_rad_s', o, 2, 'positive')),
             'modal_damping_ratio': _scalar(self.modal_damping_ratio, 'modal.damping_ratio',
                                            o, 'nonnegative'),
+            'motor_damping_nms_per_rad': _array(self.motor_damping_nms_per_rad,
+                                                k + 'motor_damping', o, N_JOINTS, 'nonnegative'),
         }
         if not isinstance(self.rotor_inertia_in_model, (bool, np.bool_)):
             raise ControllerConfigError(f"{o}: key '{k}rotor_inertia_in_model': expected a "
@@ -190,6 +201,11 @@ class ControllerConfig:
     def adapts(self) -> bool:
         """Whether eq. (23) runs (``regression`` mode)."""
         return self.mode == 'regression'
+
+    @property
+    def uses_motor_state(self) -> bool:
+        """Whether the command needs the motor velocity ``thd`` (``B_c != 0``)."""
+        return bool(np.any(self.motor_damping_nms_per_rad > 0))
 
     @property
     def gamma_matrix(self) -> np.ndarray:
@@ -247,7 +263,9 @@ class ControllerConfig:
             integral_limit_rad_s=get('integral_limit'),
             modal_omega_rad_s=tuple(structure.modal_omega_rad_s[:2]),
             modal_damping_ratio=float(structure.modal_damping_ratio[0]),
-            rotor_inertia_in_model=get('rotor_inertia_in_model'), origin=origin)
+            rotor_inertia_in_model=get('rotor_inertia_in_model'),
+            motor_damping_nms_per_rad=params.get(PREFIX + 'motor_damping', np.zeros(N_JOINTS)),
+            origin=origin)
 
 
 @dataclass(frozen=True)
@@ -299,6 +317,7 @@ class ComputedTorqueController:
         self.data = self.model.createData()
         n = N_JOINTS
         self._alpha = config.effective_alpha_reg
+        self._motor_term = config.uses_motor_state
         self._gamma = config.gamma_matrix
         self._e, self._ed, self._a_eq = np.zeros(n), np.zeros(n), np.zeros(n)
         self._e_int = np.zeros(n)
@@ -351,7 +370,7 @@ class ComputedTorqueController:
 
     def command(self, t: float, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray,
                 qd_des: np.ndarray, qdd_des: np.ndarray,
-                out: np.ndarray | None = None) -> np.ndarray:
+                out: np.ndarray | None = None, thetad: np.ndarray | None = None) -> np.ndarray:
         """Motor torque command of one tick (eqs. 16-24), then the update of eq. (23).
 
         Parameters
@@ -364,6 +383,9 @@ class ComputedTorqueController:
             Reference of the same tick [rad, rad/s, rad/s^2].
         out : ndarray, shape (6,), optional
             Receives the command (otherwise a new array is returned).
+        thetad : ndarray, shape (6,), optional
+            Measured motor velocity [rad/s] (``/motor_states``); needed only when
+            ``motor_damping`` is non-zero, ignored otherwise.
 
         Returns
         -------
@@ -373,15 +395,22 @@ class ComputedTorqueController:
         Raises
         ------
         ControllerInputError
-            An input has the wrong shape or a non-finite value, or ``t`` is not finite.
+            An input has the wrong shape or a non-finite value, ``t`` is not finite, or
+            ``thetad`` is missing while ``motor_damping`` is non-zero.
         StaleInputError
             ``t`` is not after the last computed tick. Nothing changes on any error.
         """
         q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         q_des, qd_des = np.asarray(q_des, dtype=float), np.asarray(qd_des, dtype=float)
         qdd_des = np.asarray(qdd_des, dtype=float)
-        self._check(t, {'q': q, 'qd': qd, 'q_des': q_des, 'qd_des': qd_des,
-                        'qdd_des': qdd_des})
+        inputs = {'q': q, 'qd': qd, 'q_des': q_des, 'qd_des': qd_des, 'qdd_des': qdd_des}
+        motor_term = self._motor_term
+        if motor_term:
+            if thetad is None:
+                raise ControllerInputError('thetad: expected the motor velocity (controller.'
+                                           'motor_damping is non-zero), found none')
+            thetad = inputs['thetad'] = np.asarray(thetad, dtype=float)
+        self._check(t, inputs)
         cfg, pin, model, data = self.config, self._pin, self.model, self.data
         ts = cfg.control_period_s
         e, ed, e_int, a_eq, tmp = self._e, self._ed, self._e_int, self._a_eq, self._tmp
@@ -419,6 +448,10 @@ class ComputedTorqueController:
         np.multiply(self._tau_reg, self._alpha, out=self._tau_unsat)
         self._tau_unsat += self._tau_base
         self._tau_unsat += self._tau_gravity
+        if motor_term:  # -B_c (thd - qd): the flexible-joint term, beyond the paper
+            np.subtract(thetad, qd, out=tmp)
+            tmp *= cfg.motor_damping_nms_per_rad
+            self._tau_unsat -= tmp
         np.clip(self._tau_unsat, -cfg.torque_limit_nm, cfg.torque_limit_nm, out=self._tau_cmd)
         np.abs(self._tau_unsat, out=tmp)
         np.greater(tmp, cfg.torque_limit_nm, out=self._saturated)

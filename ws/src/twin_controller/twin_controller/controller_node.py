@@ -4,7 +4,9 @@ Subscribes ``/joint_states`` (sensor_msgs/JointState: q, qd) and ``/reference``
 (trajectory_msgs/JointTrajectory, one point: q_des, qd_des, qdd_des); publishes
 ``/effort_command`` (JointState, effort = tau_cmd) and ``/controller/adaptation``
 (JointState: position ``||theta_hat_i||``, velocity 1.0 where ``|e_i| > delta`` else 0.0,
-effort ``tau_reg_i``), both stamped with the tick's stamp (docs/CONTRACTS.md).
+effort ``tau_reg_i``), both stamped with the tick's stamp (docs/CONTRACTS.md). With a
+non-zero ``controller.motor_damping`` (the flexible-joint term, beyond the paper) it also
+subscribes ``/motor_states`` (velocity = thd) and tick ``k`` needs that message too.
 
 Messages are buffered by ``header.stamp``; tick ``k`` is computed by
 :meth:`twin_controller.computed_torque.ComputedTorqueController.command` as soon as both
@@ -100,6 +102,7 @@ class ControllerNode(Node):
         self._index = {name: i for i, name in enumerate(self._names)}
         self._states: dict[int, tuple | str] = {}
         self._references: dict[int, tuple | str] = {}
+        self._motors: dict[int, tuple | str] | None = {} if config.uses_motor_state else None
         self._last_ns = -1
         self._safe_tau = np.zeros(len(self._names))
         self._safe_tau_reg = np.zeros(len(self._names))
@@ -108,7 +111,11 @@ class ControllerNode(Node):
                          reliability=ReliabilityPolicy.RELIABLE)
         self._command_pub = self.create_publisher(JointState, '/effort_command', qos)
         self._adaptation_pub = self.create_publisher(JointState, '/controller/adaptation', qos)
-        self.hot_subscriptions = (
+        # /motor_states first: the plant starts once every subscription it sees is matched,
+        # and the launcher waits for this node's /joint_states subscription.
+        motor = () if self._motors is None else (
+            self.create_subscription(JointState, '/motor_states', self._on_motor, qos),)
+        self.hot_subscriptions = motor + (
             self.create_subscription(JointState, '/joint_states', self._on_state, qos),
             self.create_subscription(JointTrajectory, '/reference', self._on_reference, qos))
         poles = config.error_dynamics_poles
@@ -148,6 +155,13 @@ class ControllerNode(Node):
             'joint state', msg.name, ('position', msg.position), ('velocity', msg.velocity))
         self._try_tick(stamp)
 
+    def _on_motor(self, msg: JointState) -> None:
+        stamp = _stamp_ns(msg.header.stamp)
+        if self._stale(stamp, 'motor state'):
+            return
+        self._motors[stamp] = self._vectors('motor state', msg.name, ('velocity', msg.velocity))
+        self._try_tick(stamp)
+
     def _on_reference(self, msg: JointTrajectory) -> None:
         stamp = _stamp_ns(msg.header.stamp)
         if self._stale(stamp, 'reference'):
@@ -170,16 +184,18 @@ class ControllerNode(Node):
 
     # -- one tick -------------------------------------------------------------------------
     def _try_tick(self, stamp: int) -> None:
-        if stamp not in self._states or stamp not in self._references:
+        if stamp not in self._states or stamp not in self._references or (
+                self._motors is not None and stamp not in self._motors):
             return
         state, reference = self._states.pop(stamp), self._references.pop(stamp)
+        motor = None if self._motors is None else self._motors.pop(stamp)
         t = stamp / 1e9
         adapting = None
-        reason = state if isinstance(state, str) else reference if isinstance(
-            reference, str) else None
+        reason = next((r for r in (state, reference, motor) if isinstance(r, str)), None)
         if reason is None:
             try:
-                tau = self._core.command(t, *state, *reference)
+                tau = self._core.command(t, *state, *reference,
+                                         thetad=None if motor is None else motor[0])
             except ControllerInputError as exc:
                 reason = str(exc)
             else:
@@ -190,7 +206,7 @@ class ControllerNode(Node):
         if reason is not None:
             self._burst.bad(f'tick t = {t:.6f} s: {reason}; holding the last safe command')
         self._last_ns = stamp
-        for buffer in (self._states, self._references):
+        for buffer in (self._states, self._references, self._motors or {}):
             for old in [s for s in buffer if s <= stamp]:
                 del buffer[old]
         header_stamp = _stamp_msg(stamp)
