@@ -147,3 +147,31 @@ def test_inverted_window_and_bad_motion_end():
         joint_metrics(t, z, z, z, z, motion_end_s=0.5, steady_window_s=(0.9, 0.1))
     with pytest.raises(MetricsError, match='motion_end_s: expected a finite'):
         joint_metrics(t, z, z, z, z, motion_end_s=math.nan)
+
+
+def test_disturbance_phenomena_are_separated():
+    """A decaying excursion after t_d plus a small persistent sine and an offset: the peak, the
+    band re-entry time, the last-second amplitude and the end offset each measure one part."""
+    t = np.arange(0.0, 5.0, 1e-3)
+    q_des = np.zeros((t.size, 6))
+    peak, tau, sine, offset = 0.05, 0.2, 2e-4, 3e-4
+    after = np.clip(t - 2.0, 0.0, None)
+    dev = np.where(t >= 2.0, peak * np.exp(-after / tau) * (after > 0), 0.0)
+    dev = np.where(t >= 2.0, dev + offset * (1 - np.exp(-after / tau))
+                   + sine * np.sin(2 * np.pi * 10.0 * after), 0.0)
+    q = np.repeat(dev[:, None], 6, axis=1)
+    zeros = np.zeros_like(q)
+    m = joint_metrics(t, q, q_des, zeros, zeros, motion_end_s=0.0, disturbance_start_s=2.0)
+    np.testing.assert_allclose(m['disturbance_peak_deviation_rad'], peak, rtol=0.02)
+    # |dev| <= 0.1 peak from tau ln(10 peak / (peak + ...)) on: about tau ln 10
+    reentry = m['disturbance_band_reentry_s']
+    assert np.all(np.abs(reentry - tau * np.log(10.0)) < 0.03)
+    np.testing.assert_allclose(m['disturbance_last_second_amplitude_rad'], sine, rtol=0.05)
+    # e = q_d - q: the offset left at the end is -offset (0.1 s is one period of the 10 Hz sine)
+    np.testing.assert_allclose(m['disturbance_end_offset_rad'], -offset, atol=2e-5)
+    # without a disturbance start all of them are undefined
+    m0 = joint_metrics(t, q, q_des, zeros, zeros, motion_end_s=0.0)
+    for name in ('disturbance_band_reentry_s', 'disturbance_last_second_amplitude_rad',
+                 'disturbance_end_offset_rad'):
+        assert np.all(np.isnan(m0[name]))
+    np.testing.assert_allclose(m0['steady_offset_rad'], np.mean(-q[t >= 1.0], axis=0))

@@ -92,6 +92,8 @@ def test_dataclass_defaults_are_the_shipped_file(default_config):
      r'initial_q_rad.*below'),
     ({'plant.substep': 32}, r"'plant.substep'.*unknown"),
     ({'plant.wait_for_start': 1}, r'wait_for_start.*bool'),
+    ({'plant.disturbance_side': 'rotor'}, r'plant.disturbance_side.*link\|motor.*rotor'),
+    ({'plant.tip_force_n': [0.0, 50.0]}, r'tip_force_n.*expected 3 values, found 2'),
 ])
 def test_config_rejects(flat, overrides, match):
     with pytest.raises(PlantConfigError, match=match):
@@ -619,3 +621,43 @@ def test_exponential_safe_modes_dissipate(flat, how):
         energies.append(plant.energy())
     assert np.diff(energies).max() <= 1e-9 * abs(energies[0])
     assert energies[-1] < energies[0] - 1e-3
+
+
+# -- load variants: motor-side disturbance, tip force --------------------------------------
+def test_motor_side_disturbance_acts_like_motor_torque(flat):
+    """A torque d on the motor side equals commanding tau_m + d (eq. of the motor side)."""
+    motor = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist(),
+                                              'plant.disturbance_side': 'motor'}))
+    command = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist()}))
+    link = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist()}))
+    d = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
+    motor.set_disturbance(1, 0.5, 0.0)
+    link.set_disturbance(1, 0.5, 0.0)
+    tau = motor.equilibrium_torque
+    for _ in range(50):
+        motor.step(tau)
+        command.step(tau + d)
+        link.step(tau)
+    np.testing.assert_allclose(motor.state, command.state, rtol=0, atol=1e-13)
+    assert np.abs(motor.state - link.state).max() > 1e-4  # the side matters
+    np.testing.assert_array_equal(motor.disturbance_torque(), d)
+
+
+def test_tip_force_is_the_gravity_of_a_point_mass_at_the_tool(flat):
+    """J_tool^T F with F = (0, 0, -m g) equals the gravity torque of a point mass m at tool0,
+    and the plant starts at rest in equilibrium under it."""
+    m, g = 5.0, 9.81
+    force = _config(flat, {'plant.initial_q_rad': POSE.tolist(),
+                           'plant.tip_force_n': [0.0, 0.0, -m * g]})
+    mass = _config(flat, {'plant.initial_q_rad': POSE.tolist(), 'plant.payload.mass_kg': m})
+    bare = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist()}))
+    with_force, with_mass = FlexibleJointPlant(force), FlexibleJointPlant(mass)
+    expected = with_mass.gravity_torque(POSE) - bare.gravity_torque(POSE)
+    np.testing.assert_allclose(-with_force.tip_force_torque(POSE), expected, rtol=1e-9,
+                               atol=1e-12)
+    np.testing.assert_allclose(with_force.equilibrium_torque, with_mass.equilibrium_torque,
+                               rtol=1e-9, atol=1e-12)
+    q0 = with_force.q
+    for _ in range(20):
+        with_force.step(with_force.equilibrium_torque)
+    assert np.abs(with_force.q - q0).max() < 1e-9

@@ -183,6 +183,51 @@ def disturbance_figure(disturbed, undisturbed, title: str, path: Path,
     return _finish(fig, axes, axes[0], path)
 
 
+PAPER_DISTURBANCE_RAD = ((0.0, 0.01), (0.02, 0.04), (0.01, 0.03), (0.01, 0.03), (0.0, 0.01),
+                         (0.0, 0.01))
+
+
+def disturbance_metrics_figure(runs: dict, title: str, path: Path) -> Path:
+    """Per joint and controller mode: peak deviation from q(t_d), last-second ± amplitude and
+    |end offset| (twin_analysis.metrics), log scale, with the paper's ± range shaded.
+
+    ``runs``: controller mode -> disturbed Run.
+    """
+    from twin_analysis.analysis import run_metrics
+
+    kinds = (('disturbance_peak_deviation_rad', 'peak deviation'),
+             ('disturbance_last_second_amplitude_rad', 'last-second ± amplitude'),
+             ('disturbance_end_offset_rad', '|end offset of e|'))
+    fig, axes = plt.subplots(1, len(runs), figsize=(6.0 * len(runs), 4.6), squeeze=False,
+                             constrained_layout=True)
+    x = np.arange(6)
+    width = 0.26
+    for ax, run in zip(axes[0], runs.values(), strict=True):
+        metrics = run_metrics(run)
+        for i, (key, label) in enumerate(kinds):
+            values = np.abs(np.asarray(metrics[key], dtype=float))
+            ax.bar(x + (i - 1) * width, np.maximum(values, 1e-7), width, label=label)
+        for j, (lo, hi) in enumerate(PAPER_DISTURBANCE_RAD):
+            ax.fill_between([j - 0.45, j + 0.45], max(lo, 1e-7), hi, color='0.6', alpha=0.3,
+                            lw=0, label="paper's ± range" if j == 0 else None)
+        ax.set_yscale('log')
+        ax.set_ylim(1e-6, 1.0)
+        ax.set_xticks(x, [f'J{j + 1}' for j in range(6)])
+        ax.set_ylabel('[rad]')
+        ax.set_title(run.label, fontsize=10)
+        ax.grid(True, axis='y', which='both', alpha=0.3)
+        ax.legend(fontsize=8, loc='upper right')
+    fig.suptitle(title, fontsize=11)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=DPI, format='png')
+    plt.close(fig)
+    with Image.open(buffer) as image:
+        image.convert('RGB').quantize(colors=128).save(path, optimize=True)
+    return path
+
+
 def _group_key(run) -> tuple[str, str]:
     pset, scenario = run.meta.get('parameter_set'), run.meta.get('scenario')
     if 'unknown' in (pset, scenario) or None in (pset, scenario):
@@ -210,7 +255,10 @@ def experiment_figures(runs: list, directory: Path) -> list[tuple[str, str, Path
             title = f'{what}: {where}'
             written.append((base, title, tracking_figure(order, kind, title,
                                                          directory / f'{base}-{kind}.png')))
-        if scenario == 'disturbance':
+        if scenario.startswith('disturbance'):
+            title = f'disturbance metrics: {where}'
+            written.append((base, title, disturbance_metrics_figure(
+                order, title, directory / f'{base}-disturbance_metrics.png')))
             for mode, run in order.items():
                 undisturbed = groups.get((pset, 'no_load'), {}).get(mode)
                 title = (f'disturbance response, {mode}: {disturbance_text(run)} from t_d '

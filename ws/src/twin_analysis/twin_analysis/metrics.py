@@ -24,6 +24,10 @@ STEADY_DELAY_S = 1.0             # steady window starts 1 s after the motion end
 VELOCITY_EARLY_S = 1.0           # "within the first 1 s" of the run
 CONVERGENCE_FRACTION = 0.1       # |e| below 10 % of its transient peak ...
 CONVERGENCE_FLOOR_RAD = 1e-3     # ... but never below 1 mrad
+BAND_FRACTION = 0.1              # disturbance band: 10 % of the peak deviation ...
+BAND_FLOOR_RAD = 1e-3            # ... but never below 1 mrad
+LAST_WINDOW_S = 1.0              # "post-transient": the last second of the run
+END_WINDOW_S = 0.1               # the end offset: mean over the last 0.1 s
 
 METRIC_UNITS = {
     'settling_time_s': 's',
@@ -36,8 +40,12 @@ METRIC_UNITS = {
     'velocity_error_peak_1s_rad_s': 'rad/s',
     'steady_velocity_error_amplitude_rad_s': 'rad/s',
     'convergence_time_s': 's',
+    'steady_offset_rad': 'rad',
     'disturbance_response_rad': 'rad',
     'disturbance_peak_deviation_rad': 'rad',
+    'disturbance_band_reentry_s': 's',
+    'disturbance_last_second_amplitude_rad': 'rad',
+    'disturbance_end_offset_rad': 'rad',
 }
 
 
@@ -136,6 +144,8 @@ def joint_metrics(t, q, q_des, qd, qd_des, *, motion_end_s: float,
             includes a constant offset.
         ``steady_error_half_pp_rad`` [rad]
             (max_W e − min_W e)/2, the oscillation part alone.
+        ``steady_offset_rad`` [rad]
+            mean_W e, the signed constant part (an offset the integral has not removed).
         ``velocity_error_peak_rad_s`` [rad/s]
             max |ė| over the whole run.
         ``velocity_error_peak_1s_rad_s`` [rad/s]
@@ -151,6 +161,15 @@ def joint_metrics(t, q, q_des, qd, qd_des, *, motion_end_s: float,
         ``disturbance_peak_deviation_rad`` [rad]
             max |q(t) − q(t_d⁻)| over [t_d, t_end], the largest excursion from the
             position just before the disturbance; ``nan`` without t_d.
+        ``disturbance_band_reentry_s`` [s]
+            min{τ ≥ 0 : |q(t) − q(t_d⁻)| ≤ b for all t ≥ t_d + τ}, b = max(10 % of the
+            peak deviation, 1 mrad): how long the transient lasts; ``inf`` if q is outside
+            the band at the end.
+        ``disturbance_last_second_amplitude_rad`` [rad]
+            (max q − min q)/2 over [t_end − 1 s, t_end] (from t_d if later): what
+            oscillation persists after the transient.
+        ``disturbance_end_offset_rad`` [rad]
+            mean e over [t_end − 0.1 s, t_end], signed: the offset left at the end.
 
     Raises
     ------
@@ -202,20 +221,32 @@ def joint_metrics(t, q, q_des, qd, qd_des, *, motion_end_s: float,
         'velocity_error_peak_1s_rad_s': _window_max(np.abs(ed), early),
         'steady_velocity_error_amplitude_rad_s': _window_max(np.abs(ed), steady),
         'convergence_time_s': convergence - t[0],
+        'steady_offset_rad': np.mean(e[steady], axis=0) if np.any(steady) else
+        np.full(6, np.nan),
     }
     nan6 = np.full(6, np.nan)
-    if disturbance_start_s is None:
-        metrics['disturbance_response_rad'] = nan6
-        metrics['disturbance_peak_deviation_rad'] = nan6.copy()
-    else:
+    names = ('disturbance_response_rad', 'disturbance_peak_deviation_rad',
+             'disturbance_band_reentry_s', 'disturbance_last_second_amplitude_rad',
+             'disturbance_end_offset_rad')
+    for name in names:
+        metrics[name] = nan6.copy()
+    if disturbance_start_s is not None:
         after = t >= disturbance_start_s
         before = np.flatnonzero(~after)
         metrics['disturbance_response_rad'] = 0.5 * _window_pp(q, after)
         if before.size and np.any(after):
-            metrics['disturbance_peak_deviation_rad'] = np.max(
-                np.abs(q[after] - q[before[-1]]), axis=0)
-        else:
-            metrics['disturbance_peak_deviation_rad'] = nan6.copy()
+            deviation = np.abs(q[after] - q[before[-1]])
+            peak = np.max(deviation, axis=0)
+            metrics['disturbance_peak_deviation_rad'] = peak
+            band = np.maximum(BAND_FRACTION * peak, BAND_FLOOR_RAD)
+            t_after = t[after]
+            metrics['disturbance_band_reentry_s'] = _last_exit_time(
+                t_after, deviation > band) - t_after[0]
+        last = after & (t >= t_end - LAST_WINDOW_S)
+        metrics['disturbance_last_second_amplitude_rad'] = 0.5 * _window_pp(q, last)
+        end = after & (t >= t_end - END_WINDOW_S)
+        if np.any(end):
+            metrics['disturbance_end_offset_rad'] = np.mean(e[end], axis=0)
     return metrics
 
 

@@ -52,28 +52,31 @@ PAYLOAD_CLAIMS = (
 # measured properties (ws/src/twin_controller/README.md, docs/paper_consistency.md). Shown
 # in every report next to the measured summary; the summary itself is computed.
 INTERPRETATION = (
-    'The PID gains (Kp = 1200, Kv = 60, Ki = 8000 on the acceleration level, eq. 18) and the '
-    'adaptation settings are the same for both controller modes and both parameter sets; '
-    'nothing was tuned per case (the paper uses identical gains for both models; it does '
-    'not print its gains).',
-    'The controller model is the arm without the payload. Its torque-level stiffness M_c Kp '
-    'is about 20 N m/rad at joint 2 but only 0.5-0.7 N m/rad at the light wrist joints, and '
-    'an unknown payload on the upright arm is an inverted pendulum whose gravity gradient the '
-    "model's G does not cancel (twin_controller/README.md). At the paper's 50 N / 5 kg "
-    "(8x the arm's own 0.6 kg of links) the conventional loop has an unstable real pole "
-    '(+30 1/s linearised at the final pose): it falls into a torque-saturated limit cycle; '
-    'the regression mode would need adaptive gains the wrist cannot tolerate at Ts = 1 ms '
-    'and diverges. The 0.5 kg case (`payload_light`) is where both modes stay bounded and '
-    'the comparison the paper makes can be measured.',
-    "At joint 2 the controller's torque-level stiffness is about 20 N m/rad, so the 10 N m "
-    'step deflects it by roughly 10 / 20 = 0.5 rad before the integral term (Ki / Kp = '
-    "6.7 1/s) takes the offset back, and the coupling through M(q) moves joints 3-6 too. The "
-    "paper's +-0.02-0.04 rad at joint 2 would need a loop some 10x stiffer there.",
-    'The self-consistent set keeps K and J but has the Rayleigh damping that the printed '
-    'xi = 0.01 implies (D about 1000x smaller than the printed D = 0.02 K). With that little '
-    'joint damping, link-side feedback through the spring is unstable at these gains '
-    '(Routh: Kv < 2 zeta_f omega_f needed; twin_controller/README.md reports a no-load run '
-    'diverging at t = 0.73 s). Where this report has runs of that set, they show it.',
+    'The PID gains (eq. 18) come from the closed-loop design of twin_controller/design.py '
+    '(`twin tune`): the two-mass plant and the controller linearised at 7 poses of the '
+    'trajectory, sampled as the lockstep graph samples them (Ts, zero-order hold), with no '
+    'payload and with 5 kg unknown / known to the controller; among a grid of pole patterns '
+    'the one that rejects a 10 N m step on joint 2 best while every loop keeps all modes '
+    'decaying at >= 1 1/s, a gain margin of 1.5 and stability with a one-period command '
+    'delay. The same gains serve both controller modes (the paper: identical PID '
+    'parameters; it does not print them). twin_controller/README.md has the analysis.',
+    'With the printed damping D = 0.02 K each joint acts as a damper above K/D = 50 rad/s, '
+    'so a link-side loop far stiffer than the old lambda = 20 triple pole is stable: the '
+    'shipped one (Kp 161120 1/s^2, Kv 562 1/s, Ki 320000 1/s^3) holds the 5 kg payload in '
+    'both modes, where the old gains (config/controller_triple_pole_20.yaml) lost the arm. '
+    'Its errors then stay near the adaptation dead zone (1 mrad), so the regression term has '
+    "little left to compensate: the paper's payload comparison measures the gains, not the "
+    'compensation.',
+    'A constant torque on a stable loop with integral action leaves neither a persistent '
+    'oscillation nor an offset: the response is a decaying transient (peak, band re-entry), '
+    "and the last-second amplitude and end offset measure what remains. The paper's "
+    '"persistent periodic oscillations" after the 10 N m step cannot appear in a loop whose '
+    'linearisation is stable unless something periodic drives it.',
+    'The self-consistent set has the Rayleigh damping that the printed xi = 0.01 implies (D '
+    'about 1000x smaller than the printed D). No link-side PID of the design grid is stable '
+    'on it; its runs use the flexible-joint mode (config/controller_flexible_joint.yaml: the '
+    "paper's law plus a collocated motor-side damping -B_c (thd - qd) on /motor_states), "
+    'chosen by the same analysis. That mode is beyond the paper.',
 )
 
 
@@ -94,8 +97,14 @@ METRIC_DEFINITIONS = {
     'steady_velocity_error_amplitude_rad_s': 'max abs(ė) in W',
     'convergence_time_s': 'first time after which abs(e) stays below max(10 % of the '
                           'transient peak, 1 mrad); ∞: never',
+    'steady_offset_rad': 'mean e in W, signed (an offset the integral has not removed)',
     'disturbance_response_rad': '(max q − min q) / 2 over [t_d, t_end]: the ± amplitude',
     'disturbance_peak_deviation_rad': 'max abs(q − q(t_d)) over [t_d, t_end]',
+    'disturbance_band_reentry_s': 'time after t_d from which abs(q − q(t_d)) stays within '
+                                  'max(10 % of the peak deviation, 1 mrad); ∞: never',
+    'disturbance_last_second_amplitude_rad': '(max q − min q) / 2 over the last 1 s: what '
+                                             'oscillation persists',
+    'disturbance_end_offset_rad': 'mean e over the last 0.1 s, signed: the offset left',
 }
 
 
@@ -273,31 +282,148 @@ def payload_section(analysis: dict, pset: str, scenario: str) -> list[str]:
     return lines
 
 
-def disturbance_section(analysis: dict, pset: str) -> list[str]:
+def disturbance_section(analysis: dict, pset: str, scenario: str = 'disturbance'
+                        ) -> list[str]:
+    """Peak / band re-entry / last-second oscillation / end offset per joint and mode, next
+    to the paper's ± amplitudes."""
     lines = []
     for mode in ('conventional', 'regression'):
-        summary = _run(analysis, pset, 'disturbance', mode)
+        summary = _run(analysis, pset, scenario, mode)
         if summary is None:
             continue
         baseline = analysis['disturbance_baseline'].get(pset, {}).get(mode)
-        values = _values(summary, 'disturbance_response_rad', ALL_JOINTS)
         max_q = [summary['max_abs_q_rad'][j] for j in JOINTS]
         bounded = summary.get('status') != 'diverged' and all(
             v is not None and v < 10.0 for v in max_q)
+        m = summary['metrics']
         lines += [f'**{mode}** ({_status(summary)}; bounded: '
                   f'{"yes" if bounded else "NO"}, max abs(q) = {_span(np.asarray(max_q))} rad)',
-                  '', '| joint | paper ± amplitude [rad] | twin ± amplitude (½ p-p of q '
-                  'after t_d) [rad] | without disturbance, same window [rad] | peak '
-                  'deviation from q(t_d) [rad] | verdict |', '|---|---|---|---|---|---|']
-        for i, j in enumerate(ALL_JOINTS):
+                  '', '| joint | paper ± amplitude [rad] | peak deviation from q(t_d) [rad] | '
+                  'band re-entry [s] | last-second ± amplitude [rad] | end offset e [rad] | '
+                  'without disturbance, ± over the same window [rad] | verdict (peak vs '
+                  'paper) |', '|---|---|---|---|---|---|---|---|']
+        for j in ALL_JOINTS:
             lo, hi = PAPER_DISTURBANCE[j]
             paper = f'< {hi:g}' if lo == 0 else f'{lo:g} – {hi:g}'
-            base = baseline[JOINTS[j - 1]] if baseline else None
-            dev = summary['metrics']['disturbance_peak_deviation_rad'][JOINTS[j - 1]]
-            lines.append(f'| {j} | ± {paper} | ± {_num(values[i])} | ± {_num(base)} | '
-                         f'{_num(dev)} | {_range_verdict(values[i:i + 1], (lo, hi))} |')
+            name = JOINTS[j - 1]
+            base = baseline[name] if baseline else None
+            peak = m['disturbance_peak_deviation_rad'][name]
+            cells = [_num(m[k][name]) for k in (
+                'disturbance_peak_deviation_rad', 'disturbance_band_reentry_s',
+                'disturbance_last_second_amplitude_rad', 'disturbance_end_offset_rad')]
+            verdict = _range_verdict(np.asarray([math.nan if peak is None else peak]), (lo, hi))
+            lines.append(f'| {j} | ± {paper} | {" | ".join(cells)} | ± {_num(base)} | '
+                         f'{verdict} |')
         lines.append('')
     return lines
+
+
+def _verdict_row(claim: str, paper: str, measured: str, verdict: str, why: str) -> str:
+    return f'| {claim} | {paper} | {measured} | **{verdict}** | {why} |'
+
+
+def claims_section(analysis: dict, pset: str) -> list[str]:
+    """The paper's claims one by one: holds / does not hold / cannot hold, and why."""
+    rows = []
+    conv_nl, reg_nl = (_run(analysis, pset, 'no_load', m) for m in ('conventional',
+                                                                     'regression'))
+    ok = [s for s in (conv_nl, reg_nl) if s is not None and s.get('status') != 'diverged']
+    if len(ok) == 2:
+        settle = np.concatenate([_values(s, 'settling_time_s', ALL_JOINTS) for s in ok])
+        over = np.concatenate([_values(s, 'overshoot_percent', ALL_JOINTS) for s in ok])
+        peaks = [_values(s, 'transient_peak_error_rad', ALL_JOINTS) for s in ok]
+        diff = float(np.max(np.abs(peaks[0] - peaks[1])))
+        rows.append(_verdict_row('no load: settles within 1.5–2 s', '1.5 – 2 s',
+                                 f'{_span(settle)} s', 'holds' if np.nanmax(settle) <= 2.0
+                                 else 'does not hold', 'the loop follows the 1.5 s quintic'))
+        rows.append(_verdict_row('no load: no obvious overshoot', '≈ 0', f'{_span(over)} %',
+                                 'holds' if np.nanmax(over) < 1.0 else 'does not hold', ''))
+        rows.append(_verdict_row('no load: both models alike', 'negligible difference',
+                                 f'error peaks differ by {_num(diff)} rad',
+                                 'holds' if diff < 1e-3 else 'does not hold',
+                                 'no load: the error stays in the dead zone, no adaptation'))
+    conv, reg = (_run(analysis, pset, 'payload', m) for m in ('conventional', 'regression'))
+    if conv is not None and reg is not None:
+        diverged = [s for s in (conv, reg) if s.get('status') == 'diverged']
+        pp_c = _values(conv, 'steady_pp_rad', PAYLOAD_JOINTS)
+        pp_r = _values(reg, 'steady_pp_rad', PAYLOAD_JOINTS)
+        amp_c = _values(conv, 'steady_error_amplitude_rad', ALL_JOINTS)
+        amp_r = _values(reg, 'steady_error_amplitude_rad', ALL_JOINTS)
+        if diverged:
+            why = 'a run diverged: ' + ', '.join(s.get('controller', '?') for s in diverged)
+            rows.append(_verdict_row("payload: the paper's comparison", '', '',
+                                     'does not hold', why))
+        else:
+            still = float(np.nanmax(pp_c)) < 1e-3
+            rows.append(_verdict_row(
+                'payload, conventional: pronounced periodic fluctuations, steady p-p (J2–J5)',
+                '0.040 – 0.080 rad', f'{_span(pp_c)} rad',
+                _range_verdict(pp_c, (0.040, 0.080)).split(' (')[0],
+                'the designed loop holds the unknown 5 kg without a steady oscillation '
+                '(linearised: every mode decays; `twin stability`)' if still else ''))
+            rows.append(_verdict_row('payload, regression: steady p-p (J2–J5)',
+                                     '0.015 – 0.035 rad', f'{_span(pp_r)} rad',
+                                     _range_verdict(pp_r, (0.015, 0.035)).split(' (')[0], ''))
+            red = _reduction(analysis, pset, 'payload', 'steady_pp_rad', PAYLOAD_JOINTS)
+            rows.append(_verdict_row(
+                'payload: regression cuts the steady p-p by 50–65 %', '50 – 65 %',
+                f'{_span(red)} %', 'cannot hold' if still else
+                _reduction_verdict(red, (50.0, 65.0)).split(' (')[0],
+                'there is no steady oscillation to reduce (conventional p-p < 1 mrad); the '
+                'errors sit near the 1 mrad dead zone, so the regression term hardly adapts'
+                if still else ''))
+            rows.append(_verdict_row(
+                'payload: steady error amplitude conv. → reg.', '0.04 – 0.10 → 0.02 – 0.04 rad',
+                f'{_span(amp_c)} → {_span(amp_r)} rad',
+                'does not hold' if np.nanmax(amp_c) < 0.04 else
+                _range_verdict(amp_c, (0.04, 0.10)).split(' (')[0],
+                "the stiffer loop keeps both far below the paper's" if np.nanmax(amp_c) < 0.04
+                else ''))
+            red = _reduction(analysis, pset, 'payload', 'transient_peak_error_rad', ALL_JOINTS)
+            rows.append(_verdict_row('payload: transient error peaks cut by 40–60 %',
+                                     '40 – 60 %', f'{_span(red)} %',
+                                     _reduction_verdict(red, (40.0, 60.0)).split(' (')[0], ''))
+    for mode in ('conventional', 'regression'):
+        dist = _run(analysis, pset, 'disturbance', mode)
+        if dist is None:
+            continue
+        if dist.get('status') == 'diverged':
+            rows.append(_verdict_row(f'disturbance ({mode}): bounded, no divergence', '',
+                                     _status(dist), 'does not hold', ''))
+            continue
+        peak = _values(dist, 'disturbance_peak_deviation_rad', ALL_JOINTS)
+        last = _values(dist, 'disturbance_last_second_amplitude_rad', ALL_JOINTS)
+        end = np.abs(_values(dist, 'disturbance_end_offset_rad', ALL_JOINTS))
+        rows.append(_verdict_row(f'disturbance ({mode}): J2 ± 0.02–0.04 rad',
+                                 '0.02 – 0.04 rad', f'peak {_num(peak[1])} rad',
+                                 _range_verdict(peak[1:2], (0.02, 0.04)).split(' (')[0],
+                                 'read as the peak excursion from q(t_d)'))
+        rows.append(_verdict_row(
+            f'disturbance ({mode}): J3, J4 ± 0.01–0.03 rad', '0.01 – 0.03 rad',
+            f'peaks {_num(peak[2])}, {_num(peak[3])} rad (J3/J2 = {_num(peak[2] / peak[1])})',
+            _range_verdict(peak[2:4], (0.01, 0.03)).split(' (')[0],
+            'the J3/J2 ratio is set by the coupling of M(q) for the assumed axes (J2–J4 '
+            'parallel pitch, Figure 1 unavailable), not by the gains'))
+        others = peak[[0, 4, 5]]
+        rows.append(_verdict_row(f'disturbance ({mode}): J1, J5, J6 below ± 0.01 rad',
+                                 '< 0.01 rad', f'peaks {_span(others)} rad',
+                                 _range_verdict(others, (0.0, 0.01)).split(' (')[0], ''))
+        persistent = float(np.nanmax(last[1:4]))
+        rows.append(_verdict_row(
+            f'disturbance ({mode}): persistent periodic oscillation of J2 (J3, J4)',
+            'persistent, ± 0.02 – 0.04 rad', f'last-second ± {_span(last[1:4])} rad, end '
+            f'offset {_span(end[1:4])} rad',
+            'cannot hold' if persistent < 0.01 else 'holds',
+            'a constant torque on a stable loop with integral action decays to neither an '
+            'oscillation nor an offset' if persistent < 0.01 else ''))
+        max_q = np.asarray([dist['max_abs_q_rad'][j] for j in JOINTS], dtype=float)
+        rows.append(_verdict_row(f'disturbance ({mode}): bounded, no divergence', 'bounded',
+                                 f'max abs(q) {_span(max_q)} rad',
+                                 'holds', ''))
+    if not rows:
+        return []
+    return ['| claim (paper Sec. 4) | paper | this twin | verdict | why |',
+            '|---|---|---|---|---|', *rows, '']
 
 
 def runs_table(analysis: dict, bag_root: str | None = None) -> list[str]:
@@ -329,29 +455,29 @@ def metric_tables(analysis: dict) -> list[str]:
 
 def settings_section(analysis: dict) -> list[str]:
     runs = list(analysis['runs'].values())
-    first = next((r for r in runs if 'controller' in r and isinstance(r.get('controller'),
-                                                                        str)), None)
-    lines = []
     with_settings = [r for r in runs if 'control_period_s' in r]
-    if with_settings:
-        r = with_settings[0]
-        ts = {x['control_period_s'] for x in with_settings}
-        sub = {x['plant_substeps'] for x in with_settings}
-        lines += [f'* Control period / plant period Ts: {", ".join(f"{v * 1e3:g} ms" for v in ts)}'
-                  f'; plant sub-steps per period: {", ".join(str(v) for v in sub)} '
-                  f'(RK4 step Ts / sub-steps).',
-                  '* Payload masses [kg] per scenario: ' + ', '.join(sorted(
-                      {f'{x["scenario"]} {x["payload_mass_kg"]:g}' for x in with_settings})),
-                  '* Controller parameters (identical for both modes except '
-                  '`controller.mode`; identical for both parameter sets):', '',
-                  '| parameter | value |', '|---|---|']
-        for key, value in r['controller_params'].items():
-            if key == 'controller.mode':
-                continue
-            lines.append(f'| `{key}` | `{value}` |')
-        lines.append('')
-    elif first is not None:
-        lines.append('* (no run.json: settings unknown)')
+    if not with_settings:
+        return ['* (no run.json: settings unknown)'] if runs else []
+    ts = {x['control_period_s'] for x in with_settings}
+    sub = {x['plant_substeps'] for x in with_settings}
+    lines = [f'* Control period / plant period Ts: {", ".join(f"{v * 1e3:g} ms" for v in ts)}'
+             f'; plant sub-steps per period: {", ".join(str(v) for v in sub)} '
+             f'(RK4 step Ts / sub-steps).',
+             '* Payload masses [kg] per scenario: ' + ', '.join(sorted(
+                 {f'{x["scenario"]} {x["payload_mass_kg"]:g}' for x in with_settings})),
+             '* Controller parameters, identical for both modes (except `controller.mode`) and '
+             'for every scenario of a parameter set (a scenario may say that the controller '
+             'knows the payload, `controller.payload_mass_kg`):', '']
+    sets = sorted({r.get('parameter_set') for r in with_settings}, key=str)
+    first = {p: next(r for r in with_settings if r.get('parameter_set') == p) for p in sets}
+    keys = sorted({k for r in first.values() for k in r['controller_params']} -
+                  {'controller.mode', 'controller.payload_mass_kg'})
+    lines += ['| parameter | ' + ' | '.join(f'`{p}`' for p in sets) + ' |',
+              '|---|' + '---|' * len(sets)]
+    for key in keys:
+        lines.append(f'| `{key}` | ' + ' | '.join(
+            f'`{first[p]["controller_params"].get(key, "–")}`' for p in sets) + ' |')
+    lines.append('')
     return lines
 
 
@@ -380,13 +506,17 @@ def build_report(analysis: dict, figures: list, out_dir, *, versions: dict,
     if notes:
         lines += ['### Runs that did not complete or were repeated', '']
         lines += [f'* {n}' for n in notes] + ['']
+    for pset in sets:
+        claims = claims_section(analysis, pset)
+        if claims:
+            lines += [f"### The paper's claims, one by one: `{pset}`", ''] + claims
     lines += ['### Why (design notes of the controller and the parameter sets)', '']
     lines += [f'* {n}' for n in INTERPRETATION] + ['']
     lines += ['## What ran', '',
               'Each run is the lockstep node graph (plant, reference, controller, recorder as '
               'separate processes over DDS), recorded to a bag. Both controller modes use '
-              'identical gains; the parameter sets use identical gains too (none is tuned '
-              'per set or per mode, as in the paper).', '']
+              'identical gains (as in the paper); the self-consistent set runs in the '
+              'flexible-joint mode (beyond the paper).', '']
     lines += settings_section(analysis)
     lines += ['Software: ' + ', '.join(f'{k} {v}' for k, v in versions.items()) + '.', '']
     lines += ['### Runs', ''] + runs_table(analysis) + ['']
@@ -419,13 +549,15 @@ def build_report(analysis: dict, figures: list, out_dir, *, versions: dict,
                       + ' (paper Figs. 8-10)', '']
             lines += payload_section(analysis, pset, scenario) + ['']
             lines += _figure_lines(figures, out_dir, f'{pset}-{scenario}')
-        if 'disturbance' in scen:
-            lines += ['#### Disturbance (paper Fig. 11)', ''] + disturbance_section(
-                analysis, pset)
-            lines += _figure_lines(figures, out_dir, f'{pset}-disturbance')
         for scenario in scen:
-            if scenario not in ('no_load', 'disturbance') and not scenario.startswith(
-                    'payload'):
+            if not scenario.startswith('disturbance'):
+                continue
+            title = ('Disturbance (paper Fig. 11)' if scenario == 'disturbance' else
+                     f'Disturbance variant `{scenario}`')
+            lines += [f'#### {title}', ''] + disturbance_section(analysis, pset, scenario)
+            lines += _figure_lines(figures, out_dir, f'{pset}-{scenario}')
+        for scenario in scen:
+            if scenario != 'no_load' and not scenario.startswith(('payload', 'disturbance')):
                 lines += [f'#### `{scenario}`', ''] + _figure_lines(
                     figures, out_dir, f'{pset}-{scenario}')
     others = sorted({g for g, _t, _p in figures if not any(
@@ -504,12 +636,13 @@ def headlines(analysis: dict) -> list[str]:
                 o = _values(conv, 'overshoot_percent', ALL_JOINTS)
                 text += (f' 2 % settling {_span(c)} s, overshoot ≤ {_num(float(np.nanmax(o)))} %'
                          ' of the step.')
-            if both and scenario == 'disturbance':
+            if both and scenario.startswith('disturbance'):
                 for mode, s in (('conventional', conv), ('regression', reg)):
-                    v = _values(s, 'disturbance_response_rad', ALL_JOINTS)
-                    text += (f' {mode}: J2 ± {_num(v[1])} rad (paper ± 0.02 – 0.04), '
-                             f'J3/J4 ± {_num(v[2])}/{_num(v[3])} (paper ± 0.01 – 0.03), '
-                             f'J1/J5/J6 ± {_num(v[0])}/{_num(v[4])}/{_num(v[5])} '
-                             f'(paper < ± 0.01).')
+                    v = _values(s, 'disturbance_peak_deviation_rad', ALL_JOINTS)
+                    last = _values(s, 'disturbance_last_second_amplitude_rad', ALL_JOINTS)
+                    text += (f' {mode}: peak deviation J2 {_num(v[1])} rad (paper ± 0.02 – '
+                             f'0.04), J3/J4 {_num(v[2])}/{_num(v[3])} (paper ± 0.01 – 0.03), '
+                             f'J1/J5/J6 {_num(v[0])}/{_num(v[4])}/{_num(v[5])} (paper < ± '
+                             f'0.01); last-second ± amplitude {_span(last)} rad.')
             lines.append(f'* {text}')
     return lines

@@ -31,6 +31,9 @@ controller_node:
       # Flexible-joint term tau -= B_c (thd - qd) [N m s/rad], beyond the paper: 0 here (the
       # paper's law); config/controller_flexible_joint.yaml sets it for lightly damped joints.
       motor_damping: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      # A point mass at tool0 in the controller's model [kg]: 0 = the payload is unknown to
+      # the controller, as in the paper's payload experiment (scenario payload_known sets 5).
+      payload_mass_kg: 0.0
       # Diagonal of Gamma (eq. 23) for phi = [qdd_d, ed, e, w1^2 e, w2^2 e, 2 z w1 ed,
       # 2 z w2 ed] (eq. 20). Normalised so that the three copies of e and of ed adapt alike:
       # Gamma = [gM, gD, gP, gP / w1^4, gP / w2^4, gD / (2 z w1)^2, gD / (2 z w2)^2] with

@@ -21,7 +21,8 @@ same sample, as in eq. (23) read literally; the integral of eq. (17) does includ
 (``e_int += e Ts`` before ``a_eq``), i.e. the paper's ``e_int(k+1)`` is used at tick ``k``.
 
 ``M, C, G`` come from Pinocchio on the same URDF as the plant's links
-(:func:`twin_description.robot_description.build_model`), without any payload: the controller
+(:func:`twin_description.robot_description.build_model`), without any payload (unless
+``payload_mass_kg`` puts a known one in the model, an interpretation variant): the controller
 does not know it. With ``rotor_inertia_in_model`` the rotor inertias ``J`` are added to the
 diagonal of ``M`` (Pinocchio's ``armature``): below the joint resonances the elastic joint
 moves motor and link together, so the rigid model of the two-mass plant is ``M(q) + J``.
@@ -41,7 +42,7 @@ from typing import Any
 
 import numpy as np
 from twin_common.params_file import ParamsError, checked_vector
-from twin_description.robot_description import build_model
+from twin_description.robot_description import Payload, build_model
 from twin_description.structure import N_JOINTS, StructuralParams
 
 from twin_controller.adaptation import (
@@ -71,6 +72,8 @@ PARAMETERS = {
                                     'elastic joint)'),
     'motor_damping': ('N m s/rad', 'collocated motor-side damping B_c per joint, '
                                    'tau -= B_c (thd - qd) (beyond the paper; 0 = its law)'),
+    'payload_mass_kg': ('kg', "point mass at tool0 in the controller's model (a payload known "
+                              'to the controller); 0 = none'),
 }
 
 
@@ -136,6 +139,9 @@ class ControllerConfig:
     motor_damping_nms_per_rad : ndarray, shape (6,)
         ``B_c`` of the flexible-joint term ``-B_c (thd - qd)`` [N m s/rad] (beyond the
         paper; all 0 = the paper's law, which needs no motor state).
+    payload_mass_kg : float
+        A point mass at ``tool0`` in the controller's model [kg] (the payload known to the
+        controller, an interpretation variant); 0: the model has no payload.
     """
 
     mode: str
@@ -154,6 +160,7 @@ class ControllerConfig:
     modal_damping_ratio: float
     rotor_inertia_in_model: bool = True
     motor_damping_nms_per_rad: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    payload_mass_kg: float = 0.0
     origin: str = field(default='<params>', compare=False)
 
     def __post_init__(self):
@@ -190,6 +197,8 @@ class ControllerConfig:
                                            o, 'nonnegative'),
             'motor_damping_nms_per_rad': _array(self.motor_damping_nms_per_rad,
                                                 k + 'motor_damping', o, N_JOINTS, 'nonnegative'),
+            'payload_mass_kg': _scalar(self.payload_mass_kg, k + 'payload_mass_kg', o,
+                                       'nonnegative'),
         }
         if not isinstance(self.rotor_inertia_in_model, (bool, np.bool_)):
             raise ControllerConfigError(f"{o}: key '{k}rotor_inertia_in_model': expected a "
@@ -265,6 +274,7 @@ class ControllerConfig:
             modal_damping_ratio=float(structure.modal_damping_ratio[0]),
             rotor_inertia_in_model=get('rotor_inertia_in_model'),
             motor_damping_nms_per_rad=params.get(PREFIX + 'motor_damping', np.zeros(N_JOINTS)),
+            payload_mass_kg=params.get(PREFIX + 'payload_mass_kg', 0.0),
             origin=origin)
 
 
@@ -311,7 +321,8 @@ class ComputedTorqueController:
         self._pin = pin
         self.config = config
         self.joint_names = tuple(structure.joint_names)
-        self.model = build_model(structure)
+        self.model = build_model(structure, Payload(mass_kg=config.payload_mass_kg)
+                                 if config.payload_mass_kg > 0 else None)
         if config.rotor_inertia_in_model:
             self.model.armature = np.array(structure.rotor_inertia_kgm2, dtype=float)
         self.data = self.model.createData()

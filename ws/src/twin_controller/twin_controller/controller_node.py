@@ -55,6 +55,7 @@ _TYPES = {
     'mode': Parameter.Type.STRING, 'control_period_s': Parameter.Type.DOUBLE,
     'sigma': Parameter.Type.DOUBLE, 'dead_zone_rad': Parameter.Type.DOUBLE,
     'alpha_reg': Parameter.Type.DOUBLE, 'rotor_inertia_in_model': Parameter.Type.BOOL,
+    'payload_mass_kg': Parameter.Type.DOUBLE,
 }
 
 

@@ -39,8 +39,8 @@ from dataclasses import dataclass, field
 import itertools
 import math
 
-from twin_description.structure import StructuralParams
 import numpy as np
+from twin_description.structure import StructuralParams
 
 from twin_controller.analysis import (
     PAPER_CASES,

@@ -50,6 +50,12 @@ plant_node:
         mass_kg: 0.0
         com_m: [0.0, 0.0, 0.0]
         inertia_diag_kgm2: [0.0, 0.0, 0.0]
+      # Constant force at tool0 [N], world axes: a load without mass (payload variant
+      # "50 N tip force"); J_tool(q)^T F from the angles at each period start, held.
+      tip_force_n: [0.0, 0.0, 0.0]
+      # Where the external joint torque (the disturbance) acts: link (joint output, the
+      # default) or motor (on the rotor, like the motor torque).
+      disturbance_side: link
       divergence:
         # Bounds beyond which the state counts as diverged (PlantDivergenceError, exit 3).
         max_position_rad: 1000.0

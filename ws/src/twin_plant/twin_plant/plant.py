@@ -25,9 +25,14 @@ Assumptions, each a choice where the paper is silent:
 * ``tau_m`` and ``tau_ext`` are held constant over each control period (zero-order hold);
   the period is integrated with ``plant.substeps`` fixed RK4 sub-steps
   (:mod:`twin_plant.integration` checks them against the stiffest mode).
-* Start in static equilibrium at rest: ``theta_0 = q_0 + K^-1 G(q_0)`` with the motor
-  torque ``tau_m = G(q_0)`` (so a controller that starts with gravity compensation starts
-  without a transient). ``G`` includes the payload.
+* ``tau_ext`` acts on the link side by default; ``plant.disturbance_side: motor`` applies it
+  on the motor side instead (``J thdd = tau_m + tau_ext - ...``, e.g. a torque ripple or a
+  load on the rotor). ``plant.tip_force_n`` is a constant force at ``tool0`` (world axes,
+  a load without mass, e.g. the FE case's 50 N): ``J_tool(q_k)^T F`` from the link angles
+  at the period start, held over the period like ``tau_ext``.
+* Start in static equilibrium at rest: ``theta_0 = q_0 + K^-1 (G(q_0) - J_tool^T F)``
+  with the motor torque ``tau_m = G(q_0) - J_tool^T F`` (so a controller that starts with
+  gravity compensation starts without a transient). ``G`` includes the payload.
 * Safe modes (no valid command, see :meth:`FlexibleJointPlant.step_safe`): ``brake`` =
   zero motor torque plus viscous brake damping ``B_m`` on the motor side
   (``J thdd = -K(theta-q) - D(thd-qd) - B_m thd``, dynamic braking); ``hold`` = holding
@@ -72,6 +77,7 @@ NODE_NAME = 'plant_node'
 MODES = ('lockstep', 'realtime')
 INTEGRATORS = ('rk4', 'exponential_rk4')
 SAFE_MODES = ('brake', 'hold')
+DISTURBANCE_SIDES = ('link', 'motor')
 
 # Every plant.* parameter: name -> (kind, size or None, sign rule, description with unit).
 PLANT_PARAMETERS: dict[str, tuple[str, int | None, str, str]] = {
@@ -112,6 +118,11 @@ PLANT_PARAMETERS: dict[str, tuple[str, int | None, str, str]] = {
                                         'payload inertia about its COM, tool0 axes [kg m^2]'),
     'plant.divergence.max_position_rad': ('double', None, 'positive',
                                           'divergence bound on |q|, |theta| [rad]'),
+    'plant.tip_force_n': ('double_array', 3, 'any',
+                          'constant force at tool0, world axes [N] (a load without mass); '
+                          'J_tool(q_k)^T F held over each period'),
+    'plant.disturbance_side': ('string', None, 'any',
+                               'link | motor: where the external joint torque tau_ext acts'),
     'plant.divergence.max_velocity_rad_s': ('double', None, 'positive',
                                             'divergence bound on |qd|, |thd| [rad/s]'),
 }
@@ -177,6 +188,8 @@ class PlantConfig:
     friction_coulomb_nm: np.ndarray = field(default_factory=lambda: np.zeros(_N))
     coulomb_velocity_scale_rad_s: float = 0.01
     payload: Payload = field(default_factory=Payload)
+    tip_force_n: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    disturbance_side: str = 'link'
     max_position_rad: float = 1e3
     max_velocity_rad_s: float = 1e4
     origin: str = field(default='<params>', compare=False)
@@ -194,7 +207,8 @@ class PlantConfig:
                  'nonnegative'),
                 ('plant.friction.viscous_nms_per_rad', 'friction_viscous_nms_per_rad', _N,
                  'nonnegative'),
-                ('plant.friction.coulomb_nm', 'friction_coulomb_nm', _N, 'nonnegative')):
+                ('plant.friction.coulomb_nm', 'friction_coulomb_nm', _N, 'nonnegative'),
+                ('plant.tip_force_n', 'tip_force_n', 3, 'any')):
             object.__setattr__(self, attr, _array(name, getattr(self, attr), size, rule,
                                                   origin))
         for name, attr, rule in (
@@ -229,6 +243,10 @@ class PlantConfig:
                                    'expected plant.friction.coulomb_nm = 0 (the smoothed '
                                    'Coulomb term is stiff near qd = 0; use rk4), found '
                                    f'{self.friction_coulomb_nm}')
+        if self.disturbance_side not in DISTURBANCE_SIDES:
+            raise PlantConfigError(f"{origin}: key 'plant.disturbance_side': expected one of "
+                                   f'{"|".join(DISTURBANCE_SIDES)}, found '
+                                   f'{self.disturbance_side!r}')
         if self.safe_mode not in SAFE_MODES:
             raise PlantConfigError(f"{origin}: key 'plant.safe_mode': expected one of "
                                    f'{"|".join(SAFE_MODES)}, found {self.safe_mode!r}')
@@ -333,6 +351,8 @@ class PlantConfig:
             friction_coulomb_nm=p['plant.friction.coulomb_nm'],
             coulomb_velocity_scale_rad_s=p['plant.friction.coulomb_velocity_scale_rad_s'],
             payload=payload,
+            tip_force_n=p['plant.tip_force_n'],
+            disturbance_side=p['plant.disturbance_side'],
             max_position_rad=p['plant.divergence.max_position_rad'],
             max_velocity_rad_s=p['plant.divergence.max_velocity_rad_s'],
             origin=origin)
@@ -418,9 +438,12 @@ class FlexibleJointPlant:
         self._c4 = np.array([1.0, 0.0, 0.0, h, 0.0])
         self._weights = np.array([h / 6, h / 3, h / 3, h / 6])
         self._tau_ext = np.zeros(_N)
+        self._motor_side = config.disturbance_side == 'motor'
+        self._has_tip_force = bool(np.any(config.tip_force_n != 0))
+        self._tool_frame = self.model.getFrameId('tool0')
         self._schedule = DisturbanceSchedule(_N)
         q0 = np.array(config.initial_q_rad, dtype=float)
-        self.equilibrium_torque = self.gravity_torque(q0)
+        self.equilibrium_torque = self.gravity_torque(q0) - self.tip_force_torque(q0)
         self.equilibrium_torque.setflags(write=False)
         self.reset()
 
@@ -454,7 +477,7 @@ class FlexibleJointPlant:
         y = self._Y[0]
         y[:] = 0.0
         q = np.array(self.config.initial_q_rad if q is None else q, dtype=float)
-        gravity = self.gravity_torque(q)
+        gravity = self.gravity_torque(q) - self.tip_force_torque(q)
         y[_Q] = q
         y[_TH] = q + gravity / self._K if theta is None else theta
         y[_QD] = 0.0 if qd is None else qd
@@ -527,6 +550,16 @@ class FlexibleJointPlant:
         """``G(q)`` [N m] of the link side, payload included."""
         return pin.computeGeneralizedGravity(self.model, self.data,
                                              np.asarray(q, dtype=float)).copy()
+
+    def tip_force_torque(self, q: np.ndarray) -> np.ndarray:
+        """``J_tool(q)^T F`` [N m]: the joint torques of ``plant.tip_force_n`` at ``tool0``
+        (zero without a tip force)."""
+        if not self._has_tip_force:
+            return np.zeros(_N)
+        jacobian = pin.computeFrameJacobian(self.model, self.data, np.asarray(q, dtype=float),
+                                            self._tool_frame,
+                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return jacobian[:3].T @ self.config.tip_force_n
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``M(q)`` [kg m^2] of the link side, payload included (symmetric)."""
@@ -605,13 +638,21 @@ class FlexibleJointPlant:
             self._Y[0, _THD] = 0.0
         else:
             A = self._A_brake
+            A[_THD, _ONE] = 0.0
         self._tau_motor = np.zeros(_N)
         self._safe = True
         self._advance(A)
 
     def _advance(self, A: np.ndarray) -> None:
-        A[_TAU, _ONE] = self._schedule.torque_at_ns(self._tick * self._period_ns,
-                                                    self._tau_ext)
+        external = self._schedule.torque_at_ns(self._tick * self._period_ns, self._tau_ext)
+        if self._motor_side:  # J thdd = tau_m + tau_ext - ... (not with the shaft locked)
+            if A is not self._A_hold:
+                A[_THD, _ONE] += external * self._inv_J
+            A[_TAU, _ONE] = 0.0
+        else:
+            A[_TAU, _ONE] = external
+        if self._has_tip_force:  # J_tool(q_k)^T F, held over the period like tau_ext
+            A[_TAU, _ONE] += self.tip_force_torque(self._Y[0, _Q])
         if self._exponential:
             self._integrate_exponential(A)
         elif self._has_coulomb:

@@ -142,9 +142,9 @@ def add_parser(subparsers) -> None:
 
 
 def _poses(files, n: int):
-    from twin_common.params_file import read_node_params
     import numpy as np
     from trajectory.reference import ReferenceConfig, ReferenceGenerator
+    from twin_common.params_file import read_node_params
 
     if n < 2:
         raise ValueError(f'--poses: expected >= 2, found {n}')
@@ -158,8 +158,8 @@ def _poses(files, n: int):
 
 def _config(files):
     from twin_common.params_file import read_node_params
-    from twin_description.structure import StructuralParams
     from twin_controller.computed_torque import ControllerConfig
+    from twin_description.structure import StructuralParams
 
     origin = ', '.join(str(f) for f in files)
     flat = read_node_params(files, 'controller_node')
@@ -169,9 +169,8 @@ def _config(files):
 
 def _stability(args) -> int:
     import numpy as np
-    from twin_controller.analysis import PAPER_CASES, LoopGains, linearise
-
     from twin_bringup.scenarios import param_files
+    from twin_controller.analysis import PAPER_CASES, LoopGains, linearise
 
     if not 1 <= args.joint <= 6:
         raise ValueError(f'--joint: expected 1..6, found {args.joint}')
@@ -275,12 +274,11 @@ def _stability(args) -> int:
 
 
 def _tune(args) -> int:
-    from twin_description.structure import StructuralParams
     import numpy as np
+    from twin_bringup.scenarios import param_files, structure_file
     from twin_controller.analysis import PAPER_CASES, close_loop, open_loop
     from twin_controller.design import DesignSpace, Requirements, design
-
-    from twin_bringup.scenarios import param_files, structure_file
+    from twin_description.structure import StructuralParams
 
     structures = [StructuralParams.from_files(structure_file(p)) for p in args.params]
     files = param_files(args.params[0], 'no_load')
