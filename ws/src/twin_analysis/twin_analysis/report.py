@@ -318,6 +318,17 @@ def disturbance_section(analysis: dict, pset: str, scenario: str = 'disturbance'
     return lines
 
 
+NO_OSCILLATION_RAD = 0.005   # steady p-p below this (8x under the paper's 0.040): none to cut
+PERSISTENT_FRACTION = 0.5    # last-second amplitude >= this x the peak: the oscillation persists
+
+
+def _strict_reduction(reductions: np.ndarray, lower: float) -> str:
+    finite = reductions[~np.isnan(reductions)]
+    if finite.size == 0:
+        return 'not measurable'
+    return 'holds' if np.all(finite >= lower) else 'does not hold'
+
+
 def _verdict_row(claim: str, paper: str, measured: str, verdict: str, why: str) -> str:
     return f'| {claim} | {paper} | {measured} | **{verdict}** | {why} |'
 
@@ -354,24 +365,24 @@ def claims_section(analysis: dict, pset: str) -> list[str]:
             rows.append(_verdict_row("payload: the paper's comparison", '', '',
                                      'does not hold', why))
         else:
-            still = float(np.nanmax(pp_c)) < 1e-3
+            still = float(np.nanmax(pp_c)) < NO_OSCILLATION_RAD
             rows.append(_verdict_row(
                 'payload, conventional: pronounced periodic fluctuations, steady p-p (J2–J5)',
                 '0.040 – 0.080 rad', f'{_span(pp_c)} rad',
                 _range_verdict(pp_c, (0.040, 0.080)).split(' (')[0],
                 'the designed loop holds the unknown 5 kg without a steady oscillation '
-                '(linearised: every mode decays; `twin stability`)' if still else ''))
+                '(linearised: every mode decays; `twin stability`)' if still else
+                'outside the range (see the payload table below)'))
             rows.append(_verdict_row('payload, regression: steady p-p (J2–J5)',
                                      '0.015 – 0.035 rad', f'{_span(pp_r)} rad',
                                      _range_verdict(pp_r, (0.015, 0.035)).split(' (')[0], ''))
             red = _reduction(analysis, pset, 'payload', 'steady_pp_rad', PAYLOAD_JOINTS)
             rows.append(_verdict_row(
                 'payload: regression cuts the steady p-p by 50–65 %', '50 – 65 %',
-                f'{_span(red)} %', 'cannot hold' if still else
-                _reduction_verdict(red, (50.0, 65.0)).split(' (')[0],
-                'there is no steady oscillation to reduce (conventional p-p < 1 mrad); the '
-                'errors sit near the 1 mrad dead zone, so the regression term hardly adapts'
-                if still else ''))
+                f'{_span(red)} %', 'cannot hold' if still else _strict_reduction(red, 50.0),
+                f'there is no steady oscillation to reduce (conventional p-p < '
+                f'{NO_OSCILLATION_RAD:g} rad); the errors stay within a few 1 mrad dead zones, '
+                'so the regression term hardly adapts' if still else ''))
             rows.append(_verdict_row(
                 'payload: steady error amplitude conv. → reg.', '0.04 – 0.10 → 0.02 – 0.04 rad',
                 f'{_span(amp_c)} → {_span(amp_r)} rad',
@@ -382,7 +393,9 @@ def claims_section(analysis: dict, pset: str) -> list[str]:
             red = _reduction(analysis, pset, 'payload', 'transient_peak_error_rad', ALL_JOINTS)
             rows.append(_verdict_row('payload: transient error peaks cut by 40–60 %',
                                      '40 – 60 %', f'{_span(red)} %',
-                                     _reduction_verdict(red, (40.0, 60.0)).split(' (')[0], ''))
+                                     _strict_reduction(red, 40.0),
+                                     'the regression term adapts only where abs(e) > 1 mrad'
+                                     if np.nanmax(np.abs(red)) < 10.0 else ''))
     for mode in ('conventional', 'regression'):
         dist = _run(analysis, pset, 'disturbance', mode)
         if dist is None:
@@ -408,14 +421,21 @@ def claims_section(analysis: dict, pset: str) -> list[str]:
         rows.append(_verdict_row(f'disturbance ({mode}): J1, J5, J6 below ± 0.01 rad',
                                  '< 0.01 rad', f'peaks {_span(others)} rad',
                                  _range_verdict(others, (0.0, 0.01)).split(' (')[0], ''))
-        persistent = float(np.nanmax(last[1:4]))
+        t_d, t_end = dist.get('disturbance_start_s'), dist.get('sim_end_s')
+        if t_d is None or t_end - 1.0 < t_d + 1.0:
+            verdict, why = 'not measurable', 'the run ends less than 2 s after t_d'
+        else:
+            ratio = float(last[1] / peak[1]) if peak[1] else math.nan
+            persists = ratio >= PERSISTENT_FRACTION
+            verdict = 'holds' if persists else 'cannot hold'
+            why = '' if persists else (
+                f'the J2 response decays (last-second amplitude {_num(100 * ratio)} % of the '
+                'peak): a constant torque on a stable loop with integral action leaves '
+                'neither an oscillation nor an offset')
         rows.append(_verdict_row(
             f'disturbance ({mode}): persistent periodic oscillation of J2 (J3, J4)',
             'persistent, ± 0.02 – 0.04 rad', f'last-second ± {_span(last[1:4])} rad, end '
-            f'offset {_span(end[1:4])} rad',
-            'cannot hold' if persistent < 0.01 else 'holds',
-            'a constant torque on a stable loop with integral action decays to neither an '
-            'oscillation nor an offset' if persistent < 0.01 else ''))
+            f'offset {_span(end[1:4])} rad', verdict, why))
         max_q = np.asarray([dist['max_abs_q_rad'][j] for j in JOINTS], dtype=float)
         rows.append(_verdict_row(f'disturbance ({mode}): bounded, no divergence', 'bounded',
                                  f'max abs(q) {_span(max_q)} rad',
@@ -506,10 +526,18 @@ def build_report(analysis: dict, figures: list, out_dir, *, versions: dict,
     if notes:
         lines += ['### Runs that did not complete or were repeated', '']
         lines += [f'* {n}' for n in notes] + ['']
-    for pset in sets:
+    claim_rules = ("Verdicts: **holds** when every joint concerned lies in the paper's range "
+                   '(a reduction: every joint reduced by at least the lower bound), **does not '
+                   'hold** when measurable but outside, **partly** when some joints are, '
+                   '**cannot hold** when the claim needs a phenomenon the loop does not have: '
+                   f'a steady oscillation (conventional p-p >= {NO_OSCILLATION_RAD:g} rad) to '
+                   'reduce, or a disturbance response that still has half its peak amplitude '
+                   'in the last second of the run.')
+    for i, pset in enumerate(sets):
         claims = claims_section(analysis, pset)
         if claims:
-            lines += [f"### The paper's claims, one by one: `{pset}`", ''] + claims
+            lines += [f"### The paper's claims, one by one: `{pset}`", '']
+            lines += ([claim_rules, ''] if i == 0 else []) + claims
     lines += ['### Why (design notes of the controller and the parameter sets)', '']
     lines += [f'* {n}' for n in INTERPRETATION] + ['']
     lines += ['## What ran', '',
