@@ -36,6 +36,7 @@ from pathlib import Path
 import xml.etree.ElementTree as ET
 
 import numpy as np
+from twin_common.share import share_path
 import yaml
 
 from twin_description.tf_tree import MOVABLE, TfTree, TfTreeError
@@ -61,6 +62,40 @@ _RULES = {
 
 class ArmError(ValueError):
     """A URDF or joints file that does not describe a simulable arm (names file and joint)."""
+
+
+@dataclass(frozen=True)
+class RobotFiles:
+    """The files of an arm: URDF, joints file and (optional) ROS params file with the
+    per-joint settings of the plant, reference and controller for it."""
+
+    urdf: Path
+    joints: Path
+    params: Path | None = None
+
+
+def robot_files(robot: str, joints: str | Path | None = None) -> RobotFiles:
+    """``robot`` = a URDF path (then ``joints`` is its joints file), or the name of a shipped
+    arm (``share/twin_description/robots/<name>/``: ``<name>.urdf``, ``<name>_joints.yaml``,
+    ``<name>_params.yaml``).
+
+    Raises
+    ------
+    ArmError
+        No such shipped arm, or a URDF path without a joints file.
+    """
+    path = Path(robot)
+    if path.suffix == '.urdf' or path.exists():
+        if joints is None:
+            raise ArmError(f'--robot {robot}: a URDF needs its joints file (--joints JOINTS.yaml)')
+        return RobotFiles(path, Path(joints))
+    folder = share_path('twin_description', 'robots', robot)
+    if not (folder / f'{robot}.urdf').is_file():
+        raise ArmError(f'--robot {robot!r}: expected a URDF file or a shipped arm (panda)')
+    params = folder / f'{robot}_params.yaml'
+    return RobotFiles(folder / f'{robot}.urdf',
+                      Path(joints) if joints is not None else folder / f'{robot}_joints.yaml',
+                      params if params.is_file() else None)
 
 
 def model_from_urdf(urdf: str, gravity_m_s2: float = 9.81):

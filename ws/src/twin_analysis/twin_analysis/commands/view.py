@@ -4,6 +4,8 @@ import math
 from pathlib import Path
 import sys
 
+from twin_analysis.robot_args import add_robot_arguments, robot_from_args
+
 
 def add_parser(subparsers) -> None:
     view = subparsers.add_parser('view', help='3D view and plots of the arm in the browser, '
@@ -27,13 +29,12 @@ def add_parser(subparsers) -> None:
                       "(for Foxglove's 3D panel) to OUT and exit")
     view.add_argument('--tf-rate', type=float, default=100.0, metavar='HZ',
                       help='--write-tf: /tf messages per sim second (default 100)')
+    add_robot_arguments(view)
     view.set_defaults(func=_view)
 
 
 def _view(args) -> int:
-    from twin_description.robot_description import urdf_from_structure
 
-    from twin_analysis.commands.description import load_structure
     from twin_analysis.loopback import check_loopback
     from twin_analysis.view.server import BagFrames, ViewApp, ViewError, ViewOptions
 
@@ -58,7 +59,7 @@ def _view(args) -> int:
 
         source = LiveSource()
         title = 'twin view: live'
-    urdf = urdf or urdf_from_structure(load_structure(args.params))
+    urdf = urdf or _fallback_urdf(args)
     app = None
     try:
         app = ViewApp(source, urdf, options, title)
@@ -75,10 +76,19 @@ def _view(args) -> int:
     return 0
 
 
-def _write_tf(args) -> int:
+def _fallback_urdf(args) -> str:
+    """The arm drawn when no graph or bag gives one: --robot/--joints, else --params."""
     from twin_description.robot_description import urdf_from_structure
 
     from twin_analysis.commands.description import load_structure
+
+    robot = robot_from_args(args)
+    return robot[1].urdf if robot is not None else urdf_from_structure(
+        load_structure(args.params))
+
+
+def _write_tf(args) -> int:
+
     from twin_analysis.view.bag_source import robot_description_from_bag
     from twin_analysis.view.server import ViewError
     from twin_analysis.view.tf_export import write_tf_bag
@@ -86,7 +96,7 @@ def _write_tf(args) -> int:
     if args.bag is None:
         raise ViewError('--write-tf: needs --bag')
     urdf = (robot_description_from_bag(args.bag) if args.params is None else None) \
-        or urdf_from_structure(load_structure(args.params))
+        or _fallback_urdf(args)
     count = write_tf_bag(args.bag, args.write_tf, urdf, args.tf_rate)
     print(f'[twin view] wrote {args.write_tf}: the bag plus {count} /tf messages and '
           '/tf_static', file=sys.stderr)

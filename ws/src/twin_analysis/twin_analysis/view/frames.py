@@ -11,7 +11,6 @@ import threading
 
 import numpy as np
 
-N_JOINTS = 6
 SERIES = ('q', 'theta', 'q_des', 'tau_joint', 'tau_ext')
 
 
@@ -21,7 +20,8 @@ class FramesError(ValueError):
 
 @dataclass(frozen=True)
 class Frames:
-    """Time series of the arm, ``t`` [s] of shape (n,), every other field (n, 6) [rad, N m]."""
+    """Time series of the arm, ``t`` [s] of shape (n,), every other field (n, J) [rad, N m]
+    for the arm's J joints."""
 
     t: np.ndarray
     q: np.ndarray
@@ -34,10 +34,13 @@ class Frames:
         n = len(self.t)
         if np.ndim(self.t) != 1:
             raise FramesError(f't: expected shape (n,), found {np.shape(self.t)}')
+        q_shape = np.shape(self.q)
+        if len(q_shape) != 2 or q_shape[1] < 1:
+            raise FramesError(f'q: expected shape ({n}, J) with J >= 1 joints, found {q_shape}')
         for name in SERIES:
             shape = np.shape(getattr(self, name))
-            if shape != (n, N_JOINTS):
-                raise FramesError(f'{name}: expected shape ({n}, {N_JOINTS}), found {shape}')
+            if shape != (n, q_shape[1]):
+                raise FramesError(f'{name}: expected shape ({n}, {q_shape[1]}), found {shape}')
         if n > 1 and np.any(np.diff(self.t) < 0):
             raise FramesError('t: expected non-decreasing stamps')
 
@@ -45,13 +48,17 @@ class Frames:
         return len(self.t)
 
     @property
+    def n_joints(self) -> int:
+        return self.q.shape[1]
+
+    @property
     def deflection(self) -> np.ndarray:
-        """Elastic joint deflection ``theta - q`` [rad], (n, 6)."""
+        """Elastic joint deflection ``theta - q`` [rad], (n, J)."""
         return self.theta - self.q
 
     @property
     def error(self) -> np.ndarray:
-        """Tracking error ``e = q_des - q`` [rad], (n, 6) (paper Sec. 2.3)."""
+        """Tracking error ``e = q_des - q`` [rad], (n, J) (paper Sec. 2.3)."""
         return self.q_des - self.q
 
     def index_at(self, t_s: float) -> int:
@@ -70,8 +77,8 @@ class Frames:
         return Frames(self.t[sl], *(getattr(self, name)[sl] for name in SERIES))
 
 
-def empty_frames() -> Frames:
-    return Frames(np.zeros(0), *(np.zeros((0, N_JOINTS)) for _ in SERIES))
+def empty_frames(n_joints: int) -> Frames:
+    return Frames(np.zeros(0), *(np.zeros((0, n_joints)) for _ in SERIES))
 
 
 class FrameAssembler:
@@ -108,7 +115,7 @@ class FrameAssembler:
         self._pending = {k: v for k, v in self._pending.items() if k > stamp_ns}
         position, effort = row['joint_states']
         return (stamp_ns / 1e9, position, row['motor_states'], row['reference'], effort,
-                row.get('disturbance', np.zeros(N_JOINTS)))
+                row.get('disturbance', np.zeros(len(position))))
 
 
 class FrameRing:
@@ -119,7 +126,7 @@ class FrameRing:
             raise FramesError(f'capacity: expected >= 1, found {capacity}')
         self._lock = threading.Lock()
         self._t = np.zeros(capacity)
-        self._data = {name: np.zeros((capacity, N_JOINTS)) for name in SERIES}
+        self._data: dict[str, np.ndarray] = {}  # allocated by the first frame (its J)
         self._next = 0
         self._count = 0
         self.total = 0
@@ -127,8 +134,12 @@ class FrameRing:
     def append(self, t_s: float, *rows) -> None:
         """Append one frame: ``t_s`` and the five rows in :data:`SERIES` order."""
         with self._lock:
-            if self._count and t_s < self._t[(self._next - 1) % len(self._t)]:
+            n_joints = len(rows[0])
+            if self._count and (t_s < self._t[(self._next - 1) % len(self._t)]
+                                or n_joints != self._data['q'].shape[1]):
                 self._next, self._count = 0, 0  # time went back: a new run started
+            if not self._count:
+                self._data = {name: np.zeros((len(self._t), n_joints)) for name in SERIES}
             i = self._next
             self._t[i] = t_s
             for name, row in zip(SERIES, rows, strict=True):
@@ -141,6 +152,8 @@ class FrameRing:
         """A copy of the buffered frames in time order."""
         with self._lock:
             n, cap = self._count, len(self._t)
+            if not n:
+                return empty_frames(1)
             order = np.arange(self._next - n, self._next) % cap
             return Frames(self._t[order].copy(),
                           *(self._data[name][order].copy() for name in SERIES))

@@ -80,6 +80,31 @@ def parse_visuals(urdf: str) -> list[LinkVisual]:
     return visuals
 
 
+STICK_RADIUS_M = 0.02
+
+
+def stick_visuals(urdf: str, drawn: set[str]) -> list[LinkVisual]:
+    """Cylinders along the chain for links without primitive visuals (``drawn``: the links
+    that have one), e.g. an arm whose URDF only has meshes: from the origin of each such
+    parent link to the origin of its child joint (the link's length in the kinematics)."""
+    visuals = []
+    for joint in ET.fromstring(urdf).iter('joint'):
+        parent = joint.find('parent').get('link')
+        if parent in drawn:
+            continue
+        origin = joint.find('origin')
+        xyz = parse_floats(origin.get('xyz') if origin is not None else None, 3,
+                           f'joint {joint.get("name")} origin xyz')
+        length = float(np.linalg.norm(xyz))
+        if length < 1e-3:
+            continue
+        X = np.eye(4)
+        X[:3, :3] = rotation_z_to(xyz / length)
+        X[:3, 3] = xyz / 2
+        visuals.append(LinkVisual(parent, 'cylinder', (STICK_RADIUS_M, length), X))
+    return visuals
+
+
 def _joint_axes(urdf: str) -> dict[str, np.ndarray]:
     """Unit axes (in the joint frame) of the revolute and continuous joints of ``urdf``."""
     axes = {}
@@ -116,6 +141,7 @@ class ArmKinematics:
         if not self.joint_names:
             raise SceneError('robot description: expected revolute joints, found none')
         self.visuals = parse_visuals(urdf)
+        self.visuals += stick_visuals(urdf, {v.link for v in self.visuals})
         self._frame_ids = {}
         for visual in self.visuals:
             if not self.model.existFrame(visual.link):

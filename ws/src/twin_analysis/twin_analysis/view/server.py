@@ -15,7 +15,7 @@ import numpy as np
 import viser
 
 from twin_analysis.loopback import check_loopback
-from twin_analysis.view.frames import N_JOINTS, Frames
+from twin_analysis.view.frames import Frames
 from twin_analysis.view.scene import (
     ArmKinematics,
     deflected_pose,
@@ -35,7 +35,8 @@ ARM_STYLE = {
 }
 DISTURBANCE_RGB = (220, 20, 20)
 ARROW_M_PER_NM = 0.012
-JOINT_COLORS = ('#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b')
+JOINT_COLORS = ('#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b', '#e377c2',
+                '#7f7f7f', '#bcbd22', '#17becf')
 SCALE_CHOICES = ('auto', '1', '10', '100', '1000')
 AUTO_SCALE_TARGET_RAD = 0.35
 AUTO_SCALE_MAX = 1000.0
@@ -177,14 +178,16 @@ class Plots:
         self.position = gui.add_uplot(empty, (x, _series('q', JOINT_COLORS[0]),
                                               _series('q_d', '#222222', dash=True)),
                                       title='joint1: q, q_d [rad]', **common)
-        all_joints = (x,) + tuple(_series(n.replace('joint', 'j'), c)
-                                  for n, c in zip(joint_names, JOINT_COLORS, strict=False))
-        self.error = gui.add_uplot(_plot_data(np.zeros(0), *([np.zeros(0)] * N_JOINTS)),
+        all_joints = (x,) + tuple(_series(n.replace('joint', 'j'),
+                                          JOINT_COLORS[i % len(JOINT_COLORS)])
+                                  for i, n in enumerate(joint_names))
+        n_joints = len(joint_names)
+        self.error = gui.add_uplot(_plot_data(np.zeros(0), *([np.zeros(0)] * n_joints)),
                                    all_joints, title='error q_d - q [mrad]', **common)
         self.torque = gui.add_uplot(empty, (x, _series('tau_joint', JOINT_COLORS[0]),
                                             _series('tau_ext', '#dc1414', dash=True)),
                                     title='joint1: torque [N m]', **common)
-        self.deflection = gui.add_uplot(_plot_data(np.zeros(0), *([np.zeros(0)] * N_JOINTS)),
+        self.deflection = gui.add_uplot(_plot_data(np.zeros(0), *([np.zeros(0)] * n_joints)),
                                         all_joints, title='deflection theta - q [mrad]',
                                         **common)
 
