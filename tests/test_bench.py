@@ -6,6 +6,9 @@ import math
 import subprocess
 
 from conftest import TWIN
+import pytest
+
+pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
 KEYS = ('plant_rtf', 'mujoco_rtf', 'inprocess_rtf', 'graph_rtf', 'graph_rtf_recording',
         'rclpy_roundtrip_us', 'fe_modal_s', 'fe_modal_free_s')

@@ -17,6 +17,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from twin_common.params_file import read_node_params
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
 
+pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
+
 NODE = ROOT / 'ws/install/twin_controller/lib/twin_controller/controller_node'
 CONTROLLER_YAML = ROOT / 'ws/src/twin_controller/config/controller.yaml'
 NAMES = [f'joint{i}' for i in range(1, 7)]

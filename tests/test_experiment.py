@@ -16,6 +16,8 @@ import pytest
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
+pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
+
 DURATION_S = 2.5
 MOTION_END_S = 1.5      # ws/src/trajectory/config/reference.yaml: one 1.5 s quintic
 TIMEOUT_S = 400
@@ -198,8 +200,9 @@ def test_run_metadata_from_run_json_and_logs(tmp_path):
     logs.mkdir()
     (logs / 'launch_overrides.yaml').write_text(
         'controller_node:\n  ros__parameters:\n    controller.mode: conventional\n')
-    (logs / 'plant_node.log').write_text(
-        '[ERROR] [1.0] [plant_node]: plant diverged at t=3.012000 s: |q| of joint6 = 1e3\n')
+    (logs / 'plant_run.json').write_text(json.dumps({'status': 'diverged', 'divergence': {
+        'time_s': 3.012, 'joint': 'joint6', 'quantity': '|q|', 'value': 1e3,
+        'message': 'plant diverged at t=3.012000 s: |q| of joint6 = 1e3'}}))
     meta = run_metadata(bag)
     assert meta['controller'] == 'conventional' and meta['status'] == 'diverged'
     assert meta['diverged_at_s'] == pytest.approx(3.012)

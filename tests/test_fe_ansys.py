@@ -187,6 +187,7 @@ def _twin(*args, cwd):
                           text=True, cwd=cwd, timeout=300)
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_import_of_ansys_results(tmp_path):
     run = _twin('import', examples.rstfile, '--json', tmp_path / 'rst.json', cwd=tmp_path)
     assert run.returncode == 0, run.stderr
@@ -201,6 +202,7 @@ def test_cli_import_of_ansys_results(tmp_path):
     np.testing.assert_allclose(full['frequencies_hz'][:2], 1283.20037, rtol=1e-7)
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_modal_on_the_ansys_mesh(tmp_path):
     full = full_modes(examples.fullfile, 6).to_json()
     cdb = shutil.copy(examples.hexarchivefile, tmp_path / 'HexBeam.cdb')
@@ -219,6 +221,7 @@ def test_cli_modal_on_the_ansys_mesh(tmp_path):
     np.testing.assert_allclose(free['frequencies_hz'], RST_FREQ_HZ, rtol=0.01)
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_rejects_a_non_modal_rst_and_writes_nothing(tmp_path):
     path = static_rst(tmp_path)
     out = tmp_path / 'out.json'

@@ -15,6 +15,7 @@ def _twin(*args, cwd):
                           text=True, cwd=cwd, timeout=300)
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_report_and_parameter_sets(tmp_path):
     report = tmp_path / 'report.md'
     run = _twin('report', '--solid-elements', '0', '--out', report, cwd=ROOT)
@@ -37,6 +38,7 @@ def test_report_and_parameter_sets(tmp_path):
     assert StructuralParams.from_files(out) == StructuralParams.from_files(PAPER_PARAMS)
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_modal_on_a_gmsh_file_reports_rigid_body_modes_apart(tmp_path):
     mesh = beam_mesh(1.0, 0.05, 0.025, target_elements=800)
     path = tmp_path / 'beam.msh'
@@ -69,6 +71,7 @@ def _inverted_msh(tmp_path):
     return path
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 @pytest.mark.parametrize('extra, match', [
     # (argparse takes '-70000000000' as a number, but not '-7e10')
     (['--material', '-70000000000', '0.33', '2700'],
@@ -92,6 +95,7 @@ def test_modal_bad_arguments_fail_cleanly_and_write_nothing(tmp_path, extra, mat
     assert sorted(p.name for p in tmp_path.iterdir()) == ['ok.msh']
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_inverted_mesh_fails_naming_the_file(tmp_path):
     path = _inverted_msh(tmp_path)
     out = tmp_path / 'out.json'
@@ -112,12 +116,14 @@ def test_inverted_mesh_fails_naming_the_file(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_output_directory_must_exist(tmp_path):
     run = _twin('params', '--set', 'as_printed', '--out', tmp_path / 'no' / 'x.yaml',
                 cwd=tmp_path)
     assert run.returncode == 2 and 'does not exist' in run.stderr
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_modes_figure(tmp_path):
     out = tmp_path / 'modes.png'
     run = _twin('modes-figure', '--elements', '1500', '--out', out, cwd=tmp_path)

@@ -447,6 +447,7 @@ def twin_fe():
     return run
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_static_writes_json(twin_fe, tmp_path, capsys):
     out = tmp_path / 'sub' / 'static.json'
     assert twin_fe('static', '--json', out, '--q', *BENT_Q) == 0
@@ -459,6 +460,7 @@ def test_cli_static_writes_json(twin_fe, tmp_path, capsys):
     assert [p.name for p in out.parent.iterdir()] == ['static.json']  # no temp file left
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_stiffness_reports_the_paper_next_to_the_model(twin_fe, tmp_path, capsys):
     out = tmp_path / 'k.json'
     out.write_text('old')
@@ -475,6 +477,7 @@ def test_cli_stiffness_reports_the_paper_next_to_the_model(twin_fe, tmp_path, ca
         -50.0 * 0.312 * math.sin(1.0))
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_modal_matches_the_core(twin_fe, structure, tmp_path):
     out = tmp_path / 'm.json'
     assert twin_fe('modal', '--joints', 'springs', '--modes', 4, '--json', out) == 0
@@ -485,6 +488,7 @@ def test_cli_modal_matches_the_core(twin_fe, structure, tmp_path):
     assert data['paper_omega_rad_s'] == [410.12, 458.44]
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 @pytest.mark.parametrize('argv, match', [
     (('stiffness', '--joint', 7), '--joint: expected a joint number in 1..6, found 7'),
     (('modal', '--elements-per-link', 0), '--elements-per-link: expected an integer >= 1'),
@@ -497,6 +501,7 @@ def test_cli_rejects_bad_arguments(twin_fe, argv, match):
         twin_fe(*argv)
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 @pytest.mark.parametrize('key, value, match', [
     (('fe', 'material', 'youngs_modulus_pa'), -1.0, "key 'fe.material.youngs_modulus_pa'"),
     (('fe', 'material', 'density_kg_m3'), 0.0, "key 'fe.material.density_kg_m3'"),

@@ -19,6 +19,8 @@ from twin_bringup.inprocess import run_inprocess
 from twin_bringup.scenarios import param_files
 from twin_common.topics import TICK_TOPICS
 
+pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
+
 RUN_S = 2.0
 LAUNCH_TIMEOUT_S = 300
 

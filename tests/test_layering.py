@@ -24,7 +24,7 @@ ALLOWED = {
     'twin_common': set(),
     'twin_description': {'twin_common'},
     'fe_params': {'twin_common', 'twin_description'},
-    'trajectory': {'twin_common'},
+    'trajectory': {'twin_common', 'twin_description'},
     'twin_plant': {'twin_common', 'twin_description'},
     'twin_controller': {'twin_common', 'twin_description'},
     'twin_bringup': {'twin_common', 'twin_description', 'trajectory', 'twin_plant',

@@ -26,7 +26,7 @@ from twin_plant.integration import (
     min_substeps,
 )
 from twin_plant.plant import (
-    PLANT_PARAMETERS,
+    PLANT_SCHEMA,
     FlexibleJointPlant,
     PlantConfig,
     PlantConfigError,
@@ -58,7 +58,7 @@ def _rk4_amplification(z):
 # -- configuration -----------------------------------------------------------------------
 def test_shipped_config(default_config):
     c = default_config
-    assert set(PLANT_PARAMETERS) == {k for k in read_node_params([PLANT_YAML], 'plant_node')}
+    assert set(PLANT_SCHEMA.names) == set(read_node_params([PLANT_YAML], 'plant_node'))
     assert c.period_ns == 1_000_000 and c.substeps == 32
     assert c.substep_s == pytest.approx(31.25e-6, rel=1e-15)
     assert c.n_ticks == 0 and c.mode == 'lockstep' and c.safe_mode == 'brake'
@@ -68,11 +68,17 @@ def test_shipped_config(default_config):
     assert np.abs(c.spectrum).max() * c.substep_s <= RK4_STABILITY_RADIUS
 
 
-def test_dataclass_defaults_are_the_shipped_file(default_config):
-    direct = PlantConfig(structure=default_config.structure)
+def test_config_round_trips_through_its_schema(default_config):
+    """The config's schema attributes give back the flat dictionary it was built from."""
+    flat = PLANT_SCHEMA.to_params(default_config)
+    payload = default_config.payload
+    flat.update({'plant.payload.mass_kg': payload.mass_kg,
+                 'plant.payload.com_m': list(payload.com_m),
+                 'plant.payload.inertia_diag_kgm2': list(payload.inertia_diag_kgm2)})
+    again = PlantConfig.from_params({**default_config.structure.to_params(), **flat})
     for f in dataclasses.fields(PlantConfig):
         if f.name != 'origin':
-            np.testing.assert_array_equal(getattr(direct, f.name),
+            np.testing.assert_array_equal(getattr(again, f.name),
                                           getattr(default_config, f.name), err_msg=f.name)
 
 

@@ -107,6 +107,7 @@ def test_urdf_of_a_bad_set_is_never_generated(paper_params_path, tmp_path):
         urdf_from_structure(StructuralParams.from_files(bad))
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 @pytest.mark.parametrize('content', [None, 'joint: [unclosed\n', '- just\n- a list\n'])
 def test_cli_reports_missing_or_malformed_file_in_one_line(tmp_path, content):
     path = tmp_path / 'params.yaml'
@@ -122,6 +123,7 @@ def test_cli_reports_missing_or_malformed_file_in_one_line(tmp_path, content):
     assert not out.exists()
 
 
+@pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_names_the_bad_key(paper_params_path, tmp_path):
     bad = _with(paper_params_path, tmp_path, 'inertia_zz_kgm2: [3.826e-5',
                 'inertia_zz_kgm2: [-3.826e-5')

@@ -24,6 +24,8 @@ from twin_bringup.inprocess import run_inprocess
 from twin_common.params_file import read_node_params
 import yaml
 
+pytestmark = pytest.mark.graph  # Dask worker processes and the twin CLI
+
 EXAMPLE = ROOT / 'ws/src/twin_analysis/config/sweeps/payload_stiffness.yaml'
 
 

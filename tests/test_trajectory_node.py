@@ -16,6 +16,8 @@ from trajectory.reference import ReferenceConfig, ReferenceGenerator, seconds_fr
 from trajectory_msgs.msg import JointTrajectory
 from twin_common.params_file import read_node_params
 
+pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
+
 NODE = ROOT / 'ws/install/trajectory/lib/trajectory/reference_node'
 REFERENCE_YAML = ROOT / 'ws/src/trajectory/config/reference.yaml'
 QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
@@ -90,8 +92,8 @@ def test_every_clock_tick_gets_exactly_its_reference(ros_env, tmp_path):
         assert msg.joint_names == [f'joint{i}' for i in range(1, 7)]
         assert len(msg.points) == 1
         point = msg.points[0]
-        assert (point.time_from_start.sec, point.time_from_start.nanosec) == (
-            msg.header.stamp.sec, msg.header.stamp.nanosec)
+        # The point is at the stamp (standard meaning: header.stamp + time_from_start).
+        assert (point.time_from_start.sec, point.time_from_start.nanosec) == (0, 0)
     t = seconds_from_stamp(stamps[:, 0], stamps[:, 1])
     assert t[-1] > generator.end_time_s   # the hold after the motion is covered
     for name, expected in zip(('positions', 'velocities', 'accelerations'),

@@ -28,6 +28,8 @@ from twin_analysis.view.scene import (
     rotation_z_to,
 )
 
+pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
+
 CHROMIUM = Path('/usr/bin/chromium')
 # Headless on a closed network: no background networking (else connections get refused),
 # software WebGL through SwiftShader (no GPU here).

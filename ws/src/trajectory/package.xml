@@ -7,6 +7,7 @@
   <maintainer email="twin@example.org">Flexible-manipulator twin team</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>twin_common</exec_depend>
+  <exec_depend>twin_description</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder_node = twin_bringup.recorder_node:main',
+            'replay_node = twin_bringup.replay_node:main',
         ],
     },
 )

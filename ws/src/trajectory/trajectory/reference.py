@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 from twin_common.params_file import ParamsError
+from twin_common.schema import Param, Schema
 
 from trajectory.quintic import (
     LIMIT_RTOL,
@@ -48,9 +49,29 @@ KEY_MAX_ACCELERATION = 'reference.max_acceleration_rad_s2'
 KEY_WAYPOINT_VELOCITIES = 'reference.waypoint_velocities_rad_s'
 KEY_WAYPOINT_ACCELERATIONS = 'reference.waypoint_accelerations_rad_s2'
 KEY_START_TIME = 'reference.start_time_s'
-PARAMETER_NAMES = (KEY_JOINT_NAMES, KEY_WAYPOINTS, KEY_SEGMENT_TIMES, KEY_MAX_VELOCITY,
-                   KEY_MAX_ACCELERATION, KEY_WAYPOINT_VELOCITIES, KEY_WAYPOINT_ACCELERATIONS,
-                   KEY_START_TIME)
+REFERENCE_SCHEMA = Schema('reference', 'reference.', (
+    Param(KEY_WAYPOINTS, 'double_array', 'rad', 'waypoints, row-major n x J, n >= 2'),
+    Param(KEY_SEGMENT_TIMES, 'double_array', 's',
+          'n - 1 segment durations > 0; unset: time scaling by the limits', 'positive'),
+    Param(KEY_MAX_VELOCITY, 'double_array', 'rad/s',
+          'joint velocity limits, 1 or J values (time scaling)', 'positive'),
+    Param(KEY_MAX_ACCELERATION, 'double_array', 'rad/s^2',
+          'joint acceleration limits, 1 or J values (time scaling)', 'positive'),
+    Param(KEY_WAYPOINT_VELOCITIES, 'double_array', 'rad/s',
+          'velocities at the waypoints, n x J; unset: minimum-jerk spline'),
+    Param(KEY_WAYPOINT_ACCELERATIONS, 'double_array', 'rad/s^2',
+          'accelerations at the waypoints, n x J'),
+    Param(KEY_START_TIME, 'double', 's', 'sim time of the first waypoint; held before',
+          'nonnegative'),
+))
+# The joint order, from the structural set (section /**) when the node receives it.
+JOINT_NAMES_SCHEMA = Schema('reference joints', '', (
+    Param(KEY_JOINT_NAMES, 'string_array', '-',
+          'joint order of the reference (structural set; default joint1..joint6)'),
+))
+# Optional names: the config's rules say which combinations are needed.
+_OPTIONAL = (KEY_SEGMENT_TIMES, KEY_MAX_VELOCITY, KEY_MAX_ACCELERATION, KEY_WAYPOINT_VELOCITIES,
+             KEY_WAYPOINT_ACCELERATIONS, KEY_START_TIME)
 # Search interval of the time scaling for segments with moving ends [s]: below a microsecond
 # no control loop can follow, above ~3 h no run lasts.
 MIN_SEARCH_DURATION_S = 1e-6
@@ -214,6 +235,7 @@ class ReferenceConfig:
         ReferenceConfigError
             A key is missing or malformed; the message names ``origin`` and the key.
         """
+        REFERENCE_SCHEMA.select(params, origin, ReferenceConfigError, optional=_OPTIONAL)
         names = tuple(str(n) for n in params.get(KEY_JOINT_NAMES, DEFAULT_JOINT_NAMES))
         n_joints = max(len(names), 1)
 

@@ -2,84 +2,49 @@
 
 Lockstep (docs/CONTRACTS.md): the plant publishes ``/clock`` at ``t_k``; this node publishes
 one ``/reference`` message (trajectory_msgs/JointTrajectory, one point with q_d, q_d', q_d'')
-stamped ``t_k`` with ``time_from_start = t_k``. The path comes from the ``reference.*``
+stamped ``t_k`` with ``time_from_start = 0`` (the point is at the stamp, as a standard
+consumer reads it). The path comes from the ``reference.*``
 parameters (``config/reference.yaml``) through :class:`trajectory.reference.ReferenceConfig`.
 """
 
 import sys
 
-from builtin_interfaces.msg import Duration
-import rclpy
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-from twin_common.ros.params import declare_params
-from twin_common.ros.spin import spin_hot
+from twin_common.ros.node import run_node
+from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
+from twin_common.ros.qos import topic_qos
+from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from trajectory.reference import (
-    KEY_JOINT_NAMES,
-    KEY_MAX_ACCELERATION,
-    KEY_MAX_VELOCITY,
-    KEY_SEGMENT_TIMES,
-    KEY_START_TIME,
-    KEY_WAYPOINT_ACCELERATIONS,
-    KEY_WAYPOINT_VELOCITIES,
-    KEY_WAYPOINTS,
+    JOINT_NAMES_SCHEMA,
+    REFERENCE_SCHEMA,
     ReferenceConfig,
     ReferenceGenerator,
     seconds_from_stamp,
 )
 
-# Deep enough for a whole burst of ticks between two spins; reliable so none is lost.
-QOS_DEPTH = 10000
-
-_TYPES = {
-    KEY_JOINT_NAMES: Parameter.Type.STRING_ARRAY,
-    KEY_WAYPOINTS: Parameter.Type.DOUBLE_ARRAY,
-    KEY_SEGMENT_TIMES: Parameter.Type.DOUBLE_ARRAY,
-    KEY_MAX_VELOCITY: Parameter.Type.DOUBLE_ARRAY,
-    KEY_MAX_ACCELERATION: Parameter.Type.DOUBLE_ARRAY,
-    KEY_WAYPOINT_VELOCITIES: Parameter.Type.DOUBLE_ARRAY,
-    KEY_WAYPOINT_ACCELERATIONS: Parameter.Type.DOUBLE_ARRAY,
-    KEY_START_TIME: Parameter.Type.DOUBLE,
-}
-_DESCRIPTIONS = {
-    KEY_JOINT_NAMES: 'joint order of the reference (structural set; default joint1..joint6)',
-    KEY_WAYPOINTS: 'waypoints [rad], row-major n x J, n >= 2',
-    KEY_SEGMENT_TIMES: 'n - 1 segment durations [s] > 0; unset: time scaling by the limits',
-    KEY_MAX_VELOCITY: 'joint velocity limits [rad/s] > 0, 1 or J values (time scaling)',
-    KEY_MAX_ACCELERATION: 'joint acceleration limits [rad/s^2] > 0, 1 or J values',
-    KEY_WAYPOINT_VELOCITIES: 'velocities at the waypoints [rad/s], n x J; unset: spline',
-    KEY_WAYPOINT_ACCELERATIONS: 'accelerations at the waypoints [rad/s^2], n x J',
-    KEY_START_TIME: 'sim time of the first waypoint [s] >= 0; held before',
-}
+NODE_NAME = 'reference_node'
 
 
 class ReferenceNode(Node):
     """Builds the reference from its parameters and answers each clock tick with it."""
 
-    def __init__(self):
-        super().__init__('reference_node')
-        values = {}
-        for name, ptype in _TYPES.items():
-            # One at a time: fe_params' declare_params raises on an unset optional parameter
-            # (rclpy 7 get_parameter); an unset one is left out so the core's rule applies.
-            try:
-                values.update(declare_params(self, {name: ptype}, _DESCRIPTIONS))
-            except ParameterUninitializedException:
-                pass
-        config = ReferenceConfig.from_params(values, origin=f'node {self.get_name()} parameters')
+    def __init__(self, argv: list[str] | None = None):
+        super().__init__(NODE_NAME)
+        origin = params_origin(NODE_NAME, sys.argv if argv is None else argv)
+        values = declare_schema(self, REFERENCE_SCHEMA)
+        values.update(declare_schema(self, JOINT_NAMES_SCHEMA))
+        # The structural set reaches every node through /**: its names are not typos here.
+        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
+        config = ReferenceConfig.from_params(values, origin=origin)
         self._generator = ReferenceGenerator(config)
         self._joint_names = list(config.joint_names)
-        qos = QoSProfile(depth=QOS_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        self._publisher = self.create_publisher(JointTrajectory, '/reference', qos)
-        self.clock_subscription = self.create_subscription(Clock, '/clock', self._on_clock, qos)
+        self._publisher = self.create_publisher(JointTrajectory, '/reference',
+                                                topic_qos('/reference'))
+        self.hot_subscriptions = [self.create_subscription(Clock, '/clock', self._on_clock,
+                                                           topic_qos('/clock'))]
         gen = self._generator
         self.get_logger().info(
             f'{config.waypoints_rad.shape[0]} waypoints, rule {config.interior_rule}, '
@@ -94,40 +59,12 @@ class ReferenceNode(Node):
         out.header.stamp = stamp
         out.points = [JointTrajectoryPoint(
             positions=q_des.tolist(), velocities=qd_des.tolist(),
-            accelerations=qdd_des.tolist(),
-            time_from_start=Duration(sec=stamp.sec, nanosec=stamp.nanosec))]
+            accelerations=qdd_des.tolist())]  # time_from_start 0: the point is at the stamp
         self._publisher.publish(out)
 
 
-def _fail(exc: Exception) -> None:
-    """Bad start-up input: one line on stderr, exit code 2, nothing published."""
-    print(f"reference_node: error: {' '.join(str(exc).split())}", file=sys.stderr)
-    sys.exit(2)
-
-
 def main(args=None):
-    try:
-        rclpy.init(args=args)
-    except _rclpy.RCLError as exc:  # e.g. a params file that rcl cannot parse
-        _fail(exc)
-    node = None
-    executor = None
-    try:
-        try:
-            node = ReferenceNode()
-        except ValueError as exc:  # ParamsError and the cores' errors: bad parameters
-            _fail(exc)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_hot(executor, [node.clock_subscription])  # /clock without executor overhead
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(NODE_NAME, lambda: ReferenceNode(argv=args), args)
 
 
 if __name__ == '__main__':

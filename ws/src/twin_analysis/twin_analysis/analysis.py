@@ -18,17 +18,16 @@ from dataclasses import dataclass, field
 import json
 import math
 from pathlib import Path
-import re
 
 import numpy as np
 from twin_bringup.bag import BagError, read_topics
+from twin_common.params_file import read_node_params
 
 from twin_analysis.metrics import joint_metrics, reduction_percent
 
 JOINTS = tuple(f'joint{i}' for i in range(1, 7))
 MOTION_VELOCITY_TOL_RAD_S = 1e-9
 RUN_FILE = 'run.json'
-_DIVERGED = re.compile(r'plant diverged at t=([0-9.eE+-]+) s(.*)')
 
 
 class AnalysisError(ValueError):
@@ -99,21 +98,22 @@ def disturbance_start(t: np.ndarray, disturbance: np.ndarray) -> float | None:
 
 
 def _logs_meta(bag: Path) -> dict:
-    """What the launcher's log directory says: the controller mode and a divergence."""
+    """What the launcher's log directory says: the controller mode and, from the plant's run
+    record, a divergence."""
     meta = {}
     logs = bag.parent / f'{bag.name}.logs'
     overrides = logs / 'launch_overrides.yaml'
     if overrides.exists():
-        match = re.search(r'controller\.mode:\s*(\w+)', overrides.read_text())
-        if match:
-            meta['controller'] = match.group(1)
-    plant_log = logs / 'plant_node.log'
-    if plant_log.exists():
-        match = _DIVERGED.search(plant_log.read_text(errors='replace'))
-        if match:
-            meta['status'] = 'diverged'
-            meta['diverged_at_s'] = float(match.group(1))
-            meta['message'] = match.group(0).strip()
+        mode = read_node_params([overrides], 'controller_node').get('controller.mode')
+        if mode is not None:
+            meta['controller'] = str(mode)
+    try:
+        divergence = json.loads((logs / 'plant_run.json').read_text()).get('divergence')
+    except (OSError, json.JSONDecodeError, AttributeError):
+        divergence = None
+    if divergence is not None:
+        meta.update(status='diverged', diverged_at_s=float(divergence['time_s']),
+                    message=divergence['message'])
     return meta
 
 

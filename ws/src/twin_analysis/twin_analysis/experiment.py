@@ -23,7 +23,6 @@ from dataclasses import dataclass
 import io
 import json
 from pathlib import Path
-import re
 import shutil
 import sys
 import time
@@ -34,7 +33,6 @@ from twin_common.params_file import read_node_params
 PAPER_SCENARIOS = ('no_load', 'payload_light', 'payload', 'disturbance')
 CONTROLLERS = ('conventional', 'regression')
 DEFAULT_DURATION_S = 5.0
-_DIVERGED = re.compile(r'plant diverged at t=([0-9.eE+-]+) s[^\n]*')
 
 
 class ExperimentError(ValueError):
@@ -162,12 +160,12 @@ def run_one(out: Path, spec: RunSpec, duration_s: float, index: int, total: int)
                    'sim_s': result.sim_s, 'loop_wall_s': result.wall_s,
                    'total_wall_s': time.monotonic() - started,
                    'real_time_factor': result.rtf, 'recorder': result.recorder})
-    diverged = _DIVERGED.search(result.message or '')
+    divergence = (result.plant or {}).get('divergence')
     if result.exit_code == 0:
         record['status'] = 'complete'
-    elif diverged:
-        record.update(status='diverged', diverged_at_s=float(diverged.group(1)),
-                      message=diverged.group(0).strip())
+    elif divergence is not None:
+        record.update(status='diverged', diverged_at_s=divergence['time_s'],
+                      message=divergence['message'])
     else:
         lines = (result.message or f'exit code {result.exit_code}').splitlines()
         # the node's own last error line says most ("... Couldn't parse params file ...")

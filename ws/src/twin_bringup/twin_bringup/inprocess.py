@@ -1,7 +1,8 @@
 """In-process runner: plant, reference and controller cores composed in one loop, no DDS.
 
 The loop is the lockstep node graph of docs/CONTRACTS.md with the topics replaced by
-function calls. For ticks ``k = 0 .. N-1``:
+function calls, driven by the plant node's own tick protocol
+(:class:`twin_plant.lockstep.TickProtocol`). For ticks ``k = 0 .. N-1``:
 
 1. the plant's state at ``t_k`` (``/joint_states``, ``/motor_states``);
 2. ``reference(t_k) = ReferenceGenerator.sample(t_k)`` (``/reference``);
@@ -30,8 +31,10 @@ from pathlib import Path
 import numpy as np
 from trajectory.reference import ReferenceConfig, ReferenceGenerator
 from twin_common.params_file import ParamsError, read_node_params
+from twin_common.stamps import seconds
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
 from twin_description.structure import StructuralParams
+from twin_plant.lockstep import TickProtocol
 from twin_plant.plant import FlexibleJointPlant, PlantConfig
 
 from twin_bringup.scenarios import Disturbance, LaunchPlan
@@ -180,8 +183,12 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
         'disturbance', 'theta_norm', 'adapting', 'tau_reg')}
     t = np.zeros(n)
     a = arrays
-    for k in range(n):
-        t_k = plant.time_ns / 1e9
+    # The plant node's tick protocol, driven by function calls instead of messages.
+    protocol = TickProtocol(period_ns, n, 'lockstep', period_ns)
+    protocol.start()
+    while not protocol.finished:
+        k = protocol.tick_published()  # state of t_k "published"
+        t_k = seconds(plant.time_ns)
         t[k] = t_k
         q, qd = plant.q, plant.qd
         a['q'][k], a['qd'][k] = q, qd
@@ -196,7 +203,12 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
         a['adapting'][k] = diagnostics.adapting
         a['tau_reg'][k] = diagnostics.tau_reg
         a['disturbance'][k] = plant.disturbance_torque()
+        problem = protocol.command_problem(plant.time_ns)  # the command is stamped t_k
+        if problem is not None:  # pragma: no cover - the loop above stamps every command t_k
+            raise RuntimeError(f'in-process tick {k}: {problem}')
+        protocol.accept()
         plant.step(tau)
+        protocol.run_complete()
     for array in (t, *arrays.values()):
         array.setflags(write=False)
     return InprocessResult(t=t, **arrays, mode=controller.config.mode,

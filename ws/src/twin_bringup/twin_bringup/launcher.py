@@ -49,6 +49,9 @@ class LaunchOptions:
     extra_args: dict[str, object] = field(default_factory=dict)
 
 
+EXIT_DIVERGED = 3  # the plant diverged (as plant_node's own exit code)
+
+
 @dataclass
 class LaunchResult:
     exit_code: int
@@ -57,6 +60,7 @@ class LaunchResult:
     wall_s: float
     recorder: dict | None
     message: str = ''
+    plant: dict | None = None  # the plant's run record (twin_plant.lockstep), if written
 
     @property
     def rtf(self) -> float:
@@ -97,6 +101,7 @@ class GraphLauncher:
         self.log_dir = options.log_dir or (
             options.record.parent / f'{options.record.name}.logs' if options.record
             else Path(os.environ.get('TMPDIR', '/tmp')) / f'twin-launch-{stamp}-{os.getpid()}')
+        self.plant_record_path = self.log_dir / 'plant_run.json'
         self.nodes: list[NodeProcess] = []
         self._interrupted = 0
         self._clock_ticks = 0
@@ -138,7 +143,9 @@ class GraphLauncher:
                  'plant.end_time_s': self.n_ticks * self.period_s,
                  'plant.wait_for_subscribers': others('/joint_states'),
                  'plant.wait_for_clock_subscribers': others('/clock'),
-                 'plant.wait_for_start': True, **self.options.extra_args}
+                 'plant.wait_for_start': True,
+                 'plant.run_record_file': str(self.plant_record_path),
+                 **self.options.extra_args}
         path = self.log_dir / 'plant_overrides.yaml'
         write_params_file(path, {'plant_node': plant},
                           header='Written by twin launch: the plant settings of this run.')
@@ -201,12 +208,23 @@ class GraphLauncher:
             recorder = self._shutdown()
             if result is not None:
                 result.recorder = recorder
+                result.plant = self._plant_record()
+                if (result.plant or {}).get('status') == 'diverged':
+                    result.exit_code = EXIT_DIVERGED
+                    result.message = result.plant['divergence']['message']
             executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown(context=context)
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         return result
+
+    def _plant_record(self) -> dict | None:
+        """The plant's run record (written at its exit), or None if it wrote none."""
+        try:
+            return json.loads(self.plant_record_path.read_text())
+        except (OSError, json.JSONDecodeError):
+            return None
 
     def _ticks(self) -> int:
         if self._recorder_status is not None:

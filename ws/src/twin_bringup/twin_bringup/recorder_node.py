@@ -17,12 +17,11 @@ import sys
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import StoragePlugin, Writer
 from std_msgs.msg import String
-from twin_common.ros.spin import spin_hot
+from twin_common.ros.node import run_node
+from twin_common.ros.qos import topic_qos
 from twin_common.topics import (
     GRAPH_TOPICS,
     RECORDER_STATUS_TOPIC,
@@ -33,7 +32,6 @@ from twin_common.topics import (
 from twin_bringup.bag import TYPESTORE
 
 _PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
-_LATCHED = {'/robot_description'}
 
 
 def header_stamp_ns(cdr: bytes) -> int:
@@ -62,22 +60,22 @@ class RecorderNode(Node):
         super().__init__('recorder_node')
         if storage not in _PLUGINS:
             raise ValueError(f'storage: expected one of {sorted(_PLUGINS)}, found {storage!r}')
+        self._bag = bag
         self._writer = Writer(bag, version=9, storage_plugin=_PLUGINS[storage])
         self._writer.open()
         self._storage = storage
         self._received = dict.fromkeys(topics, 0)
         self._written = dict.fromkeys(topics, 0)
         self._connections = {}
-        self.raw_subscriptions = []
+        self.hot_subscriptions = []
         for topic, msgtype in topics.items():
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=TYPESTORE)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if topic in _LATCHED
-                             else DurabilityPolicy.VOLATILE)
-            self.raw_subscriptions.append(self.create_subscription(
-                message_class(msgtype), topic, self._make_callback(topic), qos, raw=True))
+            # Raw subscriptions, taken by the hot loop of run_node (rclpy's EventsExecutor
+            # of 7.1.6 hung with them); the executor serves the flush timer.
+            self.hot_subscriptions.append(self.create_subscription(
+                message_class(msgtype), topic, self._make_callback(topic), topic_qos(topic),
+                raw=True))
         self._status = self.create_publisher(String, RECORDER_STATUS_TOPIC, 10)
         # Wall-clock (steady) timer: under use_sim_time a ROS-time timer stops with /clock.
         self.create_timer(flush_period_s, self._flush,
@@ -116,6 +114,12 @@ class RecorderNode(Node):
         self._writer.close()
         return {'received': dict(self._received), 'written': dict(self._written)}
 
+    def on_shutdown(self) -> None:
+        """Close the bag and print the counts as one JSON line (the launcher reads it)."""
+        counts = self.close()
+        lost = {t: counts['received'][t] - counts['written'][t] for t in counts['received']}
+        print(json.dumps({'bag': str(self._bag), **counts, 'lost': lost}), flush=True)
+
 
 def _parse(argv: list[str]) -> tuple[Path, str, dict[str, str]]:
     import argparse
@@ -146,24 +150,4 @@ def _parse(argv: list[str]) -> tuple[Path, str, dict[str, str]]:
 def main(args=None):
     argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
     bag, storage, topics = _parse(argv)
-    rclpy.init(args=args)
-    node = None
-    executor = None
-    try:
-        node = RecorderNode(bag, storage, topics)
-        # rclpy's EventsExecutor (7.1.6) hung here with raw subscriptions; the raw
-        # subscriptions are taken by twin_common.ros.spin (the executor serves the flush timer).
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_hot(executor, node.raw_subscriptions)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            counts = node.close()
-            lost = {t: counts['received'][t] - counts['written'][t] for t in counts['received']}
-            print(json.dumps({'bag': str(bag), **counts, 'lost': lost}), flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('recorder_node', lambda: RecorderNode(bag, storage, topics), args)

@@ -5,8 +5,13 @@ The raw CDR bytes are published unchanged, in bag order, paced by the bag timest
 ``/clock``, one is published from the bag timestamps so ``use_sim_time`` nodes follow.
 """
 
+import argparse
+from pathlib import Path
+import sys
 import time
 
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -79,3 +84,43 @@ class ReplayNode(Node):
 
         return all(p.wait_for_all_acked(Duration(seconds=timeout_s))
                    for p in self._topic_publishers.values())
+
+
+def main(args=None) -> int:
+    """``replay_node BAG [--rate R] [--loop] [--wait-subscribers N]`` (``twin replay``)."""
+    argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
+    parser = argparse.ArgumentParser(prog='replay_node', description=__doc__.split('\n')[0])
+    parser.add_argument('bag', type=Path)
+    parser.add_argument('--rate', type=float, default=1.0)
+    parser.add_argument('--loop', action='store_true')
+    parser.add_argument('--wait-subscribers', type=int, default=0)
+    options = parser.parse_args(argv)
+    rclpy.init(args=args)
+    node = executor = None
+    try:
+        try:
+            node = ReplayNode(options.bag, options.rate)
+        except ValueError as exc:  # a bad --rate, an unreadable bag
+            print(f'replay_node: error: {exc}', file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        if options.wait_subscribers:
+            node.wait_for_subscribers(options.wait_subscribers, 30.0,
+                                      lambda t: executor.spin_once(timeout_sec=t))
+        while True:
+            node.play(should_stop=lambda: not rclpy.ok())
+            if not options.loop or not rclpy.ok():
+                break
+        node.wait_for_acknowledgements()  # hand the last messages over before exiting
+        print(f'[twin replay] published {node.published} messages from {options.bag}',
+              file=sys.stderr)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

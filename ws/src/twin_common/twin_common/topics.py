@@ -1,4 +1,9 @@
-"""The topics of the twin's node graph and their types (docs/CONTRACTS.md); pure."""
+"""The topics of the twin's node graph, their types and QoS (docs/CONTRACTS.md); pure.
+
+One table: every publisher, subscriber, recorder and replay takes its topic names, message
+types and QoS from here (``twin_common.ros.qos`` turns a :data:`QOS` entry into a
+``QoSProfile``).
+"""
 
 # Tick topics carry one message per control period in lockstep.
 TICK_TOPICS = {
@@ -10,10 +15,17 @@ TICK_TOPICS = {
     '/effort_command': 'sensor_msgs/msg/JointState',
     '/controller/adaptation': 'sensor_msgs/msg/JointState',
 }
-GRAPH_TOPICS = {**TICK_TOPICS, '/robot_description': 'std_msgs/msg/String'}
+LATCHED_TOPICS = {'/robot_description': 'std_msgs/msg/String'}
+GRAPH_TOPICS = {**TICK_TOPICS, **LATCHED_TOPICS}
 RECORDER_STATUS_TOPIC = '/recorder/status'
 # Topics whose CDR starts with a builtin_interfaces/Time (a Header or Clock).
 STAMPED_TOPICS = frozenset(TICK_TOPICS)
+
+# QoS kinds. tick: reliable, volatile, keep last TICK_QUEUE_DEPTH, deep enough that a
+# subscriber (the recorder) falling behind for seconds loses nothing. latched: reliable,
+# transient local, depth 1 (late joiners get the last message).
+TICK_QUEUE_DEPTH = 10000
+QOS = {**dict.fromkeys(TICK_TOPICS, 'tick'), **dict.fromkeys(LATCHED_TOPICS, 'latched')}
 
 
 def ros_type_to_module(msgtype: str) -> tuple[str, str]:

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 from twin_common.params_file import ParamsError, checked_vector
+from twin_common.schema import JOINTS, Param, Schema
 from twin_description.robot_description import Payload, build_model
 from twin_description.structure import N_JOINTS, StructuralParams
 
@@ -54,27 +55,43 @@ from twin_controller.adaptation import (
 
 MODES = ('conventional', 'regression')
 PREFIX = 'controller.'
-# parameter name (without prefix) -> (unit, description) for the node and the docs.
-PARAMETERS = {
-    'mode': ('-', 'conventional (alpha_reg = 0, no adaptation) or regression (eq. 24)'),
-    'control_period_s': ('s', 'sampling period Ts of eqs. (17), (23)'),
-    'kp': ('1/s^2', 'proportional gains Kp per joint (eq. 18)'),
-    'kv': ('1/s', 'derivative gains Kv per joint (eq. 18)'),
-    'ki': ('1/s^3', 'integral gains Ki per joint (eq. 18)'),
-    'gamma': ('-', 'learning rates, diagonal of Gamma (1 or 7 values) (eq. 23)'),
-    'gamma_joint_scale': ('-', 'per-joint factor s_i of the learning rates, Gamma_i = s_i Gamma'),
-    'sigma': ('1/s', 'sigma-modification leakage (eq. 23)'),
-    'dead_zone_rad': ('rad', 'dead-zone threshold delta on |e_i| (eq. 23)'),
-    'alpha_reg': ('-', 'weight of the regression torque (eq. 24)'),
-    'torque_limit_nm': ('N m', 'motor torque limit per joint (symmetric)'),
-    'integral_limit': ('rad s', 'clamp of the integrated error per joint (anti-windup)'),
-    'rotor_inertia_in_model': ('-', 'add the rotor inertias J to M(q) (rigid limit of the '
-                                    'elastic joint)'),
-    'motor_damping': ('N m s/rad', 'collocated motor-side damping B_c per joint, '
-                                   'tau -= B_c (thd - qd) (beyond the paper; 0 = its law)'),
-    'payload_mass_kg': ('kg', "point mass at tool0 in the controller's model (a payload known "
-                              'to the controller); 0 = none'),
-}
+CONTROLLER_SCHEMA = Schema('controller', PREFIX, (
+    Param('controller.mode', 'string', '-',
+          'conventional (alpha_reg = 0, no adaptation) or regression (eq. 24)', choices=MODES),
+    Param('controller.control_period_s', 'double', 's', 'sampling period Ts of eqs. (17), (23)',
+          'positive'),
+    Param('controller.kp', 'double_array', '1/s^2', 'proportional gains Kp per joint (eq. 18)',
+          'positive', size=JOINTS),
+    Param('controller.kv', 'double_array', '1/s', 'derivative gains Kv per joint (eq. 18)',
+          'positive', size=JOINTS),
+    Param('controller.ki', 'double_array', '1/s^3', 'integral gains Ki per joint (eq. 18)',
+          'nonnegative', size=JOINTS),
+    Param('controller.gamma', 'double_array', '-',
+          'learning rates, diagonal of Gamma (1 or 7 values) (eq. 23)', 'nonnegative',
+          size=N_REGRESSORS, broadcast=True),
+    Param('controller.gamma_joint_scale', 'double_array', '-',
+          'per-joint factor s_i of the learning rates, Gamma_i = s_i Gamma', 'nonnegative',
+          size=JOINTS),
+    Param('controller.sigma', 'double', '1/s', 'sigma-modification leakage (eq. 23)',
+          'nonnegative'),
+    Param('controller.dead_zone_rad', 'double', 'rad', 'dead-zone threshold delta on |e_i| '
+          '(eq. 23)', 'nonnegative'),
+    Param('controller.alpha_reg', 'double', '-', 'weight of the regression torque (eq. 24)',
+          'nonnegative'),
+    Param('controller.torque_limit_nm', 'double_array', 'N m',
+          'motor torque limit per joint (symmetric)', 'positive', size=JOINTS),
+    Param('controller.integral_limit', 'double_array', 'rad s',
+          'clamp of the integrated error per joint (anti-windup)', 'positive', size=JOINTS,
+          field='integral_limit_rad_s'),
+    Param('controller.rotor_inertia_in_model', 'bool', '-',
+          'add the rotor inertias J to M(q) (rigid limit of the elastic joint)'),
+    Param('controller.motor_damping', 'double_array', 'N m s/rad',
+          'collocated motor-side damping B_c per joint, tau -= B_c (thd - qd) (beyond the '
+          'paper; 0 = its law)', 'nonnegative', size=JOINTS, field='motor_damping_nms_per_rad'),
+    Param('controller.payload_mass_kg', 'double', 'kg',
+          "point mass at tool0 in the controller's model (a payload known to the controller); "
+          '0 = none', 'nonnegative'),
+))
 
 
 class ControllerConfigError(ParamsError):
@@ -87,19 +104,6 @@ class ControllerInputError(ValueError):
 
 class StaleInputError(ControllerInputError):
     """The tick time is not after the last computed tick."""
-
-
-def _array(value: Any, name: str, origin: str, size: int, rule: str,
-           broadcast: bool = False) -> np.ndarray:
-    return checked_vector(value, name, origin, size, rule, broadcast=broadcast,
-                          error=ControllerConfigError)
-
-
-def _scalar(value: Any, name: str, origin: str, rule: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-        raise ControllerConfigError(f'{origin}: key {name!r}: expected a number, found '
-                                    f'{value!r}')
-    return float(_array(value, name, origin, 1, rule)[0])
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,53 +162,24 @@ class ControllerConfig:
     integral_limit_rad_s: np.ndarray
     modal_omega_rad_s: tuple[float, float]
     modal_damping_ratio: float
-    rotor_inertia_in_model: bool = True
-    motor_damping_nms_per_rad: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
-    payload_mass_kg: float = 0.0
+    rotor_inertia_in_model: bool
+    motor_damping_nms_per_rad: np.ndarray
+    payload_mass_kg: float
     origin: str = field(default='<params>', compare=False)
 
     def __post_init__(self):
         o = self.origin
-        k = PREFIX
-        if self.mode not in MODES:
-            raise ControllerConfigError(f"{o}: key '{k}mode': expected one of {MODES}, found "
-                                        f'{self.mode!r}')
-        ts = _scalar(self.control_period_s, k + 'control_period_s', o, 'positive')
-        sigma = _scalar(self.sigma, k + 'sigma', o, 'nonnegative')
-        if ts * sigma > 1.0:
+        CONTROLLER_SCHEMA.check_fields(self, o, ControllerConfigError, N_JOINTS)
+        if self.control_period_s * self.sigma > 1.0:
             raise ControllerConfigError(
-                f"{o}: key '{k}sigma': expected Ts*sigma <= 1 (leakage factor 1 - Ts*sigma "
-                f'in [0, 1]), found Ts*sigma = {ts * sigma!r}')
-        values = {
-            'control_period_s': ts, 'sigma': sigma,
-            'kp': _array(self.kp, k + 'kp', o, N_JOINTS, 'positive'),
-            'kv': _array(self.kv, k + 'kv', o, N_JOINTS, 'positive'),
-            'ki': _array(self.ki, k + 'ki', o, N_JOINTS, 'nonnegative'),
-            'gamma': _array(self.gamma, k + 'gamma', o, N_REGRESSORS, 'nonnegative',
-                            broadcast=True),
-            'gamma_joint_scale': _array(self.gamma_joint_scale, k + 'gamma_joint_scale', o,
-                                        N_JOINTS, 'nonnegative'),
-            'dead_zone_rad': _scalar(self.dead_zone_rad, k + 'dead_zone_rad', o,
-                                     'nonnegative'),
-            'alpha_reg': _scalar(self.alpha_reg, k + 'alpha_reg', o, 'nonnegative'),
-            'torque_limit_nm': _array(self.torque_limit_nm, k + 'torque_limit_nm', o,
-                                      N_JOINTS, 'positive'),
-            'integral_limit_rad_s': _array(self.integral_limit_rad_s, k + 'integral_limit', o,
-                                           N_JOINTS, 'positive'),
-            'modal_omega_rad_s': tuple(float(w) for w in _array(
-                self.modal_omega_rad_s, 'modal.omega_rad_s', o, 2, 'positive')),
-            'modal_damping_ratio': _scalar(self.modal_damping_ratio, 'modal.damping_ratio',
-                                           o, 'nonnegative'),
-            'motor_damping_nms_per_rad': _array(self.motor_damping_nms_per_rad,
-                                                k + 'motor_damping', o, N_JOINTS, 'nonnegative'),
-            'payload_mass_kg': _scalar(self.payload_mass_kg, k + 'payload_mass_kg', o,
-                                       'nonnegative'),
-        }
-        if not isinstance(self.rotor_inertia_in_model, (bool, np.bool_)):
-            raise ControllerConfigError(f"{o}: key '{k}rotor_inertia_in_model': expected a "
-                                        f'bool, found {self.rotor_inertia_in_model!r}')
-        for name, value in values.items():
-            object.__setattr__(self, name, value)
+                f"{o}: key '{PREFIX}sigma': expected Ts*sigma <= 1 (leakage factor 1 - "
+                f'Ts*sigma in [0, 1]), found Ts*sigma = {self.control_period_s * self.sigma!r}')
+        omega = checked_vector(self.modal_omega_rad_s, 'modal.omega_rad_s', o, 2, 'positive',
+                               error=ControllerConfigError)
+        zeta = checked_vector([self.modal_damping_ratio], 'modal.damping_ratio', o, 1,
+                              'nonnegative', error=ControllerConfigError)
+        object.__setattr__(self, 'modal_omega_rad_s', tuple(float(w) for w in omega))
+        object.__setattr__(self, 'modal_damping_ratio', float(zeta[0]))
 
     @property
     def adapts(self) -> bool:
@@ -257,25 +232,9 @@ class ControllerConfig:
         ControllerConfigError
             A key is missing or its value is invalid; the message names origin and key.
         """
-        def get(name: str) -> Any:
-            key = PREFIX + name
-            if key not in params:
-                raise ControllerConfigError(f'{origin}: key {key!r}: missing')
-            return params[key]
-
-        return cls(
-            mode=str(get('mode')), control_period_s=get('control_period_s'),
-            kp=get('kp'), kv=get('kv'), ki=get('ki'), gamma=get('gamma'),
-            gamma_joint_scale=get('gamma_joint_scale'),
-            sigma=get('sigma'), dead_zone_rad=get('dead_zone_rad'),
-            alpha_reg=get('alpha_reg'), torque_limit_nm=get('torque_limit_nm'),
-            integral_limit_rad_s=get('integral_limit'),
-            modal_omega_rad_s=tuple(structure.modal_omega_rad_s[:2]),
-            modal_damping_ratio=float(structure.modal_damping_ratio[0]),
-            rotor_inertia_in_model=get('rotor_inertia_in_model'),
-            motor_damping_nms_per_rad=params.get(PREFIX + 'motor_damping', np.zeros(N_JOINTS)),
-            payload_mass_kg=params.get(PREFIX + 'payload_mass_kg', 0.0),
-            origin=origin)
+        values = CONTROLLER_SCHEMA.select(params, origin, ControllerConfigError)
+        return cls(**values, modal_omega_rad_s=tuple(structure.modal_omega_rad_s[:2]),
+                   modal_damping_ratio=float(structure.modal_damping_ratio[0]), origin=origin)
 
 
 @dataclass(frozen=True)

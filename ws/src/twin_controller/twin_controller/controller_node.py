@@ -27,40 +27,25 @@ A burst of bad messages is logged once (its first reason), and its end once with
 
 import sys
 
-from builtin_interfaces.msg import Time
 import numpy as np
-import rclpy
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
-from twin_common.ros.params import declare_params
-from twin_common.ros.spin import spin_hot
+from twin_common.ros.node import run_node
+from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
+from twin_common.ros.qos import topic_qos
+from twin_common.ros.stamps import stamp_ns, time_msg
 from twin_description.ros_params import declare_structure
+from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from twin_controller.computed_torque import (
-    PARAMETERS,
-    PREFIX,
+    CONTROLLER_SCHEMA,
     ComputedTorqueController,
     ControllerConfig,
     ControllerInputError,
 )
 
-QOS_DEPTH = 10000
-_TYPES = {
-    'mode': Parameter.Type.STRING, 'control_period_s': Parameter.Type.DOUBLE,
-    'sigma': Parameter.Type.DOUBLE, 'dead_zone_rad': Parameter.Type.DOUBLE,
-    'alpha_reg': Parameter.Type.DOUBLE, 'rotor_inertia_in_model': Parameter.Type.BOOL,
-    'payload_mass_kg': Parameter.Type.DOUBLE,
-}
-
-
-def _stamp_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+NODE_NAME = 'controller_node'
 
 
 class _Burst:
@@ -86,17 +71,12 @@ class _Burst:
 class ControllerNode(Node):
     """Wires ``/joint_states`` + ``/reference`` to the computed-torque core, tick by tick."""
 
-    def __init__(self, origin: str = 'node controller_node parameters'):
-        super().__init__('controller_node')
+    def __init__(self, argv: list[str] | None = None):
+        super().__init__(NODE_NAME)
+        origin = params_origin(NODE_NAME, sys.argv if argv is None else argv)
         structure = declare_structure(self)
-        values = {}
-        for name, (unit, text) in PARAMETERS.items():
-            ptype = _TYPES.get(name, Parameter.Type.DOUBLE_ARRAY)
-            try:
-                values.update(declare_params(self, {PREFIX + name: ptype},
-                                             {PREFIX + name: f'{text} [{unit}]'}))
-            except ParameterUninitializedException:
-                pass  # left out: the config names the missing key
+        values = declare_schema(self, CONTROLLER_SCHEMA)
+        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
         config = ControllerConfig.from_params(values, structure, origin=origin)
         self._core = ComputedTorqueController(config, structure)
         self._names = list(structure.joint_names)
@@ -108,17 +88,20 @@ class ControllerNode(Node):
         self._safe_tau = np.zeros(len(self._names))
         self._safe_tau_reg = np.zeros(len(self._names))
         self._burst = _Burst(self.get_logger())
-        qos = QoSProfile(depth=QOS_DEPTH, history=HistoryPolicy.KEEP_LAST,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        self._command_pub = self.create_publisher(JointState, '/effort_command', qos)
-        self._adaptation_pub = self.create_publisher(JointState, '/controller/adaptation', qos)
+        self._command_pub = self.create_publisher(JointState, '/effort_command',
+                                                  topic_qos('/effort_command'))
+        self._adaptation_pub = self.create_publisher(JointState, '/controller/adaptation',
+                                                     topic_qos('/controller/adaptation'))
         # /motor_states first: the plant starts once every subscription it sees is matched,
         # and the launcher waits for this node's /joint_states subscription.
         motor = () if self._motors is None else (
-            self.create_subscription(JointState, '/motor_states', self._on_motor, qos),)
+            self.create_subscription(JointState, '/motor_states', self._on_motor,
+                                     topic_qos('/motor_states')),)
         self.hot_subscriptions = motor + (
-            self.create_subscription(JointState, '/joint_states', self._on_state, qos),
-            self.create_subscription(JointTrajectory, '/reference', self._on_reference, qos))
+            self.create_subscription(JointState, '/joint_states', self._on_state,
+                                     topic_qos('/joint_states')),
+            self.create_subscription(JointTrajectory, '/reference', self._on_reference,
+                                     topic_qos('/reference')))
         poles = config.error_dynamics_poles
         self.get_logger().info(
             f'mode {config.mode}, Ts = {config.control_period_s} s, parameter set '
@@ -149,7 +132,7 @@ class ControllerNode(Node):
         return tuple(out)
 
     def _on_state(self, msg: JointState) -> None:
-        stamp = _stamp_ns(msg.header.stamp)
+        stamp = stamp_ns(msg.header.stamp)
         if self._stale(stamp, 'joint state'):
             return
         self._states[stamp] = self._vectors(
@@ -157,14 +140,14 @@ class ControllerNode(Node):
         self._try_tick(stamp)
 
     def _on_motor(self, msg: JointState) -> None:
-        stamp = _stamp_ns(msg.header.stamp)
+        stamp = stamp_ns(msg.header.stamp)
         if self._stale(stamp, 'motor state'):
             return
         self._motors[stamp] = self._vectors('motor state', msg.name, ('velocity', msg.velocity))
         self._try_tick(stamp)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
-        stamp = _stamp_ns(msg.header.stamp)
+        stamp = stamp_ns(msg.header.stamp)
         if self._stale(stamp, 'reference'):
             return
         if len(msg.points) != 1:
@@ -210,7 +193,7 @@ class ControllerNode(Node):
         for buffer in (self._states, self._references, self._motors or {}):
             for old in [s for s in buffer if s <= stamp]:
                 del buffer[old]
-        header_stamp = _stamp_msg(stamp)
+        header_stamp = time_msg(stamp)
         command = JointState(name=self._names, effort=self._safe_tau.tolist())
         command.header.stamp = header_stamp
         self._command_pub.publish(command)
@@ -223,59 +206,8 @@ class ControllerNode(Node):
         self._adaptation_pub.publish(adaptation)
 
 
-def _stamp_msg(stamp_ns: int) -> Time:
-    return Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
-
-
-def _params_files(args: list[str]) -> list[str]:
-    return [args[i + 1] for i, a in enumerate(args[:-1]) if a == '--params-file']
-
-
-def _executor() -> SingleThreadedExecutor:
-    """The executor of the node.
-
-    ``rclpy.experimental.EventsExecutor`` exists in this rclpy (7.1.6) but was found not to
-    work here: spinning in it, the node published no command for the first tick of
-    tests/test_controller_node.py, ignored SIGINT and SIGTERM (it had to be killed) and used
-    10-25 % of a core while idle. So the standard ``SingleThreadedExecutor``; the lockstep
-    needs no more (one callback at a time).
-    """
-    return SingleThreadedExecutor()
-
-
-def _fail(exc: Exception) -> None:
-    """Bad start-up input: one line on stderr naming file and key, exit code 2."""
-    print(f"controller_node: error: {' '.join(str(exc).split())}", file=sys.stderr)
-    sys.exit(2)
-
-
 def main(args=None):
-    argv = list(sys.argv if args is None else args)
-    try:
-        rclpy.init(args=args)
-    except _rclpy.RCLError as exc:  # e.g. a params file that rcl cannot parse
-        _fail(exc)
-    node = None
-    executor = None
-    try:
-        files = _params_files(argv)
-        origin = ('controller_node parameters from ' + ', '.join(files) if files
-                  else 'controller_node parameters')
-        try:
-            node = ControllerNode(origin=origin)
-        except ValueError as exc:  # ParamsError and the config's errors: bad parameters
-            _fail(exc)
-        executor = _executor()
-        executor.add_node(node)
-        spin_hot(executor, node.hot_subscriptions)  # the tick topics without executor overhead
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(NODE_NAME, lambda: ControllerNode(argv=args), args)
 
 
 if __name__ == '__main__':

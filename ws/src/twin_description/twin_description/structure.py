@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from twin_common.params_file import ParamsError, checked_vector, read_node_params
+from twin_common.schema import JOINTS, Param, Schema
 from twin_common.share import share_path
 
 N_JOINTS = 6
@@ -32,11 +33,55 @@ _ARRAYS = {
     'joint.damping_nms_per_rad': ('damping_nms_per_rad', 'N m s/rad', 'nonnegative'),
     'joint.rotor_inertia_kgm2': ('rotor_inertia_kgm2', 'kg m^2', 'positive'),
 }
-STRUCTURE_PARAMETER_NAMES = (
-    'parameter_set', 'source', 'joint_names', 'gravity_m_s2', 'kinematics.joint_axes',
-    *_ARRAYS, 'modal.omega_rad_s', 'modal.damping_ratio', 'rayleigh.alpha_per_s',
-    'rayleigh.beta_s',
-)
+_TEXT = {
+    'link.length_m': 'link lengths L_i (Table 1)', 'link.mass_kg': 'link masses m_i (Table 1)',
+    'link.com_x_m': 'COM x of link i in its frame (Table 1)',
+    'link.com_y_m': 'COM y of link i in its frame (Table 1)',
+    'link.com_z_m': 'COM z of link i in its frame (Table 1)',
+    'link.inertia_xx_kgm2': 'principal inertia Ip1 about the COM (Table 4)',
+    'link.inertia_yy_kgm2': 'principal inertia Ip2 about the COM (Table 4)',
+    'link.inertia_zz_kgm2': 'principal inertia Ip3 about the COM (Table 4)',
+    'joint.stiffness_nm_per_rad': 'joint stiffness K (Sec. 3.1.1)',
+    'joint.damping_nms_per_rad': 'joint damping D (Sec. 3.1.4)',
+    'joint.rotor_inertia_kgm2': 'motor-side (rotor) inertia J (Sec. 3.1.2)',
+}
+STRUCTURE_SCHEMA = Schema('structure', '', (
+    Param('parameter_set', 'string', '-', 'name of the parameter set'),
+    Param('source', 'string', '-', 'where the numbers come from'),
+    Param('joint_names', 'string_array', '-', 'joint names in joint order', size=JOINTS),
+    Param('gravity_m_s2', 'double', 'm/s^2', 'gravity along -z of the world', 'nonnegative'),
+    Param('kinematics.joint_axes', 'string_array', '-', 'joint axes in the link frames',
+          size=JOINTS, choices=tuple(AXES), field='joint_axes'),
+    *(Param(key, 'double_array', unit, _TEXT[key], rule, size=JOINTS)
+      for key, (_fld, unit, rule) in _ARRAYS.items()),
+    Param('modal.omega_rad_s', 'double_array', 'rad/s', 'modal frequencies (Sec. 3.1.3)',
+          'positive'),
+    Param('modal.damping_ratio', 'double_array', '-', 'modal damping ratios xi (Sec. 3.1.4)',
+          'nonnegative'),
+    Param('rayleigh.alpha_per_s', 'double', '1/s', 'Rayleigh alpha of D = alpha J + beta K',
+          'nonnegative'),
+    Param('rayleigh.beta_s', 'double', 's', 'Rayleigh beta of D = alpha J + beta K',
+          'nonnegative'),
+))
+# The FE inputs a parameter set file carries beside the structure (Tables 2 and 3), read
+# by fe_params; every node receives them through /** and declares none of them.
+FE_INPUT_SCHEMA = Schema('FE inputs of a parameter set', 'fe.', (
+    Param('fe.reaction_torque_nm', 'double_array', 'N m',
+          'Table 3: reaction torque under the prescribed rotation', size=JOINTS),
+    Param('fe.rotation_angle_rad', 'double_array', 'rad', 'Table 3: prescribed rotation',
+          size=JOINTS),
+    Param('fe.tip_load_n', 'double', 'N', 'FE load at the end effector', 'nonnegative'),
+    Param('fe.material.density_kg_m3', 'double', 'kg/m^3', 'Table 2: density', 'positive'),
+    Param('fe.material.youngs_modulus_pa', 'double', 'Pa', "Table 2: Young's modulus",
+          'positive'),
+    Param('fe.material.poisson_ratio', 'double', '-', "Table 2: Poisson's ratio", 'positive'),
+    Param('fe.material.yield_strength_pa', 'double', 'Pa', 'Table 2: yield strength',
+          'positive'),
+    Param('fe.material.tensile_strength_pa', 'double', 'Pa', 'Table 2: tensile strength',
+          'positive'),
+))
+# What every node receives through the parameter set's /** section.
+PARAMETER_SET_SCHEMAS = (STRUCTURE_SCHEMA, FE_INPUT_SCHEMA)
 
 
 def _vector(params: Mapping[str, Any], name: str, origin: str, *, size: int | None,

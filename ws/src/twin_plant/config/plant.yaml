@@ -60,3 +60,6 @@ plant_node:
         # Bounds beyond which the state counts as diverged (PlantDivergenceError, exit 3).
         max_position_rad: 1000.0
         max_velocity_rad_s: 10000.0
+      # Run record (JSON: status, ticks, rejected commands, safe periods, divergence) written
+      # at exit; empty = none. The launcher sets it to <bag>.logs/plant_run.json.
+      run_record_file: ''

@@ -59,7 +59,8 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from twin_common.params_file import ParamsError, checked_vector, read_node_params
+from twin_common.params_file import ParamsError, read_node_params
+from twin_common.schema import JOINTS, Param, Schema
 from twin_description.robot_description import Payload, build_model
 from twin_description.structure import StructuralParams
 
@@ -79,53 +80,53 @@ INTEGRATORS = ('rk4', 'exponential_rk4')
 SAFE_MODES = ('brake', 'hold')
 DISTURBANCE_SIDES = ('link', 'motor')
 
-# Every plant.* parameter: name -> (kind, size or None, sign rule, description with unit).
-PLANT_PARAMETERS: dict[str, tuple[str, int | None, str, str]] = {
-    'plant.control_period_s': ('double', None, 'positive',
-                               'control period Ts [s]; tau_m held over it'),
-    'plant.substeps': ('int', None, 'positive', 'RK4 sub-steps per control period'),
-    'plant.integrator': ('string', None, 'any',
-                         'rk4 (classical) | exponential_rk4 (linear part exact, Lawson RK4 '
-                         'on the rest)'),
-    'plant.initial_q_rad': ('double_array', 6, 'any',
-                            'initial link angles q0 [rad]; start at rest in equilibrium'),
-    'plant.end_time_s': ('double', None, 'nonnegative',
-                         'stop after end_time_s / Ts ticks [s]; 0 = run forever'),
-    'plant.mode': ('string', None, 'any', 'lockstep | realtime'),
-    'plant.staleness_s': ('double', None, 'positive',
-                          'real time: a command older than this [s] -> safe mode'),
-    'plant.safe_mode': ('string', None, 'any',
-                        'brake (zero torque, brake damping) | hold (motor shaft locked)'),
-    'plant.brake_damping_nms_per_rad': ('double_array', 6, 'nonnegative',
-                                        'motor-side brake damping in safe mode brake '
-                                        '[N m s/rad]'),
-    'plant.wait_for_subscribers': ('int', None, 'nonnegative',
-                                   'before tick 0: matched /joint_states subscriptions'),
-    'plant.wait_for_clock_subscribers': ('int', None, 'nonnegative',
-                                         'before tick 0: matched /clock subscriptions'),
-    'plant.wait_for_publishers': ('int', None, 'nonnegative',
-                                  'before tick 0: matched /effort_command publishers'),
-    'plant.wait_for_start': ('bool', None, 'any', 'before tick 0: wait for /start'),
-    'plant.friction.viscous_nms_per_rad': ('double_array', 6, 'nonnegative',
-                                           'link-side viscous friction B_v [N m s/rad]'),
-    'plant.friction.coulomb_nm': ('double_array', 6, 'nonnegative',
-                                  'link-side Coulomb friction c [N m]'),
-    'plant.friction.coulomb_velocity_scale_rad_s': ('double', None, 'positive',
-                                                    'tanh smoothing scale v_s [rad/s]'),
-    'plant.payload.mass_kg': ('double', None, 'nonnegative', 'payload mass at tool0 [kg]'),
-    'plant.payload.com_m': ('double_array', 3, 'any', 'payload COM in tool0 [m]'),
-    'plant.payload.inertia_diag_kgm2': ('double_array', 3, 'nonnegative',
-                                        'payload inertia about its COM, tool0 axes [kg m^2]'),
-    'plant.divergence.max_position_rad': ('double', None, 'positive',
-                                          'divergence bound on |q|, |theta| [rad]'),
-    'plant.tip_force_n': ('double_array', 3, 'any',
-                          'constant force at tool0, world axes [N] (a load without mass); '
-                          'J_tool(q_k)^T F held over each period'),
-    'plant.disturbance_side': ('string', None, 'any',
-                               'link | motor: where the external joint torque tau_ext acts'),
-    'plant.divergence.max_velocity_rad_s': ('double', None, 'positive',
-                                            'divergence bound on |qd|, |thd| [rad/s]'),
-}
+PLANT_SCHEMA = Schema('plant', 'plant.', (
+    Param('plant.control_period_s', 'double', 's', 'control period Ts; tau_m held over it',
+          'positive'),
+    Param('plant.substeps', 'int', '-', 'integrator sub-steps per control period', 'positive'),
+    Param('plant.integrator', 'string', '-', 'rk4 (classical) | exponential_rk4 (linear part '
+          'exact, Lawson RK4 on the rest)', choices=INTEGRATORS),
+    Param('plant.initial_q_rad', 'double_array', 'rad',
+          'initial link angles q0; start at rest in equilibrium', size=JOINTS),
+    Param('plant.end_time_s', 'double', 's', 'stop after end_time_s / Ts ticks; 0 = run forever',
+          'nonnegative'),
+    Param('plant.mode', 'string', '-', 'lockstep | realtime', choices=MODES),
+    Param('plant.staleness_s', 'double', 's', 'real time: a command older than this -> safe mode',
+          'positive'),
+    Param('plant.safe_mode', 'string', '-',
+          'brake (zero torque, brake damping) | hold (motor shaft locked)', choices=SAFE_MODES),
+    Param('plant.brake_damping_nms_per_rad', 'double_array', 'N m s/rad',
+          'motor-side brake damping in safe mode brake', 'nonnegative', size=JOINTS),
+    Param('plant.wait_for_subscribers', 'int', '-',
+          'before tick 0: matched /joint_states subscriptions', 'nonnegative'),
+    Param('plant.wait_for_clock_subscribers', 'int', '-',
+          'before tick 0: matched /clock subscriptions', 'nonnegative'),
+    Param('plant.wait_for_publishers', 'int', '-',
+          'before tick 0: matched /effort_command publishers', 'nonnegative'),
+    Param('plant.wait_for_start', 'bool', '-', 'before tick 0: wait for /start'),
+    Param('plant.friction.viscous_nms_per_rad', 'double_array', 'N m s/rad',
+          'link-side viscous friction B_v', 'nonnegative', size=JOINTS),
+    Param('plant.friction.coulomb_nm', 'double_array', 'N m', 'link-side Coulomb friction c',
+          'nonnegative', size=JOINTS),
+    Param('plant.friction.coulomb_velocity_scale_rad_s', 'double', 'rad/s',
+          'tanh smoothing scale v_s', 'positive', field='coulomb_velocity_scale_rad_s'),
+    Param('plant.payload.mass_kg', 'double', 'kg', 'payload mass at tool0', 'nonnegative'),
+    Param('plant.payload.com_m', 'double_array', 'm', 'payload COM in tool0', size=3),
+    Param('plant.payload.inertia_diag_kgm2', 'double_array', 'kg m^2',
+          'payload inertia about its COM, tool0 axes', 'nonnegative', size=3),
+    Param('plant.divergence.max_position_rad', 'double', 'rad',
+          'divergence bound on |q|, |theta|', 'positive', field='max_position_rad'),
+    Param('plant.divergence.max_velocity_rad_s', 'double', 'rad/s',
+          'divergence bound on |qd|, |thd|', 'positive', field='max_velocity_rad_s'),
+    Param('plant.tip_force_n', 'double_array', 'N',
+          'constant force at tool0, world axes (a load without mass); J_tool(q_k)^T F held '
+          'over each period', size=3),
+    Param('plant.disturbance_side', 'string', '-',
+          'link | motor: where the external joint torque tau_ext acts',
+          choices=DISTURBANCE_SIDES),
+    Param('plant.run_record_file', 'string', '-',
+          'write the run record (JSON) here at exit; empty = none'),
+))
 
 # State layout of the integration tableau (see the module docstring).
 _N = 6
@@ -150,16 +151,6 @@ class PlantDivergenceError(RuntimeError):
                          f'{value!r} (bound {bound:g})')
 
 
-def _array(name: str, value: Any, size: int, rule: str, origin: str) -> np.ndarray:
-    return checked_vector(value, name, origin, size, rule, error=PlantConfigError)
-
-
-def _scalar(name: str, value: Any, rule: str, origin: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise PlantConfigError(f'{origin}: key {name!r}: expected a number, found {value!r}')
-    return float(_array(name, [value], 1, rule, origin)[0])
-
-
 @dataclass(frozen=True, eq=False)
 class PlantConfig:
     """Validated configuration of :class:`FlexibleJointPlant` (parameters ``plant.*``).
@@ -171,27 +162,28 @@ class PlantConfig:
     """
 
     structure: StructuralParams
-    control_period_s: float = 1e-3
-    substeps: int = 32
-    integrator: str = 'rk4'
-    initial_q_rad: np.ndarray = field(default_factory=lambda: np.zeros(_N))
-    end_time_s: float = 0.0
-    mode: str = 'lockstep'
-    staleness_s: float = 0.01
-    safe_mode: str = 'brake'
-    brake_damping_nms_per_rad: np.ndarray = field(default_factory=lambda: np.full(_N, 0.01))
-    wait_for_subscribers: int = 1
-    wait_for_clock_subscribers: int = 0
-    wait_for_publishers: int = 1
-    wait_for_start: bool = False
-    friction_viscous_nms_per_rad: np.ndarray = field(default_factory=lambda: np.zeros(_N))
-    friction_coulomb_nm: np.ndarray = field(default_factory=lambda: np.zeros(_N))
-    coulomb_velocity_scale_rad_s: float = 0.01
-    payload: Payload = field(default_factory=Payload)
-    tip_force_n: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    disturbance_side: str = 'link'
-    max_position_rad: float = 1e3
-    max_velocity_rad_s: float = 1e4
+    control_period_s: float
+    substeps: int
+    integrator: str
+    initial_q_rad: np.ndarray
+    end_time_s: float
+    mode: str
+    staleness_s: float
+    safe_mode: str
+    brake_damping_nms_per_rad: np.ndarray
+    wait_for_subscribers: int
+    wait_for_clock_subscribers: int
+    wait_for_publishers: int
+    wait_for_start: bool
+    friction_viscous_nms_per_rad: np.ndarray
+    friction_coulomb_nm: np.ndarray
+    coulomb_velocity_scale_rad_s: float
+    payload: Payload
+    max_position_rad: float
+    max_velocity_rad_s: float
+    tip_force_n: np.ndarray
+    disturbance_side: str
+    run_record_file: str
     origin: str = field(default='<params>', compare=False)
     substep_s: float = field(init=False, repr=False)
     spectrum: np.ndarray = field(init=False, repr=False)
@@ -201,55 +193,13 @@ class PlantConfig:
         if not isinstance(self.structure, StructuralParams):
             raise PlantConfigError(f'{origin}: structure: expected StructuralParams, found '
                                    f'{type(self.structure).__name__}')
-        for name, attr, size, rule in (
-                ('plant.initial_q_rad', 'initial_q_rad', _N, 'any'),
-                ('plant.brake_damping_nms_per_rad', 'brake_damping_nms_per_rad', _N,
-                 'nonnegative'),
-                ('plant.friction.viscous_nms_per_rad', 'friction_viscous_nms_per_rad', _N,
-                 'nonnegative'),
-                ('plant.friction.coulomb_nm', 'friction_coulomb_nm', _N, 'nonnegative'),
-                ('plant.tip_force_n', 'tip_force_n', 3, 'any')):
-            object.__setattr__(self, attr, _array(name, getattr(self, attr), size, rule,
-                                                  origin))
-        for name, attr, rule in (
-                ('plant.control_period_s', 'control_period_s', 'positive'),
-                ('plant.end_time_s', 'end_time_s', 'nonnegative'),
-                ('plant.staleness_s', 'staleness_s', 'positive'),
-                ('plant.friction.coulomb_velocity_scale_rad_s', 'coulomb_velocity_scale_rad_s',
-                 'positive'),
-                ('plant.divergence.max_position_rad', 'max_position_rad', 'positive'),
-                ('plant.divergence.max_velocity_rad_s', 'max_velocity_rad_s', 'positive')):
-            object.__setattr__(self, attr, _scalar(name, getattr(self, attr), rule, origin))
-        for name in ('substeps', 'wait_for_subscribers', 'wait_for_clock_subscribers',
-                     'wait_for_publishers'):
-            value = getattr(self, name)
-            low = 1 if name == 'substeps' else 0
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
-                    or value < low:
-                raise PlantConfigError(f"{origin}: key 'plant.{name}': expected an integer "
-                                       f'>= {low}, found {value!r}')
-        if not isinstance(self.wait_for_start, bool):
-            raise PlantConfigError(f"{origin}: key 'plant.wait_for_start': expected a bool, "
-                                   f'found {self.wait_for_start!r}')
-        if self.mode not in MODES:
-            raise PlantConfigError(f"{origin}: key 'plant.mode': expected one of "
-                                   f'{"|".join(MODES)}, found {self.mode!r}')
-        if self.integrator not in INTEGRATORS:
-            raise PlantConfigError(f"{origin}: key 'plant.integrator': expected one of "
-                                   f'{"|".join(INTEGRATORS)}, found {self.integrator!r}')
+        PLANT_SCHEMA.check_fields(self, origin, PlantConfigError, _N)
         if self.integrator == 'exponential_rk4' and np.any(self.friction_coulomb_nm > 0):
             # Its tanh is far from linear around qd = 0: the remainder would be stiff.
             raise PlantConfigError(f"{origin}: key 'plant.integrator': exponential_rk4 "
                                    'expected plant.friction.coulomb_nm = 0 (the smoothed '
                                    'Coulomb term is stiff near qd = 0; use rk4), found '
                                    f'{self.friction_coulomb_nm}')
-        if self.disturbance_side not in DISTURBANCE_SIDES:
-            raise PlantConfigError(f"{origin}: key 'plant.disturbance_side': expected one of "
-                                   f'{"|".join(DISTURBANCE_SIDES)}, found '
-                                   f'{self.disturbance_side!r}')
-        if self.safe_mode not in SAFE_MODES:
-            raise PlantConfigError(f"{origin}: key 'plant.safe_mode': expected one of "
-                                   f'{"|".join(SAFE_MODES)}, found {self.safe_mode!r}')
         period_ns = self.control_period_s * 1e9
         if abs(period_ns - round(period_ns)) > 1e-6:
             raise PlantConfigError(f"{origin}: key 'plant.control_period_s': expected a whole "
@@ -299,7 +249,7 @@ class PlantConfig:
         ----------
         params : mapping
             Dotted names -> values: the structural set (``fe_params``) and every name of
-            :data:`PLANT_PARAMETERS`; other ``plant.*`` names are an error.
+            :data:`PLANT_SCHEMA`; other ``plant.*`` names are an error.
         origin : str
             Where the values come from (file names), for the messages.
 
@@ -310,52 +260,12 @@ class PlantConfig:
             sub-step does not resolve the stiffest mode.
         """
         structure = StructuralParams.from_params(params, origin)
-        unknown = sorted(k for k in params if k.startswith('plant.') and k not in
-                         PLANT_PARAMETERS)
-        if unknown:
-            raise PlantConfigError(f'{origin}: key {unknown[0]!r}: unknown plant parameter')
-        missing = [k for k in PLANT_PARAMETERS if k not in params]
-        if missing:
-            raise PlantConfigError(f'{origin}: key {missing[0]!r}: missing')
-        values: dict[str, Any] = {}
-        for name, (kind, _size, _rule, _text) in PLANT_PARAMETERS.items():
-            value = params[name]
-            if kind == 'string' and not isinstance(value, str):
-                raise PlantConfigError(f'{origin}: key {name!r}: expected a string, found '
-                                       f'{value!r}')
-            values[name] = value
-        p = values
-        payload = Payload(mass_kg=_scalar('plant.payload.mass_kg', p['plant.payload.mass_kg'],
-                                          'nonnegative', origin),
-                          com_m=tuple(_array('plant.payload.com_m', p['plant.payload.com_m'], 3,
-                                             'any', origin)),
-                          inertia_diag_kgm2=tuple(_array(
-                              'plant.payload.inertia_diag_kgm2',
-                              p['plant.payload.inertia_diag_kgm2'], 3, 'nonnegative', origin)))
-        return cls(
-            structure=structure,
-            control_period_s=p['plant.control_period_s'],
-            substeps=p['plant.substeps'],
-            integrator=p['plant.integrator'],
-            initial_q_rad=p['plant.initial_q_rad'],
-            end_time_s=p['plant.end_time_s'],
-            mode=p['plant.mode'],
-            staleness_s=p['plant.staleness_s'],
-            safe_mode=p['plant.safe_mode'],
-            brake_damping_nms_per_rad=p['plant.brake_damping_nms_per_rad'],
-            wait_for_subscribers=p['plant.wait_for_subscribers'],
-            wait_for_clock_subscribers=p['plant.wait_for_clock_subscribers'],
-            wait_for_publishers=p['plant.wait_for_publishers'],
-            wait_for_start=p['plant.wait_for_start'],
-            friction_viscous_nms_per_rad=p['plant.friction.viscous_nms_per_rad'],
-            friction_coulomb_nm=p['plant.friction.coulomb_nm'],
-            coulomb_velocity_scale_rad_s=p['plant.friction.coulomb_velocity_scale_rad_s'],
-            payload=payload,
-            tip_force_n=p['plant.tip_force_n'],
-            disturbance_side=p['plant.disturbance_side'],
-            max_position_rad=p['plant.divergence.max_position_rad'],
-            max_velocity_rad_s=p['plant.divergence.max_velocity_rad_s'],
-            origin=origin)
+        values = PLANT_SCHEMA.select(params, origin, PlantConfigError)
+        mass, com, inertia = (PLANT_SCHEMA[f'plant.payload.{n}'].check(
+            values.pop(f'payload_{n}'), origin, PlantConfigError)
+            for n in ('mass_kg', 'com_m', 'inertia_diag_kgm2'))
+        payload = Payload(mass, tuple(com.tolist()), tuple(inertia.tolist()))
+        return cls(structure=structure, payload=payload, origin=origin, **values)
 
     @classmethod
     def from_files(cls, paths: Iterable[str | Path]) -> 'PlantConfig':

@@ -1,6 +1,7 @@
 """``plant_node``: the flexible-joint plant on the ROS graph; in lockstep, the graph's clock.
 
-Topics (``docs/CONTRACTS.md``; QoS reliable, volatile, depth 1000, so nothing is dropped):
+Topics (``docs/CONTRACTS.md``; QoS from ``twin_common.topics``, reliable and deep, so nothing is
+dropped):
 
 * publishes ``/clock``, ``/joint_states`` (q, qd, effort = joint torque
   ``K(theta-q) + D(thd-qd)``), ``/motor_states`` (theta, thd, effort = motor torque applied
@@ -35,85 +36,45 @@ count, and the shutdown line gives the totals:
 ``plant_node: stopped at tick k (t=... s): R commands rejected, S safe-mode periods``.
 
 Exit codes: 0 on SIGINT, 2 for a bad parameter (one line naming the key), 3 when the plant
-diverges (error log with time and joint).
+diverges (error log with time and joint). With ``plant.run_record_file`` set, the run record
+of :class:`twin_plant.lockstep.TickProtocol` (status, ticks, counters, divergence) is written
+there as JSON at exit: the launcher reads it, nothing parses the log.
 """
 
-import math
+from pathlib import Path
 import sys
 import time
 
-from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
-import rclpy
-from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.parameter import parameter_value_to_python
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from twin_common.params_file import ParamsError
-from twin_common.ros.spin import spin_hot
+from twin_common.atomic_files import write_json_atomic
+from twin_common.ros.node import run_node
+from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
+from twin_common.ros.qos import topic_qos
+from twin_common.ros.stamps import stamp_ns, time_msg
 from twin_description.ros_params import declare_structure
+from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from twin_plant.command import CommandError, CommandParser
 from twin_plant.disturbance import DisturbanceRequestError, parse_disturbance_request
+from twin_plant.lockstep import Divergence, TickProtocol
 from twin_plant.plant import (
     NODE_NAME,
-    PLANT_PARAMETERS,
+    PLANT_SCHEMA,
     FlexibleJointPlant,
     PlantConfig,
     PlantDivergenceError,
 )
 
-QOS_DEPTH = 10000
-EXIT_PARAMS, EXIT_DIVERGED = 2, 3
+EXIT_DIVERGED = 3
 _READY_POLL_S = 0.01
 _GRAPH_GRACE_S = 2.0  # how long tick 0 waits for subscriptions seen on the graph to match
-_TYPES = {'double': Parameter.Type.DOUBLE, 'int': Parameter.Type.INTEGER,
-          'bool': Parameter.Type.BOOL, 'string': Parameter.Type.STRING,
-          'double_array': Parameter.Type.DOUBLE_ARRAY}
-
-
-def _stamp(t_ns: int) -> Time:
-    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
-
-
-def _declare_plant_parameters(node: Node) -> dict:
-    """Declare every ``plant.*`` parameter (typed, described, ranged; no default: the values
-    come from ``config/plant.yaml``) and return those that are set."""
-    values = {}
-    for name, (kind, _size, rule, text) in PLANT_PARAMETERS.items():
-        descriptor = ParameterDescriptor(description=text)
-        if rule in ('positive', 'nonnegative') and kind == 'double':
-            descriptor.floating_point_range = [FloatingPointRange(from_value=0.0,
-                                                                  to_value=math.inf)]
-        elif rule in ('positive', 'nonnegative') and kind == 'int':
-            descriptor.integer_range = [IntegerRange(from_value=0, to_value=2**62, step=1)]
-        try:
-            node.declare_parameter(name, _TYPES[kind], descriptor)
-        except Exception as exc:  # rclpy raises several types for a mistyped value
-            raise ParamsError(f'parameter {name!r}: {exc}') from None
-        try:
-            value = node.get_parameter(name).value
-        except ParameterUninitializedException:
-            continue  # not in any params file: PlantConfig names it as missing
-        if value is not None:
-            values[name] = list(value) if kind == 'double_array' else value
-    return values
-
-
-def _params_files(argv: list[str]) -> list[str]:
-    return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
 
 
 class PlantNode(Node):
@@ -121,36 +82,33 @@ class PlantNode(Node):
 
     def __init__(self, argv: list[str] | None = None):
         super().__init__(NODE_NAME)
-        files = _params_files(list(sys.argv if argv is None else argv))
-        origin = f'plant_node parameters (from {", ".join(files) or "no params file"})'
+        origin = params_origin(NODE_NAME, sys.argv if argv is None else argv)
         structure = declare_structure(self)
-        values = _declare_plant_parameters(self)
+        values = declare_schema(self, PLANT_SCHEMA)
+        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
         self.config = PlantConfig.from_params({**structure.to_params(), **values}, origin)
         self.plant = FlexibleJointPlant(self.config)
+        c = self.config
+        self.protocol = TickProtocol(c.period_ns, c.n_ticks, c.mode,
+                                     round(c.staleness_s * 1e9))
         self.done = Future()  # result: an exit code, when the node must stop
         self._parser = CommandParser(self.plant.joint_names)
-        self._n_ticks = self.config.n_ticks
-        self._period_ns = self.config.period_ns
-        self._staleness_ns = round(self.config.staleness_s * 1e9)
-        self._published = 0  # ticks published; the next one is t_(published)
-        self._started = False
-        self._finished = False
-        self._start_requested = not self.config.wait_for_start
+        self._start_requested = not c.wait_for_start
         self._minimums_met_at = None
-        self._rejected = 0
-        self._burst = 0
-        self._safe_periods = 0
-        self._safe_burst = False
         self._command = self.plant.equilibrium_torque.copy()
         self._command_stamp_ns = 0
-        qos = QoSProfile(depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-        self._clock_pub = self.create_publisher(Clock, '/clock', qos)
-        self._joint_pub = self.create_publisher(JointState, '/joint_states', qos)
-        self._motor_pub = self.create_publisher(JointState, '/motor_states', qos)
-        self._disturbance_pub = self.create_publisher(JointState, '/disturbance', qos)
-        self.command_subscription = self.create_subscription(JointState, '/effort_command',
-                                                     self._on_command, qos)
+        self._clock_pub = self.create_publisher(Clock, '/clock', topic_qos('/clock'))
+        self._joint_pub = self.create_publisher(JointState, '/joint_states',
+                                                topic_qos('/joint_states'))
+        self._motor_pub = self.create_publisher(JointState, '/motor_states',
+                                                topic_qos('/motor_states'))
+        self._disturbance_pub = self.create_publisher(JointState, '/disturbance',
+                                                      topic_qos('/disturbance'))
+        self.command_subscription = self.create_subscription(
+            JointState, '/effort_command', self._on_command, topic_qos('/effort_command'))
+        # Lockstep: the command subscription is taken by the hot loop (run_node); real time
+        # keeps the executor, whose tick timer must run every period.
+        self.hot_subscriptions = [self.command_subscription] if c.mode == 'lockstep' else []
         self.create_service(SetParameters, '/set_disturbance', self._on_set_disturbance)
         self.create_service(Trigger, '/start', self._on_start)
         names = list(self.plant.joint_names)
@@ -159,11 +117,10 @@ class PlantNode(Node):
             JointState(name=names), JointState(name=names), JointState(name=names))
         self._ready_timer = self.create_timer(_READY_POLL_S, self._on_ready_poll)
         self._tick_timer = None
-        c = self.config
         self.get_logger().info(
-            f'{c.mode}, Ts = {c.control_period_s * 1e3:g} ms, {c.substeps} RK4 sub-steps '
-            f'(h = {c.substep_s * 1e6:.4g} us), '
-            f'{f"{self._n_ticks} ticks" if self._n_ticks else "no end time"}, safe mode '
+            f'{c.mode}, Ts = {c.control_period_s * 1e3:g} ms, {c.substeps} {c.integrator} '
+            f'sub-steps (h = {c.substep_s * 1e6:.4g} us), '
+            f'{f"{c.n_ticks} ticks" if c.n_ticks else "no end time"}, safe mode '
             f'{c.safe_mode}, payload {c.payload.mass_kg:g} kg, parameter set '
             f'{c.structure.parameter_set!r}')
 
@@ -195,7 +152,7 @@ class PlantNode(Node):
         if not (self._start_requested and self._ready()):
             return
         self._ready_timer.cancel()
-        self._started = True
+        self.protocol.start()
         self.get_logger().info('subscribers matched: publishing tick 0')
         self._publish_tick()
         if self.config.mode == 'realtime':
@@ -205,14 +162,15 @@ class PlantNode(Node):
     def _on_start(self, _request, response):
         self._start_requested = True
         response.success = True
-        response.message = (f'running, tick {self._published - 1}' if self._started else
+        response.message = (f'running, tick {self.protocol.published - 1}'
+                            if self.protocol.started else
                             'starting: tick 0 once the subscribers are matched')
         return response
 
     # -- ticks ------------------------------------------------------------------------
     def _publish_tick(self) -> None:
         plant = self.plant
-        stamp = _stamp(plant.time_ns)
+        stamp = time_msg(plant.time_ns)
         self._clock_msg.clock = stamp
         self._clock_pub.publish(self._clock_msg)
         msg = self._joint_msg
@@ -229,10 +187,11 @@ class PlantNode(Node):
         msg.header.stamp = stamp
         msg.effort = plant.disturbance_torque().tolist()
         self._disturbance_pub.publish(msg)
-        self._published += 1
+        self.protocol.tick_published()
 
     def _advance(self, tau) -> None:
         """One control period (``tau`` None: safe mode), then the next tick or the end."""
+        protocol = self.protocol
         try:
             if tau is None:
                 self.plant.step_safe()
@@ -240,78 +199,65 @@ class PlantNode(Node):
                 self.plant.step(tau)
         except PlantDivergenceError as exc:
             self.get_logger().error(str(exc))
-            self._finished = True
-            if self._tick_timer is not None:
-                self._tick_timer.cancel()
-            self.done.set_result(EXIT_DIVERGED)
+            protocol.diverged(Divergence(exc.time_s, exc.joint, exc.quantity, exc.value,
+                                         str(exc)))
+            self._stop(EXIT_DIVERGED)
             return
-        if self._n_ticks and self._published >= self._n_ticks:
-            self._finished = True
-            if self._tick_timer is not None:
-                self._tick_timer.cancel()
-            self.get_logger().info(f'run complete: {self._n_ticks} ticks, '
-                                   f'{self._rejected} commands rejected')
+        if protocol.run_complete():
+            self.get_logger().info(f'run complete: {protocol.n_ticks} ticks, '
+                                   f'{protocol.rejected} commands rejected')
+            self._stop(None)
             return
         self._publish_tick()
 
-    def _reject(self, reason: str) -> None:
-        self._rejected += 1
-        self._burst += 1
-        if self._burst == 1:
-            keep = ('still waiting for a valid one' if self.config.mode == 'lockstep' else
-                    'keeping the last valid one')
-            self.get_logger().warning(f'rejected /effort_command: {reason} ({keep}; further '
-                                      'rejections are counted)')
+    def _stop(self, code: int | None) -> None:
+        """No further tick; ``code``: end the node with it (None: idle until SIGINT)."""
+        if self._tick_timer is not None:
+            self._tick_timer.cancel()
+        if code is not None:
+            self.done.set_result(code)
 
     def _on_command(self, msg: JointState) -> None:
-        if self._finished:
+        protocol = self.protocol
+        if protocol.finished:
             return
         try:
             tau = self._parser.parse(msg.name, msg.effort)
+            problem = protocol.command_problem(stamp_ns(msg.header.stamp))
         except CommandError as exc:
-            self._reject(str(exc))
+            problem = str(exc)
+        if problem is not None:
+            if protocol.reject():
+                keep = ('still waiting for a valid one' if protocol.mode == 'lockstep' else
+                        'keeping the last valid one')
+                self.get_logger().warning(f'rejected /effort_command: {problem} ({keep}; '
+                                          'further rejections are counted)')
             return
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        awaited_ns = (self._published - 1) * self._period_ns
-        if not self._started:
-            self._reject('command before tick 0')
-            return
-        if stamp_ns != awaited_ns if self.config.mode == 'lockstep' else stamp_ns > awaited_ns:
-            self._reject(f'stamp {stamp_ns * 1e-9:.6f} s, expected '
-                         f'{"" if self.config.mode == "lockstep" else "<= "}'
-                         f'{awaited_ns * 1e-9:.6f} s')
-            return
-        if self._burst:
-            self.get_logger().info(f'valid /effort_command again after {self._burst} rejected '
-                                   f'({self._rejected} in total)')
-            self._burst = 0
-        if self.config.mode == 'lockstep':
+        ended = protocol.accept()
+        if ended:
+            self.get_logger().info(f'valid /effort_command again after {ended} rejected '
+                                   f'({protocol.rejected} in total)')
+        if protocol.mode == 'lockstep':
             self._advance(tau)
         else:
-            self._command, self._command_stamp_ns = tau, stamp_ns
+            self._command, self._command_stamp_ns = tau, stamp_ns(msg.header.stamp)
 
     def _on_realtime_tick(self) -> None:
-        if self._finished:
+        if self.protocol.finished:
             return
-        age_ns = self.plant.time_ns - self._command_stamp_ns
-        if age_ns > self._staleness_ns:
-            self._safe_periods += 1
-            if not self._safe_burst:
-                self._safe_burst = True
-                self.get_logger().warning(
-                    f'no command newer than {self.config.staleness_s:g} s at '
-                    f't={self.plant.time_s:.3f} s: safe mode {self.config.safe_mode}')
-            self._advance(None)
-            return
-        if self._safe_burst:
-            self._safe_burst = False
+        safe, change = self.protocol.period_is_safe(self.plant.time_ns, self._command_stamp_ns)
+        if change == 'enter':
+            self.get_logger().warning(
+                f'no command newer than {self.config.staleness_s:g} s at '
+                f't={self.plant.time_s:.3f} s: safe mode {self.config.safe_mode}')
+        elif change == 'leave':
             self.get_logger().info(f'fresh command at t={self.plant.time_s:.3f} s: leaving '
                                    'the safe mode')
-        self._advance(self._command)
+        self._advance(None if safe else self._command)
 
     # -- disturbance ------------------------------------------------------------------
     def _on_set_disturbance(self, request, response):
-        now_s = self._published * self._period_ns * 1e-9
+        now_s = self.protocol.published * self.protocol.period_ns * 1e-9
         values = {}
         try:
             for p in request.parameters:
@@ -332,51 +278,17 @@ class PlantNode(Node):
         response.results = [result]
         return response
 
-    def summary(self) -> str:
-        tick = max(self._published - 1, 0)
-        return (f'plant_node: stopped at tick {tick} (t={tick * self._period_ns * 1e-9:.3f} '
-                f's): {self._rejected} commands rejected, {self._safe_periods} safe-mode '
-                'periods')
-
-
-def _executor(context=None):
-    """The SingleThreadedExecutor. rclpy 7.1.6's ``rclpy.experimental.EventsExecutor`` was
-    tried: its timers run, but service requests are never dispatched and SIGINT leaves it
-    spinning (``rcl_trigger_guard_condition() failed``), so it is not usable here."""
-    return SingleThreadedExecutor(context=context)
-
-
-def _fail(exc: Exception) -> int:
-    """Bad start-up input: one line on stderr; the exit code for bad parameters."""
-    print(f"plant_node: error: {' '.join(str(exc).split())}", file=sys.stderr)
-    return EXIT_PARAMS
+    def on_shutdown(self) -> None:
+        """The last line, and the run record when ``plant.run_record_file`` is set."""
+        print(self.protocol.summary(), file=sys.stderr, flush=True)
+        if self.config.run_record_file:
+            write_json_atomic(Path(self.config.run_record_file), self.protocol.record(),
+                              indent=2)
 
 
 def main(args=None):
-    try:
-        rclpy.init(args=args)
-    except _rclpy.RCLError as exc:  # e.g. a params file that rcl cannot parse
-        sys.exit(_fail(exc))
-    node = None
-    code = 0
-    try:
-        node = PlantNode(argv=args)
-        executor = _executor()
-        executor.add_node(node)
-        if node.config.mode == 'lockstep':  # /effort_command without executor overhead
-            spin_hot(executor, [node.command_subscription], done=node.done)
-        else:  # the tick timer needs the executor every period
-            executor.spin_until_future_complete(node.done)
-        code = node.done.result() or 0
-    except ParamsError as exc:
-        code = _fail(exc)
-    except ParameterUninitializedException as exc:  # a structural parameter not in any file
-        code = _fail(f'{exc} (expected in a --params-file)')
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            print(node.summary(), file=sys.stderr, flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(code)
+    run_node(NODE_NAME, lambda: PlantNode(argv=args), args)
+
+
+if __name__ == '__main__':
+    main()

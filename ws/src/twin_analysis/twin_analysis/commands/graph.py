@@ -106,32 +106,12 @@ def _ros():
 
 
 def _replay(args) -> int:
-    from twin_bringup.replay_node import ReplayNode
+    from twin_bringup import replay_node
 
-    rclpy, context, executor = _ros()
-    node = None
-    try:
-        node = ReplayNode(args.bag, args.rate, context=context)
-        executor.add_node(node)
-        if args.wait_subscribers:
-            node.wait_for_subscribers(args.wait_subscribers, 30.0,
-                                      lambda t: executor.spin_once(timeout_sec=t))
-        while True:
-            node.play()
-            if not args.loop:
-                break
-        # Hand the last messages over before the process exits.
-        node.wait_for_acknowledgements()
-        print(f'[twin replay] published {node.published} messages from {args.bag}',
-              file=sys.stderr)
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        if node is not None:
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
-    return 0
+    argv = ['replay_node', str(args.bag), '--rate', repr(args.rate)]
+    argv += ['--loop'] if args.loop else []
+    argv += ['--wait-subscribers', str(args.wait_subscribers)] if args.wait_subscribers else []
+    return replay_node.main(argv)
 
 
 def _info(args) -> int:

@@ -44,12 +44,11 @@ import tempfile
 from typing import Any
 
 import numpy as np
-from trajectory.reference import PARAMETER_NAMES as REFERENCE_PARAMETER_NAMES
+from trajectory.reference import REFERENCE_SCHEMA
 from twin_bringup.scenarios import param_files
 from twin_common.params_file import ParamsError, load_yaml, read_node_params
-from twin_controller.computed_torque import PARAMETERS as CONTROLLER_PARAMETERS
-from twin_controller.computed_torque import PREFIX as CONTROLLER_PREFIX
-from twin_plant.plant import PLANT_PARAMETERS
+from twin_controller.computed_torque import CONTROLLER_SCHEMA
+from twin_plant.plant import PLANT_SCHEMA
 
 from twin_analysis.metrics import METRIC_UNITS
 
@@ -70,8 +69,7 @@ STRUCTURE_SCALES = {
 LAUNCH_PARAMETERS = ('launch.disturbance.joint', 'launch.disturbance.torque_nm',
                      'launch.disturbance.start_s', 'launch.disturbance.duration_s')
 KNOWN_PARAMETERS = frozenset((
-    *PLANT_PARAMETERS, *(CONTROLLER_PREFIX + n for n in CONTROLLER_PARAMETERS),
-    *(n for n in REFERENCE_PARAMETER_NAMES if n.startswith('reference.')),
+    *PLANT_SCHEMA.names, *CONTROLLER_SCHEMA.names, *REFERENCE_SCHEMA.names,
     *LAUNCH_PARAMETERS, *STRUCTURE_SCALES))
 # Reductions of a per-joint metric to table columns: <metric>_<reduction>.
 JOINT_REDUCTIONS = tuple(f'joint{i}' for i in range(1, 7))

@@ -1,0 +1,82 @@
+"""The one ``main`` of every node of the twin (ros2/demos' shape, STYLE rule 3).
+
+:func:`run_node` initialises rclpy, builds the node (bad parameters: one line on stderr,
+exit code 2, nothing published), spins it and shuts down cleanly on SIGINT / SIGTERM. What
+a node class may provide, read by duck typing:
+
+* ``hot_subscriptions``: the lockstep tick subscriptions, taken by
+  :func:`twin_common.ros.spin.spin_hot` without the executor's per-message overhead;
+* ``done``: a ``rclpy.task.Future`` whose result (an int) ends the spin and is the exit code;
+* ``on_shutdown()``: called before the node is destroyed (close a bag, print a summary).
+"""
+
+from collections.abc import Callable
+import sys
+
+import rclpy
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+from twin_common.ros.spin import spin_hot
+
+EXIT_OK, EXIT_PARAMS = 0, 2
+
+
+def fail_line(name: str, exc: BaseException | str) -> str:
+    """The one line a node prints for bad start-up input."""
+    return f"{name}: error: {' '.join(str(exc).split())}"
+
+
+def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = None) -> None:
+    """Run ``make_node()`` until it is done or the process is signalled; exit with its code.
+
+    Parameters
+    ----------
+    name : str
+        The node's name, for the error line.
+    make_node : callable
+        Builds the node after ``rclpy.init``; a ``ValueError`` (the cores' config errors,
+        ``ParamsError``) or an unset required parameter is bad input: exit code 2.
+    args : list of str, optional
+        Command line (``sys.argv`` by default), ROS arguments included.
+    """
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as exc:  # e.g. a params file that rcl cannot parse
+        print(fail_line(name, exc), file=sys.stderr, flush=True)
+        sys.exit(EXIT_PARAMS)
+    node = executor = None
+    code = EXIT_OK
+    try:
+        try:
+            node = make_node()
+        except (ValueError, ParameterUninitializedException) as exc:
+            print(fail_line(name, exc), file=sys.stderr, flush=True)
+            code = EXIT_PARAMS
+            return
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        hot = list(getattr(node, 'hot_subscriptions', ()) or ())
+        done = getattr(node, 'done', None)
+        if hot:
+            spin_hot(executor, hot, done=done)
+        elif done is not None:
+            executor.spin_until_future_complete(done)
+        else:
+            executor.spin()
+        if done is not None and done.done():
+            code = int(done.result() or 0)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            closing = getattr(node, 'on_shutdown', None)
+            if closing is not None:
+                closing()
+            node.destroy_node()
+        rclpy.try_shutdown()
+        sys.exit(code)
