@@ -3,7 +3,6 @@ equal to the core's output; bad input is not used (the last safe command is held
 a stale message gets no answer), each burst logged once; bad parameters exit 2 with one line."""
 
 from pathlib import Path
-import signal
 import subprocess
 
 from builtin_interfaces.msg import Time
@@ -11,7 +10,7 @@ from conftest import PAPER_PARAMS, ROOT
 import numpy as np
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import harness_node, spin_until
+from ros_harness import harness_node, spin_until, start_node, stop_node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from twin_common.params_file import read_node_params
@@ -29,23 +28,10 @@ DISCOVERY_TIMEOUT_S = 30.0
 
 
 def _start(param_files: list[Path], env: dict, tmp_path: Path) -> subprocess.Popen:
-    assert NODE.exists(), f'{NODE} missing: run scripts/setup'
-    args = [str(NODE), '--ros-args']
-    for path in param_files:
-        args += ['--params-file', str(path)]
-    return subprocess.Popen(args, env=env, stdout=open(tmp_path / 'stdout', 'w'),
-                            stderr=open(tmp_path / 'stderr', 'w'))
+    return start_node(NODE, param_files, env, tmp_path)
 
 
-def _stop(process: subprocess.Popen) -> int:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-    return process.returncode
+_stop = stop_node
 
 
 def _stamp(k: int) -> Time:
@@ -175,6 +161,8 @@ BAD_FILES = {
     'negative sigma': ('sigma: -1.0', "'controller.sigma'[0]: expected a finite value >= 0"),
     'mode': ('mode: adaptive', "'controller.mode': expected one of"),
     'unparsable': ('kp: [1200.0, 1]', "Couldn't parse params file: '--params-file "),
+    'misspelt key': ('kpp: [1.0]', "key 'controller.kpp': not a parameter of controller_node "
+                                   "(did you mean 'controller.kp'?)"),
 }
 
 
@@ -194,3 +182,18 @@ def test_bad_parameters_exit_2_with_one_line(case, ros_env, tmp_path):
     assert len(lines) == 1 and expected in lines[0], lines
     if case != 'unparsable':
         assert str(bad) in lines[0]     # names the file
+
+
+def test_misspelt_namespace_fails_naming_the_closest_parameter(ros_env, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('controller_node:\n  ros__parameters:\n    controler:\n      kp: [1.0]\n')
+    process = _start([PAPER_PARAMS, CONTROLLER_YAML, bad], ros_env, tmp_path)
+    try:
+        code = process.wait(timeout=30)
+    finally:
+        _stop(process)
+    lines = [x for x in (tmp_path / 'stderr').read_text().splitlines()
+             if x.startswith('controller_node:')]
+    assert code == 2 and len(lines) == 1, lines
+    assert f"{bad}: key 'controler.kp': not a parameter of controller_node (did you mean " \
+           "'controller.kp'?)" in lines[0]

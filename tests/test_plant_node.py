@@ -292,6 +292,9 @@ def test_realtime_stale_command_brakes_and_divergence_exits_3(tmp_path, ros_env,
     ({'plant.mode': 3}, "parameter 'plant.mode'"),
     ({'plant.safe_mode': 'coast'}, "key 'plant.safe_mode': expected one of brake|hold"),
     ('plant_node: {ros__parameters: {plant: [1, true]}}', "Couldn't parse params file"),
+    ({'plant.controll_period_s': 0.002}, "key 'plant.controll_period_s': not a parameter of "
+     "plant_node (did you mean 'plant.control_period_s'?)"),
+    ({'plant.control_period_s': 0.0}, "'plant.control_period_s'[0]: expected a finite value > 0"),
 ])
 def test_bad_parameters_exit_2_with_one_line(tmp_path, ros_env, overrides, message):
     plant = Plant(tmp_path, ros_env, overrides)

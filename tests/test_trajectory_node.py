@@ -2,7 +2,6 @@
 core computes it; bad parameters stop it at start-up with exit code 2 and one line."""
 
 from pathlib import Path
-import signal
 import subprocess
 import time
 
@@ -10,7 +9,7 @@ from conftest import PAPER_PARAMS, ROOT
 import numpy as np
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import harness_node, spin_until
+from ros_harness import harness_node, spin_until, start_node, stop_node
 from rosgraph_msgs.msg import Clock
 from trajectory.reference import ReferenceConfig, ReferenceGenerator, seconds_from_stamp
 from trajectory_msgs.msg import JointTrajectory
@@ -30,23 +29,10 @@ DISCOVERY_TIMEOUT_S = 30.0
 
 def _start(param_files: list[Path], env: dict, tmp_path: Path, executable: Path = NODE
            ) -> subprocess.Popen:
-    assert executable.exists(), f'{executable} missing: run scripts/setup'
-    args = [str(executable), '--ros-args']
-    for path in param_files:
-        args += ['--params-file', str(path)]
-    return subprocess.Popen(args, env=env, stdout=open(tmp_path / 'stdout', 'w'),
-                            stderr=open(tmp_path / 'stderr', 'w'))
+    return start_node(executable, param_files, env, tmp_path)
 
 
-def _stop(process: subprocess.Popen) -> int:
-    if process.poll() is None:
-        process.send_signal(signal.SIGINT)
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-    return process.returncode
+_stop = stop_node
 
 
 def _tick(k: int) -> Clock:
@@ -110,6 +96,9 @@ BAD_FILES = {
     'times beat limits': ('max_velocity_rad_s: [0.5]',
                           "'reference.segment_times_s': segment 0, joint1: peak velocity"),
     'unparsable': ('waypoints_rad: [0.0, 1]', "Couldn't parse params file: '--params-file "),
+    'misspelt key': ('waypoint_rad: [0.0]', "key 'reference.waypoint_rad': not a parameter of "
+                                            "reference_node (did you mean "
+                                            "'reference.waypoints_rad'?)"),
 }
 
 

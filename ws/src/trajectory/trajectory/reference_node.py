@@ -37,7 +37,7 @@ class ReferenceNode(Node):
         values = declare_schema(self, REFERENCE_SCHEMA)
         values.update(declare_schema(self, JOINT_NAMES_SCHEMA))
         # The structural set reaches every node through /**: its names are not typos here.
-        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
+        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS, argv=argv)
         config = ReferenceConfig.from_params(values, origin=origin)
         self._generator = ReferenceGenerator(config)
         self._joint_names = list(config.joint_names)

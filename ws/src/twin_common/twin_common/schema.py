@@ -116,7 +116,7 @@ class Param:
     def markdown_row(self) -> str:
         size = {JOINTS: 'per joint', None: ''}.get(self.size, str(self.size))
         what = ' '.join(x for x in (self.kind.replace('_', ' '), size) if x)
-        limits = ('|'.join(self.choices) if self.choices else
+        limits = (', '.join(self.choices) if self.choices else
                   {'positive': '> 0', 'nonnegative': '>= 0'}.get(self.rule, ''))
         return f'| `{self.name}` | {what} | {self.unit} | {limits} | {self.description} |'
 

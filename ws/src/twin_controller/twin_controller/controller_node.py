@@ -76,7 +76,7 @@ class ControllerNode(Node):
         origin = params_origin(NODE_NAME, sys.argv if argv is None else argv)
         structure = declare_structure(self)
         values = declare_schema(self, CONTROLLER_SCHEMA)
-        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
+        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS, argv=argv)
         config = ControllerConfig.from_params(values, structure, origin=origin)
         self._core = ComputedTorqueController(config, structure)
         self._names = list(structure.joint_names)

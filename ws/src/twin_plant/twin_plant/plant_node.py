@@ -85,7 +85,7 @@ class PlantNode(Node):
         origin = params_origin(NODE_NAME, sys.argv if argv is None else argv)
         structure = declare_structure(self)
         values = declare_schema(self, PLANT_SCHEMA)
-        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
+        reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS, argv=argv)
         self.config = PlantConfig.from_params({**structure.to_params(), **values}, origin)
         self.plant = FlexibleJointPlant(self.config)
         c = self.config

@@ -17,6 +17,8 @@ def add_parser(subparsers) -> None:
     show = subparsers.add_parser('params', help='validate a params file and summarise the arm')
     show.add_argument('--params', default=None,
                       help='structural params file (default: paper_as_printed)')
+    show.add_argument('--schema', action='store_true',
+                      help='print the parameter tables of every core (docs/PARAMETERS.md)')
     show.set_defaults(func=_show)
 
 
@@ -35,9 +37,29 @@ def _urdf(args) -> int:
     return 0
 
 
+def parameter_tables() -> str:
+    """docs/PARAMETERS.md: the tables of every schema, written from the schemas themselves."""
+    from trajectory.reference import JOINT_NAMES_SCHEMA, REFERENCE_SCHEMA
+    from twin_controller.computed_torque import CONTROLLER_SCHEMA
+    from twin_description.structure import FE_INPUT_SCHEMA, STRUCTURE_SCHEMA
+    from twin_plant.plant import PLANT_SCHEMA
+
+    parts = ['# Parameters of the twin', '',
+             'Written by `twin params --schema` from the schemas of the cores '
+             '(`twin_common.schema`); do not edit by hand. Defaults: the package params '
+             'files (`config/*.yaml`). A name a node does not declare is an error (exit 2).', '']
+    for schema in (STRUCTURE_SCHEMA, FE_INPUT_SCHEMA, PLANT_SCHEMA, CONTROLLER_SCHEMA,
+                   REFERENCE_SCHEMA, JOINT_NAMES_SCHEMA):
+        parts.append(schema.markdown())
+    return '\n'.join(parts)
+
+
 def _show(args) -> int:
     import pinocchio as pin
 
+    if args.schema:
+        sys.stdout.write(parameter_tables())
+        return 0
     structure = load_structure(args.params)
     model = build_model(structure)
     data = model.createData()

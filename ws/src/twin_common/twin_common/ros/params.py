@@ -8,6 +8,7 @@ typo in a params file an error instead of a silently ignored key.
 """
 
 import difflib
+import sys
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -15,7 +16,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from twin_common.params_file import ParamsError
+from twin_common.params_file import ParamsError, read_node_params
 from twin_common.schema import Schema
 
 _TYPES = {'double': Parameter.Type.DOUBLE, 'int': Parameter.Type.INTEGER,
@@ -59,7 +60,8 @@ def declare_schema(node: Node, schema: Schema) -> dict[str, Any]:
     return values
 
 
-def reject_unknown_overrides(node: Node, *shared: Schema) -> None:
+def reject_unknown_overrides(node: Node, *shared: Schema, argv: list[str] | None = None
+                             ) -> None:
     """Fail on a parameter override that ``node`` did not declare.
 
     rclpy keeps an override of an undeclared name without a word, so a misspelt key
@@ -67,11 +69,14 @@ def reject_unknown_overrides(node: Node, *shared: Schema) -> None:
     the ``shared`` schemas (the structural set, which every node receives through ``/**``)
     are allowed without a declaration.
 
+    ``argv`` (default ``sys.argv``) gives the ``--params-file`` arguments, so the message
+    names the file that holds the key.
+
     Raises
     ------
     ParamsError
-        ``"node plant_node: key 'plant.controll_period_s': not a parameter of this node
-        (did you mean 'plant.control_period_s'?)"``.
+        ``"f.yaml: key 'plant.controll_period_s': not a parameter of plant_node (did you
+        mean 'plant.control_period_s'?)"``.
     """
     declared = set(node._parameters)  # rclpy has no public accessor for either set
     allowed = declared | _BUILTIN | {name for schema in shared for name in schema.names}
@@ -79,14 +84,27 @@ def reject_unknown_overrides(node: Node, *shared: Schema) -> None:
                      if name not in allowed and not name.startswith('qos_overrides.'))
     if not unknown:
         return
-    near = difflib.get_close_matches(unknown[0], sorted(declared - _BUILTIN), n=1, cutoff=0.6)
+    name = unknown[0]
+    near = difflib.get_close_matches(name, sorted(declared - _BUILTIN), n=1, cutoff=0.6)
     hint = f' (did you mean {near[0]!r}?)' if near else ''
-    raise ParamsError(f'node {node.get_name()}: key {unknown[0]!r}: not a parameter of this '
-                      f'node{hint}')
+    where = next((f for f in reversed(_params_files(sys.argv if argv is None else argv))
+                  if name in _file_params(f, node.get_name())), f'node {node.get_name()}')
+    raise ParamsError(f'{where}: key {name!r}: not a parameter of {node.get_name()}{hint}')
+
+
+def _params_files(argv: list[str]) -> list[str]:
+    argv = list(argv)
+    return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
+
+
+def _file_params(path: str, node_name: str) -> dict[str, Any]:
+    try:
+        return read_node_params([path], node_name)
+    except ParamsError:
+        return {}
 
 
 def params_origin(name: str, argv: list[str]) -> str:
     """``"<name> parameters (from a.yaml, b.yaml)"``: the origin named in error messages."""
-    argv = list(argv)
-    files = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--params-file']
+    files = _params_files(argv)
     return f'{name} parameters (from {", ".join(files) or "no params file"})'
