@@ -30,7 +30,6 @@ Pure except :func:`bench_graph` and :func:`bench_roundtrip`, which import rclpy 
 """
 
 from collections.abc import Callable, Sequence
-import json
 import math
 import os
 from pathlib import Path
@@ -42,6 +41,7 @@ import tempfile
 import time
 
 import numpy as np
+from twin_common.atomic_files import write_json_atomic
 from twin_description.mjcf import mjcf_from_plant, set_link_inertias
 
 ECHO_PING, ECHO_PONG = '/twin_bench/ping', '/twin_bench/pong'
@@ -480,7 +480,7 @@ def format_table(result: dict) -> str:
 
 
 def write_json(result: dict, path: Path) -> None:
-    path.write_text(json.dumps(result, indent=2, default=float) + '\n')
+    write_json_atomic(path, result, indent=2, default=float)
 
 
 if __name__ == '__main__':

@@ -21,13 +21,13 @@ Run names are ``<parameter set>-<scenario>-<controller>``.
 from contextlib import contextmanager
 from dataclasses import dataclass
 import io
-import json
 from pathlib import Path
 import shutil
 import sys
 import time
 
 from twin_bringup.scenarios import PARAMETER_SETS, param_files, structure_file
+from twin_common.atomic_files import write_json_atomic
 from twin_common.params_file import read_node_params
 
 PAPER_SCENARIOS = ('no_load', 'payload_light', 'payload', 'disturbance')
@@ -119,9 +119,7 @@ def _prefixed_stderr(prefix: str):
 
 
 def _write_json(path: Path, payload: dict) -> None:
-    tmp = path.with_suffix('.json.tmp')
-    tmp.write_text(json.dumps(payload, indent=1) + '\n')
-    tmp.replace(path)
+    write_json_atomic(path, payload)
 
 
 def run_settings(files: list[Path]) -> dict:

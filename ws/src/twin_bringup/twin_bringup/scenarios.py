@@ -11,7 +11,7 @@ from pathlib import Path
 
 from twin_common.params_file import ParamsError, read_node_params
 from twin_common.share import share_file, share_path
-from twin_description.structure import package_config
+from twin_description.structure import parameter_set_file
 
 DEFAULTS = (
     ('twin_plant', 'plant.yaml'),
@@ -50,17 +50,7 @@ def scenario_file(name: str) -> Path:
     return candidate
 
 
-def structure_file(params: str | Path | None) -> Path:
-    """``--params``: a parameter-set name (``paper_as_printed``) or a params file."""
-    if params is None:
-        return package_config('paper_as_printed')
-    if str(params) in PARAMETER_SETS:
-        return package_config(str(params))
-    path = Path(params)
-    if not path.exists():
-        raise ParamsError(f'--params {params}: no such file or parameter set '
-                          f'(known sets: {", ".join(PARAMETER_SETS)})')
-    return path
+structure_file = parameter_set_file  # ``--params`` of every command
 
 
 def param_files(params: str | Path | None = None, scenario: str | None = 'no_load',

@@ -44,11 +44,12 @@ def atomic_write(path: str | Path, write: Callable[[Path], None], parents: bool 
 
 
 def write_json_atomic(path: str | Path, payload: Mapping[str, Any], indent: int = 1,
-                      parents: bool = False) -> Path:
-    """``payload`` as JSON (one trailing newline) to ``path``, atomically."""
+                      parents: bool = False, default: Any = None) -> Path:
+    """``payload`` as JSON (one trailing newline) to ``path``, atomically; ``default`` as in
+    ``json.dump`` (e.g. ``float`` for numpy scalars)."""
     def write(tmp: Path) -> None:
         with tmp.open('w') as handle:
-            json.dump(payload, handle, indent=indent)
+            json.dump(payload, handle, indent=indent, default=default)
             handle.write('\n')
             handle.flush()
             os.fsync(handle.fileno())

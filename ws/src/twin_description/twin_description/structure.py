@@ -216,3 +216,28 @@ def package_config(name: str) -> Path:
         raise ParamsError(f'twin_description: no shipped parameter set {name!r} '
                           f'(config/{name}.yaml)')
     return path
+
+
+def parameter_set_names() -> list[str]:
+    """The shipped parameter sets (``share/twin_description/config/*.yaml``)."""
+    return sorted(f.stem for f in share_path('twin_description', 'config').glob('*.yaml'))
+
+
+def parameter_set_file(params: str | Path | None) -> Path:
+    """``--params``: a shipped parameter set's name (default ``paper_as_printed``) or a params
+    file.
+
+    Raises
+    ------
+    ParamsError
+        Neither a shipped set nor an existing file.
+    """
+    if params is None:
+        return package_config('paper_as_printed')
+    if str(params) in parameter_set_names():
+        return package_config(str(params))
+    path = Path(params)
+    if not path.is_file():
+        raise ParamsError(f'--params {params}: no such file or parameter set (known sets: '
+                          f'{", ".join(parameter_set_names())})')
+    return path

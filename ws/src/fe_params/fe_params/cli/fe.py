@@ -15,7 +15,7 @@ import sys
 
 from twin_common.atomic_files import atomic_write, write_json_atomic
 from twin_common.params_file import ParamsError, read_node_params, write_params_file
-from twin_description.structure import package_config
+from twin_description.structure import parameter_set_file
 
 from fe_params.cli import fe_frame
 from fe_params.solver_backends import CHOICES
@@ -32,7 +32,7 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def _printed_params(path: str | None) -> tuple[dict, str]:
-    name = path or str(package_config('paper_as_printed'))
+    name = str(parameter_set_file(path))
     return read_node_params([name], 'fe'), name
 
 

@@ -67,14 +67,9 @@ def add_parser(fe_subparsers) -> None:
 # -- inputs -------------------------------------------------------------------------------
 
 def _params_path(arg: str | None) -> Path:
-    from twin_description.structure import package_config
+    from twin_description.structure import parameter_set_file
 
-    if arg is None:
-        return package_config('paper_as_printed')
-    path = Path(arg)
-    if path.exists() or path.suffix in ('.yaml', '.yml') or '/' in arg:
-        return path
-    return package_config(arg)
+    return parameter_set_file(arg)
 
 
 def _inputs(args, *, base: str = 'fixed'):

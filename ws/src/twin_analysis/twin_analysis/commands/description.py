@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 from twin_description.robot_description import build_model, urdf_from_structure
-from twin_description.structure import StructuralParams, package_config
+from twin_description.structure import StructuralParams, parameter_set_file
 
 
 def add_parser(subparsers) -> None:
@@ -24,7 +24,7 @@ def add_parser(subparsers) -> None:
 
 def load_structure(path: str | Path | None) -> StructuralParams:
     """The structural set of a params file, or the shipped "paper, as printed" set."""
-    return StructuralParams.from_files(path or package_config('paper_as_printed'))
+    return StructuralParams.from_files(parameter_set_file(path))
 
 
 def _urdf(args) -> int:
