@@ -11,10 +11,10 @@ import sys
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from twin_common.ros.node import run_node
 
 from twin_bringup.bag import open_bag
 from twin_bringup.recorder_node import message_class
@@ -86,7 +86,7 @@ class ReplayNode(Node):
                    for p in self._topic_publishers.values())
 
 
-def main(args=None) -> int:
+def main(args=None) -> None:
     """``replay_node BAG [--rate R] [--loop] [--wait-subscribers N]`` (``twin replay``)."""
     argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
     parser = argparse.ArgumentParser(prog='replay_node', description=__doc__.split('\n')[0])
@@ -95,16 +95,8 @@ def main(args=None) -> int:
     parser.add_argument('--loop', action='store_true')
     parser.add_argument('--wait-subscribers', type=int, default=0)
     options = parser.parse_args(argv)
-    rclpy.init(args=args)
-    node = executor = None
-    try:
-        try:
-            node = ReplayNode(options.bag, options.rate)
-        except ValueError as exc:  # a bad --rate, an unreadable bag
-            print(f'replay_node: error: {exc}', file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+
+    def play(node: ReplayNode, executor) -> int:
         if options.wait_subscribers:
             node.wait_for_subscribers(options.wait_subscribers, 30.0,
                                       lambda t: executor.spin_once(timeout_sec=t))
@@ -115,12 +107,6 @@ def main(args=None) -> int:
         node.wait_for_acknowledgements()  # hand the last messages over before exiting
         print(f'[twin replay] published {node.published} messages from {options.bag}',
               file=sys.stderr)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return 0
+
+    run_node('replay_node', lambda: ReplayNode(options.bag, options.rate), args, run=play)

@@ -111,7 +111,8 @@ def _replay(args) -> int:
     argv = ['replay_node', str(args.bag), '--rate', repr(args.rate)]
     argv += ['--loop'] if args.loop else []
     argv += ['--wait-subscribers', str(args.wait_subscribers)] if args.wait_subscribers else []
-    return replay_node.main(argv)
+    replay_node.main(argv)  # exits with the replay's code
+    return 0
 
 
 def _info(args) -> int:

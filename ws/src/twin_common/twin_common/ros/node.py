@@ -29,7 +29,8 @@ def fail_line(name: str, exc: BaseException | str) -> str:
     return f"{name}: error: {' '.join(str(exc).split())}"
 
 
-def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = None) -> None:
+def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = None,
+             run: Callable[[Node, SingleThreadedExecutor], int] | None = None) -> None:
     """Run ``make_node()`` until it is done or the process is signalled; exit with its code.
 
     Parameters
@@ -41,6 +42,9 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
         ``ParamsError``) or an unset required parameter is bad input: exit code 2.
     args : list of str, optional
         Command line (``sys.argv`` by default), ROS arguments included.
+    run : callable, optional
+        ``run(node, executor) -> exit code`` instead of spinning (a player such as
+        ``replay_node`` drives the executor itself).
     """
     try:
         rclpy.init(args=args)
@@ -60,16 +64,18 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
         executor.add_node(node)
         hot = list(getattr(node, 'hot_subscriptions', ()) or ())
         done = getattr(node, 'done', None)
-        if hot:
+        if run is not None:
+            code = int(run(node, executor) or 0)
+        elif hot:
             spin_hot(executor, hot, done=done)
         elif done is not None:
             executor.spin_until_future_complete(done)
         else:
             executor.spin()
-        if done is not None and done.done():
+        if run is None and done is not None and done.done():
             code = int(done.result() or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # SIGINT / SIGTERM: a normal end
     finally:
         if executor is not None:
             executor.shutdown()
