@@ -195,3 +195,40 @@ def test_shipped_gains_are_stable_at_every_pose_of_the_trajectory(pset):
     print(f'{pset}: worst max |z| = {worst:.5f}')
     # and the margin the design asked for: every mode decays at >= 1 1/s
     assert worst < np.exp(-1.0 * config.control_period_s)
+
+
+def test_stability_and_tune_commands(tmp_path, capsys):
+    """`twin stability`: exit 0 when every loop is stable, 1 when one is not (the previous
+    lambda = 20 gains with the unknown 5 kg), 2 on bad input; `twin tune` finds the shipped
+    gains again on a reduced grid and writes them as a params file."""
+    from twin_analysis.cli import main
+
+    assert main(['stability', '--poses', '2']) == 0
+    assert 'stable at every pose and case' in capsys.readouterr().out
+    old = ROOT / 'ws/src/twin_controller/config/controller_triple_pole_20.yaml'
+    assert main(['stability', '--poses', '2', '--param-file', str(old)]) == 1
+    assert 'UNSTABLE' in capsys.readouterr().out
+    assert main(['stability', '--joint', '7']) == 2
+    assert '--joint: expected 1..6, found 7' in capsys.readouterr().err
+    written = tmp_path / 'gains.yaml'
+    assert (
+        main(
+            [
+                'tune',
+                '--lambdas',
+                '200,400,800',
+                '--zetas',
+                '0.7',
+                '--integral-rates',
+                '2',
+                '--write',
+                str(written),
+            ]
+        )
+        == 0
+    )
+    flat = read_node_params([written], 'controller_node')
+    config = read_node_params([CONTROLLER_YAML], 'controller_node')
+    assert flat['controller.kp'] == config['controller.kp']
+    assert flat['controller.kv'] == config['controller.kv']
+    assert flat['controller.ki'] == config['controller.ki']

@@ -197,3 +197,48 @@ def test_misspelt_namespace_fails_naming_the_closest_parameter(ros_env, tmp_path
     assert code == 2 and len(lines) == 1, lines
     assert f"{bad}: key 'controler.kp': not a parameter of controller_node (did you mean " \
            "'controller.kp'?)" in lines[0]
+
+
+def test_flexible_joint_mode_waits_for_the_motor_state(ros_env, tmp_path, structure):
+    """With controller.motor_damping non-zero (the flexible-joint term, beyond the paper) tick k
+    needs /motor_states stamped k as well; the command equals the core's with that thd."""
+    flexible = ROOT / 'ws/src/twin_controller/config/controller_flexible_joint.yaml'
+    files = [PAPER_PARAMS, CONTROLLER_YAML, flexible]
+    config = ControllerConfig.from_params(read_node_params(files, 'controller_node'), structure)
+    assert config.uses_motor_state
+    core = ComputedTorqueController(config, structure)
+    commands: dict[int, JointState] = {}
+
+    def on_command(msg):
+        commands[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
+
+    with harness_node('test_controller_flexible_peer') as (node, executor):
+        state_pub = node.create_publisher(JointState, '/joint_states', QOS)
+        motor_pub = node.create_publisher(JointState, '/motor_states', QOS)
+        reference_pub = node.create_publisher(JointTrajectory, '/reference', QOS)
+        command_sub = node.create_subscription(JointState, '/effort_command', on_command, QOS)
+        process = _start(files, ros_env, tmp_path)
+        try:
+            assert spin_until(executor, lambda: state_pub.get_subscription_count() >= 1
+                              and motor_pub.get_subscription_count() >= 1
+                              and reference_pub.get_subscription_count() >= 1
+                              and command_sub.get_publisher_count() >= 1,
+                              DISCOVERY_TIMEOUT_S, process), (tmp_path / 'stderr').read_text()
+            for k in range(3):
+                q, qd, q_des, qd_des, qdd_des = _tick_values(k)
+                q = q_des + 1e-4  # small errors: no saturation, the term is visible
+                thetad = qd + 0.2 * np.arange(1, 7)
+                state_pub.publish(_state_msg(k, q, qd))
+                reference_pub.publish(_reference_msg(k, q_des, qd_des, qdd_des))
+                key = k * TICK_NS
+                assert not spin_until(executor, lambda key=key: key in commands, 0.3), (
+                    'a command before the motor state of the tick was in')
+                motor_pub.publish(_state_msg(k, q + 0.01, thetad))
+                assert spin_until(executor, lambda key=key: key in commands, 10.0, process)
+                expected = core.command(key / 1e9, q, qd, q_des, qd_des, qdd_des,
+                                        thetad=thetad)
+                np.testing.assert_allclose(commands[key].effort, expected, rtol=1e-12,
+                                           atol=1e-12)
+        finally:
+            code = _stop(process)
+    assert code == 0, (tmp_path / 'stderr').read_text()

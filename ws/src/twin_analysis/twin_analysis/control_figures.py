@@ -1,6 +1,7 @@
 """Figures of the closed-loop analysis (twin_controller.analysis): pole map, disturbance step
 responses, stability margin over lambda. Pure: matplotlib (Agg), no rclpy."""
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -8,6 +9,7 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from PIL import Image  # noqa: E402
 
 DPI = 90
 
@@ -15,8 +17,11 @@ DPI = 90
 def _save(fig, path: Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=DPI, format='png')
     plt.close(fig)
+    with Image.open(buffer) as image:  # a 128-colour palette, as twin_analysis.figures
+        image.convert('RGB').quantize(colors=128).save(path, optimize=True)
     return path
 
 
