@@ -1,7 +1,6 @@
 """Figures of the closed-loop analysis (twin_controller.analysis): pole map, disturbance step
 responses, stability margin over lambda. Pure: matplotlib (Agg), no rclpy."""
 
-import io
 from pathlib import Path
 
 import matplotlib
@@ -9,20 +8,14 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from PIL import Image  # noqa: E402
+
+from twin_analysis.figures import save_png  # noqa: E402
 
 DPI = 90
 
 
 def _save(fig, path: Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, dpi=DPI, format='png')
-    plt.close(fig)
-    with Image.open(buffer) as image:  # a 128-colour palette, as twin_analysis.figures
-        image.convert('RGB').quantize(colors=128).save(path, optimize=True)
-    return path
+    return save_png(fig, path, DPI)
 
 
 def pole_map(reports: dict, title: str, path: Path) -> Path:

@@ -85,12 +85,17 @@ def _finish(fig, axes, handles_from, path: Path) -> Path:
     fig.get_layout_engine().set(rect=(0, 0.045, 1, 0.955))
     for ax in axes[3:]:
         ax.set_xlabel('t [s]')
+    return save_png(fig, path)
+
+
+def save_png(fig, path: Path, dpi: int = DPI) -> Path:
+    """Write ``fig`` as a PNG with a 128-colour palette (the same picture at about a third
+    of the bytes) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     buffer = io.BytesIO()
-    fig.savefig(buffer, dpi=DPI, format='png')
+    fig.savefig(buffer, dpi=dpi, format='png')
     plt.close(fig)
-    # a 128-colour palette: the same picture at about a third of the bytes
     with Image.open(buffer) as image:
         image.convert('RGB').quantize(colors=128).save(path, optimize=True)
     return path
@@ -218,14 +223,7 @@ def disturbance_metrics_figure(runs: dict, title: str, path: Path) -> Path:
         ax.grid(True, axis='y', which='both', alpha=0.3)
         ax.legend(fontsize=8, loc='upper right')
     fig.suptitle(title, fontsize=11)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, dpi=DPI, format='png')
-    plt.close(fig)
-    with Image.open(buffer) as image:
-        image.convert('RGB').quantize(colors=128).save(path, optimize=True)
-    return path
+    return save_png(fig, path)
 
 
 def _group_key(run) -> tuple[str, str]:

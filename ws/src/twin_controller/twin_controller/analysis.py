@@ -49,7 +49,7 @@ What the analysis reports (:class:`LoopReport`): the closed-loop eigenvalues ``z
 Pure: numpy, scipy, Pinocchio; no rclpy.
 """
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 import math
 
@@ -575,63 +575,3 @@ def trajectory_poses(q_start, q_end, n: int = 7) -> np.ndarray:
     (the quintic only changes the speed along it), ends included; shape (n, 6)."""
     s = np.linspace(0.0, 1.0, n)[:, None]
     return np.asarray(q_start, dtype=float) * (1 - s) + np.asarray(q_end, dtype=float) * s
-
-
-@dataclass(frozen=True)
-class DesignCheck:
-    """Worst values of one gain set over the poses and cases (the design's constraints)."""
-
-    spectral_radius: float
-    worst_pose: np.ndarray
-    worst_case: str
-    peak_error_rad: np.ndarray  # max over poses and cases, per joint
-    peak_torque_nm: float  # max over poses, cases, joints
-    integral_hold_ratio: float  # max |e_int*| / integral_limit
-    reports: tuple = ()
-
-    @property
-    def margin(self) -> float:
-        return 1.0 - self.spectral_radius
-
-
-def check_design(
-    structure: StructuralParams,
-    gains: LoopGains,
-    poses: Iterable,
-    cases: Sequence[Case] = PAPER_CASES,
-    period_s: float = 1e-3,
-    disturbance_joint: int = 2,
-    torque_nm: float = 10.0,
-    duration_s: float = 1.5,
-    integral_limit: float | np.ndarray = 2.0,
-    keep_reports: bool = False,
-) -> DesignCheck:
-    """Worst spectral radius, disturbance peak and torque of ``gains`` over poses x cases."""
-    worst = (-1.0, None, '')
-    peak_e = np.zeros(_N)
-    peak_tau, hold = 0.0, 0.0
-    reports = []
-    for q0 in poses:
-        for case in cases:
-            loop = linearise(
-                structure,
-                q0,
-                gains,
-                period_s,
-                payload=case.payload,
-                payload_known=case.payload_known,
-                tip_force_n=case.tip_force_n,
-            )
-            rep = loop.report(disturbance_joint, torque_nm, duration_s)
-            if keep_reports:
-                reports.append((np.asarray(q0), case.name, rep))
-            if rep.spectral_radius > worst[0]:
-                worst = (rep.spectral_radius, np.asarray(q0, dtype=float), case.name)
-            if rep.stable:
-                peak_e = np.maximum(peak_e, rep.peak_error_rad)
-                peak_tau = max(peak_tau, float(np.max(rep.peak_torque_nm)))
-            else:
-                peak_e[:] = np.inf
-                peak_tau = np.inf
-            hold = max(hold, float(np.max(np.abs(loop.e_int_hold) / integral_limit)))
-    return DesignCheck(worst[0], worst[1], worst[2], peak_e, peak_tau, hold, tuple(reports))
