@@ -23,6 +23,7 @@ from twin_plant.integration import (
     check_substep,
     expm,
     min_exponential_substeps,
+    min_rosenbrock_substeps,
     min_substeps,
 )
 from twin_plant.plant import (
@@ -34,17 +35,30 @@ from twin_plant.plant import (
 )
 
 PLANT_YAML = ROOT / 'ws/src/twin_plant/config/plant.yaml'
+ACCURATE_YAML = ROOT / 'ws/src/twin_plant/config/accurate_plant.yaml'
 POSE = np.array([0.3, 0.5, -0.4, 0.2, 0.1, -0.2])
 
 
 @pytest.fixture(scope='module')
-def flat() -> dict:
+def shipped() -> dict:
     return read_node_params([PAPER_PARAMS, PLANT_YAML], 'plant_node')
 
 
 @pytest.fixture(scope='module')
-def default_config(flat) -> PlantConfig:
-    return PlantConfig.from_params(flat, 'shipped files')
+def flat() -> dict:
+    """The accurate classical RK4 (config/accurate_plant.yaml): the physics identities below
+    hold at its tolerances; the other integrators have their own tests and tolerances."""
+    return read_node_params([PAPER_PARAMS, PLANT_YAML, ACCURATE_YAML], 'plant_node')
+
+
+@pytest.fixture(scope='module')
+def default_config(shipped) -> PlantConfig:
+    return PlantConfig.from_params(shipped, 'shipped files')
+
+
+@pytest.fixture(scope='module')
+def rk4_config(flat) -> PlantConfig:
+    return PlantConfig.from_params(flat, 'accurate_plant.yaml')
 
 
 def _config(flat: dict, overrides: dict | None = None) -> PlantConfig:
@@ -56,12 +70,15 @@ def _rk4_amplification(z):
 
 
 # -- configuration -----------------------------------------------------------------------
-def test_shipped_config(default_config):
+def test_shipped_config(default_config, rk4_config):
     c = default_config
     assert set(PLANT_SCHEMA.names) == set(read_node_params([PLANT_YAML], 'plant_node'))
-    assert c.period_ns == 1_000_000 and c.substeps == 32
-    assert c.substep_s == pytest.approx(31.25e-6, rel=1e-15)
+    assert c.period_ns == 1_000_000 and c.substeps == 2 and c.integrator == 'rosenbrock_w'
+    assert c.substep_s == pytest.approx(0.5e-3, rel=1e-15)
     assert c.n_ticks == 0 and c.mode == 'lockstep' and c.safe_mode == 'brake'
+    c = rk4_config
+    assert c.integrator == 'rk4' and c.substeps == 32
+    assert c.substep_s == pytest.approx(31.25e-6, rel=1e-15)
     # The paper's printed D makes the fastest eigenvalue real, ~ -D (1/J + 1/M_66).
     fastest = c.spectrum[np.argmax(np.abs(c.spectrum))]
     assert abs(fastest.imag) < 1e-6 * abs(fastest) and -7e4 < fastest.real < -4e4
@@ -113,10 +130,10 @@ def test_config_missing_key(flat):
         PlantConfig.from_params(params)
 
 
-def test_config_replace_revalidates(default_config):
-    assert default_config.replace(substeps=64).substep_s == pytest.approx(1e-3 / 64)
+def test_config_replace_revalidates(rk4_config):
+    assert rk4_config.replace(substeps=64).substep_s == pytest.approx(1e-3 / 64)
     with pytest.raises(PlantConfigError, match='use at least'):
-        default_config.replace(substeps=8)
+        rk4_config.replace(substeps=8)
 
 
 # -- sub-step helper ---------------------------------------------------------------------
@@ -343,12 +360,12 @@ def _quintic(t, q0, delta, duration):
         delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / duration * (t < duration)
 
 
-def test_energy_balance_over_5_s_at_default_substep(flat, default_config):
+def test_energy_balance_over_5_s_at_default_substep(flat, rk4_config):
     """No-load quintic motion (0.8 rad per joint in 1.5 s, then hold, 5 s) under a motor
     PD with gravity feed-forward, D = 0: E(t) - E(0) = sum of tau_m . (theta_k+1 - theta_k)
     (exact for a zero-order hold) to 1e-4 of the energy that flowed in and out."""
     config = _undamped(flat)
-    assert config.substeps == default_config.substeps
+    assert config.substeps == rk4_config.substeps
     plant = FlexibleJointPlant(config)
     q0 = config.initial_q_rad
     K = config.structure.stiffness_nm_per_rad
@@ -555,7 +572,8 @@ def test_exponential_rejects_coulomb_and_too_few_substeps(flat):
                        'plant.friction.coulomb_nm': [1e-3] * 6})
     with pytest.raises(PlantConfigError, match='exponential RK4 accuracy.*use at least 3'):
         _undamped(flat, {'plant.integrator': 'exponential_rk4', 'plant.substeps': 2})
-    with pytest.raises(PlantConfigError, match='plant.integrator.*rk4\\|exponential_rk4'):
+    with pytest.raises(PlantConfigError, match='plant.integrator.*rk4\\|exponential_rk4\\|'
+                                              'rosenbrock_w'):
         _config(flat, {'plant.integrator': 'euler'})
 
 
@@ -667,3 +685,49 @@ def test_tip_force_is_the_gravity_of_a_point_mass_at_the_tool(flat):
     for _ in range(20):
         with_force.step(with_force.equilibrium_torque)
     assert np.abs(with_force.q - q0).max() < 1e-9
+
+
+# -- Rosenbrock-W (plant.integrator: rosenbrock_w, the default) --------------------------
+@pytest.mark.parametrize('damped', [True, False])
+def test_rosenbrock_w_converges_to_rk4_reference(flat, damped):
+    """Deflected free motion (0.3 s), against 512 RK4 sub-steps: the default 2 sub-steps
+    within 1e-4 rad, 8 within 1e-5 rad (the integrator study's free-motion bounds,
+    docs/performance.md); with D = 0, at the sub-steps the check asks for, the error falls
+    at ROS2's order 2."""
+    base = {} if damped else {'joint.damping_nms_per_rad': [0.0] * 6}
+    reference = _deflected_run(flat, {**base, 'plant.substeps': 512})
+    rosenbrock = {**base, 'plant.integrator': 'rosenbrock_w'}
+    # D = 0: the joints oscillate (up to ~1700 rad/s); the check asks for omega h <= 0.02.
+    n = min_rosenbrock_substeps(1e-3, _undamped(flat).spectrum)
+    counts = (2, 8) if damped else (n, 2 * n)
+    errors = [np.abs(_deflected_run(flat, {**rosenbrock, 'plant.substeps': n}) - reference)
+              for n in counts]
+    if damped:
+        assert errors[0][:12].max() < 1e-4 and errors[1][:12].max() < 1e-5
+    else:
+        assert np.log2(errors[0].max() / errors[1].max()) > 1.8
+        assert errors[1][:12].max() < 1e-3  # of a ~1.4 rad fall
+
+
+def test_rosenbrock_w_substep_limit(flat):
+    with pytest.raises(PlantConfigError, match='Rosenbrock-W accuracy.*use at least'):
+        _undamped(flat, {'plant.integrator': 'rosenbrock_w', 'plant.substeps': 2})
+    with pytest.raises(PlantConfigError, match='rosenbrock_w.*coulomb'):
+        _config(flat, {'plant.integrator': 'rosenbrock_w',
+                       'plant.friction.coulomb_nm': [1e-3] * 6})
+
+
+@pytest.mark.parametrize('how', ['brake', 'hold'])
+def test_rosenbrock_w_safe_modes_dissipate(flat, how):
+    config = _config(flat, {'plant.initial_q_rad': POSE.tolist(),
+                            'plant.integrator': 'rosenbrock_w', 'plant.substeps': 2,
+                            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
+                            'plant.safe_mode': how, 'plant.brake_damping_nms_per_rad': [0.05] * 6})
+    plant = FlexibleJointPlant(config)
+    plant.reset(theta=plant.theta + 0.01, thetad=np.full(6, 0.5))
+    energies = [plant.energy()]
+    for _ in range(500):
+        plant.step_safe()
+        energies.append(plant.energy())
+    assert np.diff(energies).max() <= 1e-9 * abs(energies[0])
+    assert energies[-1] < energies[0] - 1e-3

@@ -496,3 +496,55 @@ class ReferenceGenerator:
     def jerk(self, t) -> np.ndarray:
         """``q_d'''`` [rad/s^3] at sim times ``t``, shape ``t.shape + (J,)``."""
         return self.derivatives(t, order=3)[3]
+
+
+class ReferenceTable:
+    """``(q_des, qd_des, qdd_des)`` at the control ticks ``t_k = (k * period_ns) / 10^9``,
+    precomputed a block of ticks at a time with the vectorised :meth:`ReferenceGenerator.
+    derivatives` (the same arithmetic as a per-tick call, so the values are bitwise equal).
+
+    A lockstep consumer (the in-process runner, the controller) reads a row per tick
+    instead of evaluating the polynomials: :meth:`sample_tick` is an index into a block.
+    From the last waypoint's time on the reference is at rest, so one row serves every
+    later tick.
+
+    Parameters
+    ----------
+    generator : ReferenceGenerator
+    period_ns : int
+        Control period [ns].
+    block_ticks : int
+        Ticks computed per block.
+    """
+
+    def __init__(self, generator: 'ReferenceGenerator', period_ns: int,
+                 block_ticks: int = 4096):
+        if isinstance(period_ns, bool) or not isinstance(period_ns, (int, np.integer)) \
+                or period_ns <= 0:
+            raise ReferenceConfigError(f'period_ns: expected an integer > 0, found '
+                                       f'{period_ns!r}')
+        self.generator = generator
+        self.period_ns = int(period_ns)
+        self._block_ticks = int(block_ticks)
+        # First tick at or after the end of the last segment: from there on, the hold row.
+        end_ns = generator.end_time_s * 1e9
+        self._hold_tick = max(0, int(np.ceil(end_ns / self.period_ns)) + 1)
+        self._block = -1
+        self._rows = np.zeros((3, 0, generator.config.waypoints_rad.shape[1]))
+
+    def times_s(self, first_tick: int, count: int) -> np.ndarray:
+        """``t_k`` [s] of ticks ``first_tick .. first_tick + count - 1`` (as the stamps)."""
+        ticks = np.arange(first_tick, first_tick + count, dtype=np.int64)
+        return (ticks * self.period_ns) / 1e9
+
+    def sample_tick(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q_des, qd_des, qdd_des)`` of tick ``k >= 0`` (read-only views, shape (J,))."""
+        k = min(int(k), self._hold_tick)
+        block, row = divmod(k, self._block_ticks)
+        if block != self._block:
+            rows = self.generator.derivatives(self.times_s(block * self._block_ticks,
+                                                           self._block_ticks), order=2)
+            rows.setflags(write=False)
+            self._rows, self._block = rows, block
+        rows = self._rows
+        return rows[0, row], rows[1, row], rows[2, row]

@@ -5,7 +5,8 @@ function calls, driven by the plant node's own tick protocol
 (:class:`twin_plant.lockstep.TickProtocol`). For ticks ``k = 0 .. N-1``:
 
 1. the plant's state at ``t_k`` (``/joint_states``, ``/motor_states``);
-2. ``reference(t_k) = ReferenceGenerator.sample(t_k)`` (``/reference``);
+2. ``reference(t_k)``, read from the precomputed :class:`~trajectory.reference.ReferenceTable`
+   (bitwise the generator's ``sample(t_k)``; ``/reference``);
 3. ``tau_k = ComputedTorqueController.command(t_k, q, qd, q_des, qd_des, qdd_des,
    thetad=thd)`` (``/effort_command``, ``/controller/adaptation``; ``thd`` from
    ``/motor_states``, used by the flexible-joint term only);
@@ -27,9 +28,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 import math
 from pathlib import Path
+import time
 
 import numpy as np
-from trajectory.reference import ReferenceConfig, ReferenceGenerator
+from trajectory.reference import ReferenceConfig, ReferenceGenerator, ReferenceTable
 from twin_common.params_file import ParamsError, read_node_params
 from twin_common.stamps import seconds
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
@@ -57,6 +59,8 @@ class InprocessResult:
         ``||theta_hat_i||`` after the tick's update, ``|e_i| > delta`` as 1.0/0.0, and
         ``tau_reg_i`` [N m].
     mode, parameter_set, files : what ran.
+    loop_wall_s, loop_cpu_s : wall and process CPU time of the tick loop alone [s] (what
+        ``twin bench`` divides by; building the cores is not included).
     """
 
     t: np.ndarray
@@ -76,6 +80,8 @@ class InprocessResult:
     mode: str
     parameter_set: str
     files: tuple[str, ...]
+    loop_wall_s: float = float('nan')
+    loop_cpu_s: float = float('nan')
 
     @property
     def e(self) -> np.ndarray:
@@ -183,34 +189,42 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
         'disturbance', 'theta_norm', 'adapting', 'tau_reg')}
     t = np.zeros(n)
     a = arrays
+    table = ReferenceTable(reference, period_ns)
+    (q_rows, qd_rows, torque_rows, theta_rows, thetad_rows, q_des_rows, qd_des_rows,
+     qdd_des_rows, tau_rows, disturbance_rows, norm_rows, adapting_rows, reg_rows) = (
+        a[name] for name in ('q', 'qd', 'joint_torque', 'theta', 'thetad', 'q_des', 'qd_des',
+                             'qdd_des', 'tau_cmd', 'disturbance', 'theta_norm', 'adapting',
+                             'tau_reg'))
     # The plant node's tick protocol, driven by function calls instead of messages.
     protocol = TickProtocol(period_ns, n, 'lockstep', period_ns)
     protocol.start()
+    start, start_cpu = time.perf_counter(), time.process_time()
     while not protocol.finished:
         k = protocol.tick_published()  # state of t_k "published"
         t_k = seconds(plant.time_ns)
         t[k] = t_k
         q, qd = plant.q, plant.qd
-        a['q'][k], a['qd'][k] = q, qd
-        a['joint_torque'][k], a['theta'][k], a['thetad'][k] = (
+        q_rows[k], qd_rows[k] = q, qd
+        torque_rows[k], theta_rows[k], thetad_rows[k] = (
             plant.joint_torque, plant.theta, plant.thetad)
-        q_des, qd_des, qdd_des = reference.sample(t_k)
-        a['q_des'][k], a['qd_des'][k], a['qdd_des'][k] = q_des, qd_des, qdd_des
-        tau = controller.command(t_k, q, qd, q_des, qd_des, qdd_des, out=a['tau_cmd'][k],
-                                 thetad=a['thetad'][k])
-        diagnostics = controller.diagnostics
-        a['theta_norm'][k] = diagnostics.theta_norm
-        a['adapting'][k] = diagnostics.adapting
-        a['tau_reg'][k] = diagnostics.tau_reg
-        a['disturbance'][k] = plant.disturbance_torque()
+        q_des, qd_des, qdd_des = table.sample_tick(k)
+        q_des_rows[k], qd_des_rows[k], qdd_des_rows[k] = q_des, qd_des, qdd_des
+        tau = controller.command(t_k, q, qd, q_des, qd_des, qdd_des, out=tau_rows[k],
+                                 thetad=thetad_rows[k])
+        controller.theta_norms(out=norm_rows[k])
+        adapting_rows[k] = controller.adapting
+        reg_rows[k] = controller.tau_reg
+        disturbance_rows[k] = plant.disturbance_torque()
         problem = protocol.command_problem(plant.time_ns)  # the command is stamped t_k
         if problem is not None:  # pragma: no cover - the loop above stamps every command t_k
             raise RuntimeError(f'in-process tick {k}: {problem}')
         protocol.accept()
         plant.step(tau)
         protocol.run_complete()
+    loop_wall, loop_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     for array in (t, *arrays.values()):
         array.setflags(write=False)
     return InprocessResult(t=t, **arrays, mode=controller.config.mode,
                            parameter_set=plant.config.structure.parameter_set,
-                           files=tuple(str(f) for f in files))
+                           files=tuple(str(f) for f in files), loop_wall_s=loop_wall,
+                           loop_cpu_s=loop_cpu)

@@ -25,6 +25,13 @@ PARAMETER_SETS = ('paper_as_printed', 'paper_self_consistent')
 SET_CONTROLLER_FILES = {
     'paper_self_consistent': (('twin_controller', 'controller_flexible_joint.yaml'),),
 }
+# The plant integrator a shipped set runs with: files applied after plant.yaml. The
+# self-consistent set's joints oscillate (Rayleigh damping with xi = 0.01, up to 1450 rad/s),
+# which the default Rosenbrock-W resolves only with 73 sub-steps: it runs with the accurate
+# RK4 (32 sub-steps; docs/performance.md, integrator study).
+SET_PLANT_FILES = {
+    'paper_self_consistent': (('twin_plant', 'accurate_plant.yaml'),),
+}
 
 
 def scenario_dir() -> Path:
@@ -55,10 +62,13 @@ structure_file = parameter_set_file  # ``--params`` of every command
 
 def param_files(params: str | Path | None = None, scenario: str | None = 'no_load',
                 extra: list[Path] | tuple = ()) -> list[Path]:
-    """The ordered params files of a run: structure, package defaults, the set's controller
-    mode (:data:`SET_CONTROLLER_FILES`), scenario, extra."""
+    """The ordered params files of a run: structure, package defaults, the set's plant
+    integrator (:data:`SET_PLANT_FILES`) and controller mode (:data:`SET_CONTROLLER_FILES`),
+    scenario, extra."""
     files = [structure_file(params)]
     files += [share_file(pkg, 'config', name) for pkg, name in DEFAULTS]
+    files += [share_file(pkg, 'config', name)
+              for pkg, name in SET_PLANT_FILES.get(str(params), ())]
     files += [share_file(pkg, 'config', name)
               for pkg, name in SET_CONTROLLER_FILES.get(str(params), ())]
     if scenario is not None:

@@ -38,6 +38,7 @@ Modes: ``regression`` (eq. 24 with ``alpha_reg`` and adaptation) and ``conventio
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+import math
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,7 @@ from twin_common.schema import JOINTS, Param, Schema
 from twin_description.robot_description import Payload, build_model
 from twin_description.structure import N_JOINTS, StructuralParams
 
+from twin_controller import law_kernel
 from twin_controller.adaptation import (
     N_REGRESSORS,
     regression_torque,
@@ -54,6 +56,7 @@ from twin_controller.adaptation import (
 )
 
 MODES = ('conventional', 'regression')
+_INPUT_NAMES = ('q', 'qd', 'q_des', 'qd_des', 'qdd_des')
 PREFIX = 'controller.'
 CONTROLLER_SCHEMA = Schema('controller', PREFIX, (
     Param('controller.mode', 'string', '-',
@@ -272,9 +275,14 @@ class ComputedTorqueController:
     config : ControllerConfig
     structure : StructuralParams
         Builds the controller's own Pinocchio model (links of the same URDF, no payload).
+    compiled : bool
+        :meth:`command` runs the compiled kernel (:mod:`twin_controller.law_kernel`) after
+        the Pinocchio calls; ``False``: the readable numpy reference
+        (:meth:`command_reference`). Both give the same numbers to round-off.
     """
 
-    def __init__(self, config: ControllerConfig, structure: StructuralParams):
+    def __init__(self, config: ControllerConfig, structure: StructuralParams,
+                 compiled: bool = True):
         import pinocchio as pin
 
         self._pin = pin
@@ -289,15 +297,23 @@ class ComputedTorqueController:
         self._alpha = config.effective_alpha_reg
         self._motor_term = config.uses_motor_state
         self._gamma = config.gamma_matrix
-        self._e, self._ed, self._a_eq = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._e_int = np.zeros(n)
-        self._tau_base, self._tau_reg, self._tau_unsat = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._tau_cmd, self._tau_gravity, self._tmp = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.compiled = bool(compiled)
+        # Packed state of the kernel (law_kernel.ROWS); the named arrays are its rows.
+        self._vectors = np.zeros((len(law_kernel.ROWS), n))
+        (self._e, self._ed, self._e_int, self._a_eq, self._tau_base, self._tau_reg,
+         self._tau_unsat, self._tau_cmd, self._tau_gravity) = self._vectors
+        self._masks = np.zeros((3, n), dtype=bool)
+        self._saturated, self._integrating, self._adapting = self._masks
+        self._tmp = np.zeros(n)
         self._phi = np.zeros((n, N_REGRESSORS))
         self._theta_hat = np.zeros((n, N_REGRESSORS))
-        self._saturated = np.zeros(n, dtype=bool)
-        self._integrating = np.zeros(n, dtype=bool)
-        self._adapting = np.zeros(n, dtype=bool)
+        self._gains = np.array([config.kp, config.kv, config.ki])
+        self._limits = np.array([config.integral_limit_rad_s, config.torque_limit_nm])
+        omega1, omega2 = config.modal_omega_rad_s
+        self._scalars = np.array([config.control_period_s, self._alpha, omega1, omega2,
+                                  config.modal_damping_ratio, config.sigma,
+                                  config.dead_zone_rad, 1.0 if config.adapts else 0.0])
+        self._tau_offset = np.zeros(n)
         self._blocked = np.zeros(n, dtype=bool)
         self._work = (np.zeros(n), np.zeros((n, N_REGRESSORS)))
         self._t_last: float | None = None
@@ -316,6 +332,20 @@ class ComputedTorqueController:
     def last_tick_s(self) -> float | None:
         """Time of the last computed tick, ``None`` before the first."""
         return self._t_last
+
+    @property
+    def adapting(self) -> np.ndarray:
+        """``|e_i| > delta`` of the last tick in regression mode (read-only view)."""
+        view = self._adapting.view()
+        view.setflags(write=False)
+        return view
+
+    @property
+    def tau_reg(self) -> np.ndarray:
+        """``tau_reg`` [N m] of the last tick (read-only view)."""
+        view = self._tau_reg.view()
+        view.setflags(write=False)
+        return view
 
     @property
     def theta_hat(self) -> np.ndarray:
@@ -342,6 +372,52 @@ class ComputedTorqueController:
                 qd_des: np.ndarray, qdd_des: np.ndarray,
                 out: np.ndarray | None = None, thetad: np.ndarray | None = None) -> np.ndarray:
         """Motor torque command of one tick (eqs. 16-24), then the update of eq. (23).
+
+        The compiled path (:mod:`twin_controller.law_kernel`) of :meth:`command_reference`;
+        same parameters, returns and errors.
+        """
+        if not self.compiled:
+            return self.command_reference(t, q, qd, q_des, qd_des, qdd_des, out, thetad)
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        q_des, qd_des = np.asarray(q_des, dtype=float), np.asarray(qd_des, dtype=float)
+        qdd_des = np.asarray(qdd_des, dtype=float)
+        inputs = (q, qd, q_des, qd_des, qdd_des)
+        if self._motor_term:  # -B_c (thd - qd) enters the kernel as its torque offset
+            if thetad is None:
+                raise ControllerInputError('thetad: expected the motor velocity (controller.'
+                                           'motor_damping is non-zero), found none')
+            thetad = np.asarray(thetad, dtype=float)
+            self._check(t, {**dict(zip(_INPUT_NAMES, inputs, strict=True)), 'thetad': thetad})
+            offset = self._tau_offset
+            np.subtract(thetad, qd, out=offset)
+            offset *= self.config.motor_damping_nms_per_rad
+            np.negative(offset, out=offset)
+        elif not (q.shape == qd.shape == q_des.shape == qd_des.shape == qdd_des.shape
+                  == (N_JOINTS,)) or not math.isfinite(t) or (
+                      self._t_last is not None and not t > self._t_last):
+            self._check(t, dict(zip(_INPUT_NAMES, inputs, strict=True)))
+        pin, model, data = self._pin, self.model, self.data
+        pin.crba(model, data, q)
+        pin.computeCoriolisMatrix(model, data, q, qd)
+        pin.computeGeneralizedGravity(model, data, q)
+        bad = law_kernel.law(q, qd, q_des, qd_des, qdd_des, data.M, data.C, data.g,
+                             self._gains, self._limits, self._scalars, self._vectors,
+                             self._masks, self._phi, self._theta_hat, self._gamma,
+                             self._tau_offset)
+        if bad >= 0:
+            self._check(t, dict(zip(_INPUT_NAMES, inputs, strict=True)))
+        self._t_last = float(t)
+        if out is None:
+            return self._tau_cmd.copy()
+        out[:] = self._tau_cmd
+        return out
+
+    def command_reference(self, t: float, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray,
+                          qd_des: np.ndarray, qdd_des: np.ndarray,
+                          out: np.ndarray | None = None,
+                          thetad: np.ndarray | None = None) -> np.ndarray:
+        """Motor torque command of one tick (eqs. 16-24), then the update of eq. (23):
+        the readable numpy reference of the compiled :meth:`command`.
 
         Parameters
         ----------

@@ -7,16 +7,19 @@ plant_node:
     plant:
       # Control period Ts [s]; tau_m and tau_ext are held over it (zero-order hold).
       control_period_s: 0.001
-      # Fixed RK4 sub-steps per control period (h = Ts / substeps = 31.25 us). Checked
-      # against the linearised plant's fastest eigenvalue (twin_plant/integration.py):
-      # |lambda| h <= 2.0 and omega h <= 0.5. The paper's printed D makes every joint
-      # overdamped with |lambda| ~ 5.6e4 1/s (joint 6), which needs at least 29.
-      substeps: 32
-      # rk4: classical RK4, sub-steps checked as above. exponential_rk4: the linear part
-      # (springs, dampers, rotors, M and G frozen at the period start) solved exactly, RK4
-      # in the Lawson form on the remainder; the stiff real modes are then no limit, only
-      # omega h <= 0.5 (config/fast_plant.yaml: 2 sub-steps, about 3x less CPU).
-      integrator: rk4
+      # Fixed sub-steps per control period (h = Ts / substeps = 0.5 ms), checked against the
+      # linearised plant's spectrum for the chosen integrator (twin_plant/integration.py).
+      substeps: 2
+      # rosenbrock_w (default): two-stage L-stable ROS2 with the spring-damper Jacobian
+      # (twin_plant/rosenbrock.py); the stiff real modes of the printed D are no limit, an
+      # oscillation needs omega h <= 0.25. Chosen by the accuracy budget of the integrator
+      # study (docs/performance.md): the cheapest method whose closed-loop error stays within
+      # max(1 % of the tracking error, 1e-6 rad) on the paper's runs.
+      # rk4: classical RK4, |lambda| h <= 2.0 and omega h <= 0.5; the printed D needs at
+      # least 29 sub-steps (config/accurate_plant.yaml: 32, the former default, ~40x more
+      # accurate). exponential_rk4: the linear part solved exactly, Lawson RK4 on the rest
+      # (config/fast_plant.yaml: 2 sub-steps).
+      integrator: rosenbrock_w
       # Initial link angles q0 [rad]; the plant starts at rest in static equilibrium,
       # theta0 = q0 + K^-1 G(q0), motor torque G(q0).
       initial_q_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

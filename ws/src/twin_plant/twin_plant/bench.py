@@ -23,6 +23,11 @@ def default_param_files() -> list[Path]:
     return [package_config('paper_as_printed'), share_file('twin_plant', 'config', 'plant.yaml')]
 
 
+def accurate_param_file() -> Path:
+    """``config/accurate_plant.yaml``: classical RK4 at 32 sub-steps (apply after plant.yaml)."""
+    return share_file('twin_plant', 'config', 'accurate_plant.yaml')
+
+
 def fast_param_file() -> Path:
     """``config/fast_plant.yaml``: the exponential RK4 at 2 sub-steps (apply after plant.yaml)."""
     return share_file('twin_plant', 'config', 'fast_plant.yaml')

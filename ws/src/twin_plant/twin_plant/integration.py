@@ -186,10 +186,34 @@ def expm(matrix: np.ndarray) -> np.ndarray:
     return result
 
 
+def _min_phase_substeps(control_period_s: float, eigenvalues: np.ndarray,
+                        phase_limit: float) -> int:
+    oscillation = float(np.max(np.abs(np.asarray(eigenvalues).imag)))
+    return max(1, math.ceil(oscillation / phase_limit * control_period_s * (1.0 - 1e-12)))
+
+
+def _check_phase_substep(control_period_s: float, substeps: int, eigenvalues: np.ndarray,
+                         phase_limit: float, method: str, hint: str = '') -> float:
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise SubstepError(f'plant.substeps: expected an integer >= 1, found {substeps!r}')
+    if not (math.isfinite(control_period_s) and control_period_s > 0):
+        raise SubstepError(f'plant.control_period_s: expected a finite value > 0, found '
+                           f'{control_period_s!r}')
+    h = control_period_s / int(substeps)
+    oscillation = float(np.max(np.abs(np.asarray(eigenvalues).imag)))
+    if oscillation * h > phase_limit:
+        need = _min_phase_substeps(control_period_s, eigenvalues, phase_limit)
+        raise SubstepError(
+            f'plant.substeps: expected omega h <= {phase_limit} rad ({method} '
+            f'accuracy) for the fastest oscillation omega = {oscillation:.6g} rad/s, found '
+            f'{oscillation * h:.4g} with {substeps} sub-steps of {h:.6g} s; use at least {need}'
+            f'{hint}')
+    return h
+
+
 def min_exponential_substeps(control_period_s: float, eigenvalues: np.ndarray) -> int:
     """Smallest sub-step count :func:`check_exponential_substep` accepts."""
-    oscillation = float(np.max(np.abs(np.asarray(eigenvalues).imag)))
-    return max(1, math.ceil(oscillation / RK4_PHASE_LIMIT * control_period_s * (1.0 - 1e-12)))
+    return _min_phase_substeps(control_period_s, eigenvalues, RK4_PHASE_LIMIT)
 
 
 def check_exponential_substep(control_period_s: float, substeps: int,
@@ -214,17 +238,42 @@ def check_exponential_substep(control_period_s: float, substeps: int,
     SubstepError
         ``substeps`` is not a positive integer or ``max |Im lambda| h > RK4_PHASE_LIMIT``.
     """
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise SubstepError(f'plant.substeps: expected an integer >= 1, found {substeps!r}')
-    if not (math.isfinite(control_period_s) and control_period_s > 0):
-        raise SubstepError(f'plant.control_period_s: expected a finite value > 0, found '
-                           f'{control_period_s!r}')
-    h = control_period_s / int(substeps)
-    oscillation = float(np.max(np.abs(np.asarray(eigenvalues).imag)))
-    if oscillation * h > RK4_PHASE_LIMIT:
-        need = min_exponential_substeps(control_period_s, eigenvalues)
-        raise SubstepError(
-            f'plant.substeps: expected omega h <= {RK4_PHASE_LIMIT} rad (exponential RK4 '
-            f'accuracy) for the fastest oscillation omega = {oscillation:.6g} rad/s, found '
-            f'{oscillation * h:.4g} with {substeps} sub-steps of {h:.6g} s; use at least {need}')
-    return h
+    return _check_phase_substep(control_period_s, substeps, eigenvalues, RK4_PHASE_LIMIT,
+                                'exponential RK4')
+
+
+# -- Rosenbrock-W (plant.integrator: rosenbrock_w, twin_plant.rosenbrock) ------------------
+#: ``omega h`` per sub-step of the second-order ROS2 on an oscillation: its relative
+#: frequency error is about ``1.3 (omega h)^2``, 5.5e-4 at 0.02 (RK4 at its 0.5: 4.8e-4).
+ROSENBROCK_PHASE_LIMIT = 0.02
+
+
+def min_rosenbrock_substeps(control_period_s: float, eigenvalues: np.ndarray) -> int:
+    """Smallest sub-step count :func:`check_rosenbrock_substep` accepts."""
+    return _min_phase_substeps(control_period_s, eigenvalues, ROSENBROCK_PHASE_LIMIT)
+
+
+def check_rosenbrock_substep(control_period_s: float, substeps: int,
+                             eigenvalues: np.ndarray) -> float:
+    """Validate the sub-steps of the Rosenbrock-W method (``plant.integrator: rosenbrock_w``).
+
+    L-stable on the linear spring-damper-rotor part (:mod:`twin_plant.rosenbrock`), so the
+    stiff real eigenvalues are no limit; an oscillating mode must be resolved by the
+    second-order method: ``max |Im lambda| h <= ROSENBROCK_PHASE_LIMIT``.
+
+    Raises
+    ------
+    SubstepError
+        ``substeps`` is not a positive integer or the oscillation is not resolved.
+    """
+    return _check_phase_substep(control_period_s, substeps, eigenvalues,
+                                ROSENBROCK_PHASE_LIMIT, 'Rosenbrock-W',
+                                hint=' (an oscillating plant is cheaper with rk4: '
+                                     'config/accurate_plant.yaml)')
+
+
+#: ``plant.integrator`` -> the check of its sub-steps.
+SUBSTEP_CHECKS = {'rk4': check_substep, 'exponential_rk4': check_exponential_substep,
+                  'rosenbrock_w': check_rosenbrock_substep}
+MIN_SUBSTEPS = {'rk4': min_substeps, 'exponential_rk4': min_exponential_substeps,
+                'rosenbrock_w': min_rosenbrock_substeps}

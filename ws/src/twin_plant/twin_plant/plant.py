@@ -64,19 +64,14 @@ from twin_common.schema import JOINTS, Param, Schema
 from twin_description.robot_description import Payload, build_model
 from twin_description.structure import StructuralParams
 
+from twin_plant import rosenbrock
 from twin_plant.command import CommandError
 from twin_plant.disturbance import DisturbanceSchedule, seconds_to_ns
-from twin_plant.integration import (
-    SubstepError,
-    check_exponential_substep,
-    check_substep,
-    expm,
-    linearised_spectrum,
-)
+from twin_plant.integration import SUBSTEP_CHECKS, SubstepError, expm, linearised_spectrum
 
 NODE_NAME = 'plant_node'
 MODES = ('lockstep', 'realtime')
-INTEGRATORS = ('rk4', 'exponential_rk4')
+INTEGRATORS = ('rk4', 'exponential_rk4', 'rosenbrock_w')
 SAFE_MODES = ('brake', 'hold')
 DISTURBANCE_SIDES = ('link', 'motor')
 
@@ -84,8 +79,9 @@ PLANT_SCHEMA = Schema('plant', 'plant.', (
     Param('plant.control_period_s', 'double', 's', 'control period Ts; tau_m held over it',
           'positive'),
     Param('plant.substeps', 'int', '-', 'integrator sub-steps per control period', 'positive'),
-    Param('plant.integrator', 'string', '-', 'rk4 (classical) | exponential_rk4 (linear part '
-          'exact, Lawson RK4 on the rest)', choices=INTEGRATORS),
+    Param('plant.integrator', 'string', '-', 'rosenbrock_w (L-stable ROS2, spring-damper '
+          'Jacobian; default) | rk4 (classical) | exponential_rk4 (linear part exact, Lawson '
+          'RK4 on the rest)', choices=INTEGRATORS),
     Param('plant.initial_q_rad', 'double_array', 'rad',
           'initial link angles q0; start at rest in equilibrium', size=JOINTS),
     Param('plant.end_time_s', 'double', 's', 'stop after end_time_s / Ts ticks; 0 = run forever',
@@ -158,7 +154,7 @@ class PlantConfig:
     SI units; arrays in joint order. Built by :meth:`from_params` from the flat dictionary
     a ``plant_node`` sees (structural set + ``config/plant.yaml`` + scenario). The derived
     ``substep_s`` and ``spectrum`` (linearised eigenvalues at ``initial_q_rad``) are checked
-    in ``__post_init__`` (:func:`twin_plant.integration.check_substep`).
+    in ``__post_init__`` (:data:`twin_plant.integration.SUBSTEP_CHECKS` per integrator).
     """
 
     structure: StructuralParams
@@ -194,9 +190,9 @@ class PlantConfig:
             raise PlantConfigError(f'{origin}: structure: expected StructuralParams, found '
                                    f'{type(self.structure).__name__}')
         PLANT_SCHEMA.check_fields(self, origin, PlantConfigError, _N)
-        if self.integrator == 'exponential_rk4' and np.any(self.friction_coulomb_nm > 0):
+        if self.integrator != 'rk4' and np.any(self.friction_coulomb_nm > 0):
             # Its tanh is far from linear around qd = 0: the remainder would be stiff.
-            raise PlantConfigError(f"{origin}: key 'plant.integrator': exponential_rk4 "
+            raise PlantConfigError(f"{origin}: key 'plant.integrator': {self.integrator} "
                                    'expected plant.friction.coulomb_nm = 0 (the smoothed '
                                    'Coulomb term is stiff near qd = 0; use rk4), found '
                                    f'{self.friction_coulomb_nm}')
@@ -224,8 +220,8 @@ class PlantConfig:
         spectrum.setflags(write=False)
         object.__setattr__(self, 'spectrum', spectrum)
         try:
-            check = check_substep if self.integrator == 'rk4' else check_exponential_substep
-            h = check(self.control_period_s, int(self.substeps), spectrum)
+            h = SUBSTEP_CHECKS[self.integrator](self.control_period_s, int(self.substeps),
+                                                spectrum)
         except SubstepError as exc:
             raise PlantConfigError(f'{origin}: {exc}') from None
         object.__setattr__(self, 'substeps', int(self.substeps))
@@ -343,6 +339,9 @@ class FlexibleJointPlant:
         self._exponential = config.integrator == 'exponential_rk4'
         if self._exponential:
             self._init_exponential(h)
+        self._rosenbrock = config.integrator == 'rosenbrock_w'
+        if self._rosenbrock:
+            self._init_rosenbrock(h)
         self._c2 = np.array([1.0, h / 2, 0.0, 0.0, 0.0])
         self._c3 = np.array([1.0, 0.0, h / 2, 0.0, 0.0])
         self._c4 = np.array([1.0, 0.0, 0.0, h, 0.0])
@@ -563,7 +562,9 @@ class FlexibleJointPlant:
             A[_TAU, _ONE] = external
         if self._has_tip_force:  # J_tool(q_k)^T F, held over the period like tau_ext
             A[_TAU, _ONE] += self.tip_force_torque(self._Y[0, _Q])
-        if self._exponential:
+        if self._rosenbrock:
+            self._integrate_rosenbrock(A)
+        elif self._exponential:
             self._integrate_exponential(A)
         elif self._has_coulomb:
             self._integrate_coulomb(A)
@@ -705,10 +706,35 @@ class FlexibleJointPlant:
             y += t25
             yv += (h / 6) * k4
 
+    def _init_rosenbrock(self, h: float) -> None:
+        w = _ONE + 1
+        self._h = h
+        self._gamma_h = rosenbrock.GAMMA * h
+        self._lu, self._pivots = np.zeros((24, 24)), np.zeros(24, dtype=np.int64)
+        self._rw_s1, self._rw_s2 = np.zeros(_WIDTH), np.zeros(_WIDTH)
+        self._rw_z = np.zeros(w)
+        self._rw_k1, self._rw_k2 = np.zeros(24), np.zeros(24)
+        y, z = self._Y[0], self._rw_z
+        # Views made once: the hot loop passes them to pin.aba without slicing.
+        self._rw_views = (y[_Q], y[_QD], z[_Q], z[_QD], self._rw_s1[_TAU], self._rw_s2[_TAU])
+
+    def _integrate_rosenbrock(self, A: np.ndarray) -> None:
+        """One period of ROS2 (:mod:`twin_plant.rosenbrock`): ``W`` factored once, then per
+        sub-step two ``pin.aba`` calls, each followed by one compiled kernel."""
+        model, data, h, aba = self.model, self.data, self._h, pin.aba
+        y, z, s1, s2 = self._Y[0], self._rw_z, self._rw_s1, self._rw_s2
+        k1, k2, lu, pivots = self._rw_k1, self._rw_k2, self._lu, self._pivots
+        yq, yv, zq, zv, t1, t2 = self._rw_views
+        stage1, stage2 = rosenbrock.stage1, rosenbrock.stage2
+        rosenbrock.prepare(A, pin.computeMinverse(model, data, yq), self._gamma_h, lu, pivots)
+        rosenbrock.slope(A, y, s1)
+        for _ in range(self._substeps):
+            stage1(lu, pivots, s1, aba(model, data, yq, yv, t1), h, y, z, k1, s2, A)
+            stage2(lu, pivots, s2, aba(model, data, zq, zv, t2), h, y, k1, k2, s1, A)
+
     def _check(self, tick: int) -> None:
         y = self._Y[0, :24]
-        if np.isfinite(y).all() and np.abs(y[:12]).max() <= self._max_position \
-                and np.abs(y[12:]).max() <= self._max_velocity:
+        if rosenbrock.state_within(y, self._max_position, self._max_velocity):
             return
         names = ('q', 'theta', 'qd', 'thetad')
         bounds = (self._max_position, self._max_position, self._max_velocity,

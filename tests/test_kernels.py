@@ -1,0 +1,140 @@
+"""Compiled hot paths equal their readable references: the plant's Rosenbrock-W kernels,
+the controller law kernel (1e-12) and the reference table (bitwise)."""
+
+from conftest import PAPER_PARAMS, ROOT
+import numpy as np
+import pinocchio as pin
+import pytest
+from trajectory.reference import ReferenceConfig, ReferenceGenerator, ReferenceTable
+from twin_common.params_file import read_node_params
+from twin_controller.computed_torque import (
+    ComputedTorqueController,
+    ControllerConfig,
+    ControllerInputError,
+)
+from twin_plant.plant import FlexibleJointPlant, PlantConfig
+from twin_plant.rosenbrock import rosenbrock_w_reference
+
+PLANT_YAML = ROOT / 'ws/src/twin_plant/config/plant.yaml'
+CONTROLLER_YAML = ROOT / 'ws/src/twin_controller/config/controller.yaml'
+REFERENCE_YAML = ROOT / 'ws/src/trajectory/config/reference.yaml'
+POSE = [0.3, 0.5, -0.4, 0.2, 0.1, -0.2]
+
+
+@pytest.mark.parametrize('safe', [False, True])
+def test_rosenbrock_kernels_equal_reference(safe):
+    """50 periods of a deflected, moving arm (torque input, or the brake safe mode): the
+    plant's compiled ROS2 path equals the numpy definition step by step to 1e-12."""
+    flat = read_node_params([PAPER_PARAMS, PLANT_YAML], 'plant_node')
+    flat.update(
+        {
+            'plant.integrator': 'rosenbrock_w',
+            'plant.substeps': 3,
+            'plant.initial_q_rad': POSE,
+            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
+        }
+    )
+    plant = FlexibleJointPlant(PlantConfig.from_params(flat, 'test'))
+    plant.reset(theta=plant.theta + 0.02, thetad=np.full(6, 0.3))
+    model, data = plant.model, plant.model.createData()
+    h = plant.config.substep_s
+    worst = 0.0
+    for k in range(50):
+        y = plant._Y[0].copy()
+        tau = plant.equilibrium_torque + 0.01 * np.sin(k / 7)
+        if safe:
+            plant.step_safe()
+            A = plant._A_brake
+        else:
+            plant.step(tau)
+            A = plant._A_torque
+        minv = pin.computeMinverse(model, data, y[:6])
+        minv = np.triu(minv) + np.triu(minv, 1).T
+        expected = rosenbrock_w_reference(
+            y, A, minv, h, 3, lambda q, v, t: pin.aba(model, data, q, v, t)
+        )
+        assert np.all(np.isfinite(expected))
+        worst = max(worst, float(np.max(np.abs(plant.state - expected))))
+        plant._Y[0, :24] = expected  # compare one period at a time
+    assert worst < 1e-12
+    assert np.abs(plant.q - POSE).max() > 1e-3  # it moved
+
+
+def _controller(mode: str, compiled: bool, torque_limit: float) -> ComputedTorqueController:
+    from twin_description.structure import StructuralParams
+
+    flat = read_node_params([PAPER_PARAMS, CONTROLLER_YAML], 'controller_node')
+    flat['controller.mode'] = mode
+    flat['controller.torque_limit_nm'] = [torque_limit] * 6
+    structure = StructuralParams.from_params(flat, 'test')
+    return ComputedTorqueController(
+        ControllerConfig.from_params(flat, structure, 'test'), structure, compiled=compiled
+    )
+
+
+@pytest.mark.parametrize('mode', ['regression', 'conventional'])
+def test_controller_kernel_equals_reference(mode):
+    """Random states around a moving reference, with a torque limit that saturates part of
+    the time (anti-windup and the dead zone both switch): every output of the compiled law
+    equals the numpy reference to 1e-12 (relative to its scale)."""
+    compiled, reference = (_controller(mode, c, torque_limit=1.2) for c in (True, False))
+    rng = np.random.default_rng(7)
+    saturated = adapting = 0
+    for k in range(300):
+        q, qd = rng.normal(size=6) * 0.3, rng.normal(size=6)
+        q_des, qd_des, qdd_des = (
+            q + rng.normal(size=6) * 10.0 ** rng.uniform(-6, -1),
+            rng.normal(size=6),
+            rng.normal(size=6) * 5,
+        )
+        a = compiled.command(k * 1e-3, q, qd, q_des, qd_des, qdd_des)
+        b = reference.command(k * 1e-3, q, qd, q_des, qd_des, qdd_des)
+        da, db = compiled.diagnostics, reference.diagnostics
+        for name in (
+            'e',
+            'ed',
+            'e_int',
+            'a_eq',
+            'tau_base',
+            'tau_reg',
+            'tau_gravity',
+            'tau_unsat',
+            'tau_cmd',
+            'theta_hat',
+        ):
+            x, y = getattr(da, name), getattr(db, name)
+            np.testing.assert_allclose(
+                x, y, rtol=0, atol=1e-12 * max(1.0, np.abs(y).max()), err_msg=name
+            )
+        for name in ('saturated', 'integrating', 'adapting'):
+            np.testing.assert_array_equal(getattr(da, name), getattr(db, name), err_msg=name)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        saturated += int(da.saturated.any())
+        adapting += int(da.adapting.any())
+    assert 0 < saturated < 300
+    if mode == 'regression':
+        assert 0 < adapting and np.abs(compiled.theta_hat).max() > 0
+
+
+def test_controller_kernel_rejects_non_finite_without_change():
+    controller = _controller('regression', True, torque_limit=1.0)
+    good = np.zeros(6)
+    controller.command(0.0, good, good, good, good, good)
+    before = controller.diagnostics
+    bad = good.copy()
+    bad[3] = np.nan
+    with pytest.raises(ControllerInputError, match=r'qd_des\[3\]: expected a finite value'):
+        controller.command(1e-3, good, good, good, bad, good)
+    assert controller.last_tick_s == 0.0
+    np.testing.assert_array_equal(controller.diagnostics.e_int, before.e_int)
+
+
+def test_reference_table_is_bitwise_the_per_tick_sample():
+    flat = read_node_params([REFERENCE_YAML], 'reference_node')
+    generator = ReferenceGenerator(ReferenceConfig.from_params(flat, 'test'))
+    table = ReferenceTable(generator, 1_000_000, block_ticks=512)
+    end_tick = int(generator.end_time_s * 1000)
+    for k in [*range(0, end_tick + 3, 3), end_tick + 10_000]:
+        expected = generator.sample((k * 1_000_000) / 1e9)
+        for got, want in zip(table.sample_tick(k), expected, strict=True):
+            np.testing.assert_array_equal(got, want)
