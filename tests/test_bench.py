@@ -10,12 +10,14 @@ import pytest
 
 pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
-KEYS = ('plant_rtf', 'mujoco_rtf', 'inprocess_rtf', 'graph_rtf', 'graph_rtf_recording',
+KEYS = ('plant_rtf', 'plant_rtf_accurate', 'mujoco_rtf', 'plant_cost_vs_mujoco',
+        'inprocess_rtf', 'inprocess_rtf_accurate', 'graph_rtf', 'graph_rtf_recording',
         'rclpy_roundtrip_us', 'fe_modal_s', 'fe_modal_free_s')
-NOTE_OF = {'plant_rtf': 'plant', 'mujoco_rtf': 'mujoco', 'inprocess_rtf': 'inprocess',
-           'graph_rtf': 'graph', 'graph_rtf_recording': 'graph_recording',
-           'rclpy_roundtrip_us': 'rclpy_roundtrip', 'fe_modal_s': 'fe_modal',
-           'fe_modal_free_s': 'fe_modal'}
+NOTE_OF = {'plant_rtf': 'plant', 'plant_rtf_accurate': 'plant_accurate', 'mujoco_rtf': 'mujoco',
+           'plant_cost_vs_mujoco': 'mujoco', 'inprocess_rtf': 'inprocess',
+           'inprocess_rtf_accurate': 'inprocess_accurate', 'graph_rtf': 'graph',
+           'graph_rtf_recording': 'graph_recording', 'rclpy_roundtrip_us': 'rclpy_roundtrip',
+           'fe_modal_s': 'fe_modal', 'fe_modal_free_s': 'fe_modal'}
 
 
 def _positive_finite(value) -> bool:
@@ -28,8 +30,10 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
     out = tmp_path / 'bench.json'
     run = subprocess.run([str(TWIN), 'bench', '--quick', '--json', str(out)], env=ros_env,
                          capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr[-3000:]
     result = json.loads(out.read_text())
+    # A measurement below its resolution is an error with exit 1, never a figure.
+    assert run.returncode == (1 if result['errors'] else 0), run.stderr[-3000:]
+    assert not result['errors'], result['errors']
     for key in KEYS:
         assert key in result, key
         value = result[key]
@@ -41,8 +45,26 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
                 'rclpy_roundtrip_us'):
         assert result[key] is not None, (key, result['notes'])
     assert set(result['rclpy_roundtrip_us']) == {'median', 'p90'}
+    # Medians with their spread over warm runs.
+    for layer in ('plant', 'plant_accurate', 'mujoco', 'inprocess'):
+        spread = result['details'][layer]['spread']
+        assert spread['runs'] >= 3 and spread['min'] <= spread['median'] <= spread['max']
+    # The study ran (reduced with --quick) and names the default the budget picks.
+    study = result['integrator_study']
+    assert study['default'] == 'rosenbrock_w/2', study
     # The MJCF is the same arm: both models agree on a short motion.
     mujoco = result['details']['mujoco']
     assert mujoco['max_abs_dq_vs_plant_rad'] < 1e-3 * max(mujoco['motion_rad'], 1e-3)
     assert 'plant alone' in run.stdout and 'rclpy round trip' in run.stdout
     assert result['machine']['nproc'] >= 1
+
+
+def test_measurement_below_resolution_is_an_error():
+    import pytest
+    from twin_analysis.bench import MIN_TIMED_S, BenchResolutionError, resolved
+
+    assert resolved('layer', MIN_TIMED_S) == MIN_TIMED_S
+    for seconds in (0.0, 1e-9, MIN_TIMED_S / 2, float('nan')):
+        with pytest.raises(BenchResolutionError, match='layer: timed span .* below the '
+                                                       'resolution'):
+            resolved('layer', seconds)

@@ -19,6 +19,9 @@ from twin_description.structure import StructuralParams, package_config
 from twin_plant.plant import FlexibleJointPlant, PlantConfig, PlantDivergenceError
 
 PLANT_YAML = ROOT / 'ws/src/twin_plant/config/plant.yaml'
+# The nonlinear reference of the linear predictions: the accurate RK4 (the self-consistent
+# set oscillates, which the default Rosenbrock-W resolves only with 73 sub-steps).
+ACCURATE_YAML = ROOT / 'ws/src/twin_plant/config/accurate_plant.yaml'
 CONTROLLER_YAML = ROOT / 'ws/src/twin_controller/config/controller.yaml'
 Q_POSE = np.array([0.6, 0.5, -0.4, 0.3, 0.5, 0.4])  # the shipped trajectory's end pose
 TS = 1e-3
@@ -38,7 +41,7 @@ def _hold_run(
 ):
     """Nonlinear plant + conventional controller holding Q_POSE, a torque step on joint 2
     from t = 0; the integral starts at its linearised steady value. Returns e (n, 6)."""
-    files = [package_config(pset), PLANT_YAML, CONTROLLER_YAML]
+    files = [package_config(pset), PLANT_YAML, ACCURATE_YAML, CONTROLLER_YAML]
     flat = read_node_params(files, 'plant_node')
     flat['plant.initial_q_rad'] = Q_POSE.tolist()
     flat['plant.payload.mass_kg'] = mass_kg

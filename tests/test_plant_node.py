@@ -288,7 +288,8 @@ def test_realtime_stale_command_brakes_and_divergence_exits_3(tmp_path, ros_env,
 
 
 @pytest.mark.parametrize('overrides, message', [
-    ({'plant.substeps': 8}, 'plant.substeps: expected |lambda| h <= 2.0'),
+    ({'plant.integrator': 'rk4', 'plant.substeps': 8},
+     'plant.substeps: expected |lambda| h <= 2.0'),
     ({'plant.mode': 3}, "parameter 'plant.mode'"),
     ({'plant.safe_mode': 'coast'}, "key 'plant.safe_mode': expected one of brake|hold"),
     ('plant_node: {ros__parameters: {plant: [1, true]}}', "Couldn't parse params file"),

@@ -3,15 +3,18 @@
 Each function times one layer and returns a dict; :func:`run_bench` collects them into the
 table that ``twin bench`` prints and writes as JSON:
 
-* ``plant_rtf``: the flexible plant alone at its shipped sub-step
-  (:func:`twin_plant.bench.bench_plant`), simulated seconds per wall second;
-* ``mujoco_rtf``: MuJoCo stepping the equivalent model (:func:`mjcf_from_plant`) with the
-  same integrator (RK4) and the same time step, one Python call per control period;
-* ``inprocess_rtf``: the closed loop of plant, reference and controller cores
-  (:func:`twin_bringup.inprocess.run_inprocess`, no DDS);
-* ``graph_rtf`` / ``graph_rtf_recording``: the lockstep node graph at 1 kHz, separate OS
-  processes over DDS (:class:`twin_bringup.launcher.GraphLauncher`), without and with the
-  bag recorder;
+* ``plant_rtf`` / ``plant_rtf_accurate``: the flexible plant alone, shipped default
+  integrator (Rosenbrock-W, 2 sub-steps) / ``config/accurate_plant.yaml`` (RK4, 32
+  sub-steps), simulated seconds per wall second;
+* ``mujoco_rtf``: MuJoCo stepping the equivalent model (:func:`mjcf_from_plant`) with RK4 at
+  the accurate plant's step (RK4 needs at least 29 sub-steps for the printed damping), one
+  Python call per control period; ``plant_cost_vs_mujoco`` = default plant cost per period
+  / MuJoCo's;
+* ``inprocess_rtf`` / ``inprocess_rtf_accurate``: the closed loop of plant, reference and
+  controller cores (:func:`twin_bringup.inprocess.run_inprocess`, no DDS), the tick loop
+  alone (building the cores is not timed);
+* ``graph_rtf`` / ``graph_rtf_recording``: the lockstep node graph at 1 kHz
+  (:class:`twin_bringup.launcher.GraphLauncher`), without and with the bag recorder;
 * ``rclpy_roundtrip_us``: median and p90 of a ping-pong of a ``sensor_msgs/JointState`` (6
   joints) between two processes (:func:`bench_roundtrip`), the floor of one lockstep hop;
 * ``fe_modal_s``: the FE modal analysis of the parametric arm, mesh to frequencies, by
@@ -19,12 +22,15 @@ table that ``twin bench`` prints and writes as JSON:
   the reason; ``fe_modal_free_s`` the same free-free with 10 modes (rigid-body modes
   deflated); ``details['fe_modal']`` has the backend, stage times (mesh, assemble, factor,
   iterate) and peak memory of each case;
-* ``plant_rtf_fast``, ``inprocess_rtf_fast``, ``graph_rtf_fast``,
-  ``graph_rtf_recording_fast``: the same with ``twin_plant/config/fast_plant.yaml`` (the
-  plant's exponential RK4 at 2 sub-steps instead of 32 RK4 sub-steps).
+* ``integrator_study``: error against cost of the integrators and the default the accuracy
+  budget picks (:mod:`twin_analysis.integrator_study`; ``--quick``: a reduced study).
 
-Real-time factors are wall-clock based (the graph spans several processes) and are noisy on
-a shared machine; the plant also reports CPU time. Nothing here asserts a timing.
+Every timed figure is the median of several warm runs (a first, untimed run loads the
+compiled kernels) with its spread (``details.*.spread``: min, max, runs). A run shorter than
+:data:`MIN_TIMED_S` cannot be resolved against scheduling jitter: it is not turned into a
+number but reported in ``errors`` (and ``twin bench`` exits 1), never printed as an
+impossible figure. Real-time factors are wall-clock based and noisy on a shared machine;
+the CPU-time figures (``rtf_cpu``) less so. Nothing here asserts a timing.
 
 Pure except :func:`bench_graph` and :func:`bench_roundtrip`, which import rclpy lazily.
 """
@@ -63,6 +69,31 @@ def machine() -> dict:
             'python': platform.python_version(), 'platform': platform.platform()}
 
 
+#: Shortest timed span that counts as resolved [s]: perf_counter resolves nanoseconds, but
+#: a shared 2-core machine's scheduling jitter is milliseconds.
+MIN_TIMED_S = 0.05
+
+
+class BenchResolutionError(RuntimeError):
+    """A timed span is below :data:`MIN_TIMED_S`: the figure would be noise (or impossible)."""
+
+
+def resolved(layer: str, seconds: float) -> float:
+    """``seconds`` if it is at least :data:`MIN_TIMED_S`, else :class:`BenchResolutionError`."""
+    if not (math.isfinite(seconds) and seconds >= MIN_TIMED_S):
+        raise BenchResolutionError(
+            f'{layer}: timed span {seconds:.3g} s is below the resolution {MIN_TIMED_S} s; '
+            'run it longer (no figure reported)')
+    return seconds
+
+
+def spread(values: Sequence[float]) -> dict:
+    """``median``, ``min``, ``max`` and ``runs`` of repeated measurements."""
+    values = [float(v) for v in values]
+    return {'median': statistics.median(values), 'min': min(values), 'max': max(values),
+            'runs': len(values)}
+
+
 def _plant(param_files=None, substeps=None):
     from twin_plant.bench import default_param_files
     from twin_plant.plant import FlexibleJointPlant, PlantConfig
@@ -81,16 +112,19 @@ def _open_loop_torques(plant, n: int) -> np.ndarray:
 
 def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
                  check_s: float = 0.2) -> dict:
-    """MuJoCo on :func:`mjcf_from_plant`, same input as the plant benchmark (best of
-    ``repeats``); one ``mj_step(nstep = substeps)`` call per control period.
+    """MuJoCo on :func:`mjcf_from_plant`, same input as the plant benchmark (median of
+    ``repeats``), RK4 at the accurate plant's step; one ``mj_step(nstep = substeps)`` call
+    per control period.
 
     Also runs both for ``check_s`` from the same start (equilibrium at ``q0``) with a
     torque step ``G(q0) + 0.01 N m`` and reports the largest link-angle difference
     ``max_abs_dq_vs_plant_rad`` (a check that the two models are the same arm).
     """
     import mujoco
+    from twin_plant.bench import accurate_param_file, default_param_files
 
-    plant = _plant(param_files)
+    # MuJoCo's RK4 needs the accurate plant's step (29+ sub-steps for the printed D).
+    plant = _plant(param_files or [*default_param_files(), accurate_param_file()])
     cfg = plant.config
     xml = mjcf_from_plant(plant)
     m = mujoco.MjModel.from_xml_string(xml)
@@ -106,7 +140,7 @@ def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
 
     n = max(1, round(seconds / cfg.control_period_s))
     torques = _open_loop_torques(plant, n)
-    best, best_cpu = math.inf, math.inf
+    walls, cpus = [], []
     step, substeps = mujoco.mj_step, cfg.substeps
     for _ in range(max(1, repeats)):
         reset()
@@ -114,8 +148,9 @@ def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
         for tau in torques:
             d.ctrl[:] = tau
             step(m, d, substeps)
-        best = min(best, time.perf_counter() - start)
-        best_cpu = min(best_cpu, time.process_time() - start_cpu)
+        walls.append(resolved('mujoco', time.perf_counter() - start))
+        cpus.append(time.process_time() - start_cpu)
+    best, best_cpu = statistics.median(walls), statistics.median(cpus)
     # Same arm? A torque step from equilibrium, both models, check_s of motion.
     n_check = max(1, round(check_s / cfg.control_period_s))
     tau = plant.equilibrium_torque + 0.01
@@ -129,6 +164,7 @@ def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
         worst = max(worst, float(np.max(np.abs(d.qpos[q_adr] - plant.q))))
     sim = n * cfg.control_period_s
     return {'rtf': sim / best, 'rtf_cpu': sim / best_cpu,
+            'spread': spread([sim / w for w in walls]),
             'us_per_period': best / n * 1e6, 'timestep_s': float(m.opt.timestep),
             'integrator': 'RK4', 'substeps': substeps, 'sim_s': sim,
             'check_s': n_check * cfg.control_period_s,
@@ -136,32 +172,47 @@ def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
             'motion_rad': float(np.max(np.abs(plant.q - cfg.initial_q_rad)))}
 
 
+# -- plant alone --------------------------------------------------------------------------
+def bench_plant_layer(seconds: float, param_files=None, repeats: int = 3,
+                      layer: str = 'plant') -> dict:
+    """:func:`twin_plant.bench.bench_plant` once untimed (loads the compiled kernels), then
+    ``repeats`` timed runs of ``seconds``: the median figures and their spread."""
+    from twin_plant.bench import bench_plant
+
+    bench_plant(min(seconds, 0.01), param_files, repeats=1)
+    runs = [bench_plant(seconds, param_files, repeats=1) for _ in range(max(1, repeats))]
+    for run in runs:
+        resolved(layer, run['wall_s_per_sim_s'] * run['sim_s'])
+    median = sorted(runs, key=lambda r: r['rtf'])[len(runs) // 2]
+    return {**median, 'rtf': statistics.median(r['rtf'] for r in runs),
+            'rtf_cpu': statistics.median(r['rtf_cpu'] for r in runs),
+            'us_per_period': statistics.median(r['us_per_period'] for r in runs),
+            'spread': spread([r['rtf'] for r in runs])}
+
+
 # -- closed loop in one process ----------------------------------------------------------
-def bench_inprocess(seconds: float = 1.0, param_files=None, repeats: int = 2) -> dict:
-    """:func:`~twin_bringup.inprocess.run_inprocess` for ``seconds``, minus a one-tick run
-    (the cost of building the cores), best of ``repeats``; ``rtf`` on wall time, ``rtf_cpu``
-    on this process's CPU time (less sensitive to other load)."""
+def bench_inprocess(seconds: float = 1.0, param_files=None, repeats: int = 3,
+                    layer: str = 'inprocess') -> dict:
+    """:func:`~twin_bringup.inprocess.run_inprocess` for ``seconds``: one short untimed run
+    (loads the compiled kernels), then ``repeats`` runs timed on their tick loop alone
+    (``loop_wall_s``, ``loop_cpu_s``); median ``rtf`` (wall) and ``rtf_cpu`` (this
+    process's CPU time, less sensitive to other load) with the spread."""
     from twin_bringup.inprocess import run_inprocess
     from twin_bringup.scenarios import param_files as scenario_files
 
     files = param_files or scenario_files(None, 'no_load')
-    period = 1e-3
-    n = max(2, round(seconds / period))
-
-    def timed(duration):
-        start, start_cpu = time.perf_counter(), time.process_time()
-        result = run_inprocess(files, duration, disturbance=False)
-        return time.perf_counter() - start, time.process_time() - start_cpu, result
-
-    best, best_cpu = math.inf, math.inf
+    run_inprocess(files, 0.01, disturbance=False)
+    walls, cpus = [], []
     for _ in range(max(1, repeats)):
-        setup, setup_cpu, _ = timed(period)
-        total, total_cpu, result = timed(n * period)
-        best = min(best, max(total - setup, 1e-9))
-        best_cpu = min(best_cpu, max(total_cpu - setup_cpu, 1e-9))
-    sim = (n - 1) * period
-    return {'rtf': sim / best, 'rtf_cpu': sim / best_cpu, 'us_per_tick': best / (n - 1) * 1e6,
-            'sim_s': n * period, 'scenario': 'no_load', 'mode': result.mode}
+        result = run_inprocess(files, seconds, disturbance=False)
+        walls.append(resolved(layer, result.loop_wall_s))
+        cpus.append(result.loop_cpu_s)
+    n = len(result.t)
+    sim = n * float(result.t[1] - result.t[0]) if n > 1 else seconds
+    wall, cpu = statistics.median(walls), statistics.median(cpus)
+    return {'rtf': sim / wall, 'rtf_cpu': sim / cpu, 'us_per_tick': wall / n * 1e6,
+            'cpu_us_per_tick': cpu / n * 1e6, 'spread': spread([sim / w for w in walls]),
+            'sim_s': sim, 'scenario': 'no_load', 'mode': result.mode}
 
 
 # -- node graph --------------------------------------------------------------------------
@@ -296,59 +347,74 @@ def bench_fe(n_elements_targets: Sequence[int], free_targets: Sequence[int] = ()
 
 
 # -- the table ---------------------------------------------------------------------------
-FULL = {'plant_s': 2.0, 'mujoco_s': 2.0, 'inprocess_s': 2.0, 'graph_s': 5.0,
+FULL = {'plant_s': 2.0, 'mujoco_s': 1.0, 'inprocess_s': 2.0, 'graph_s': 5.0,
         'roundtrips': 2000, 'fe_targets': (12_000, 50_000, 100_000),
-        'fe_free_targets': (100_000,)}
-QUICK = {'plant_s': 0.05, 'mujoco_s': 0.05, 'inprocess_s': 0.05, 'graph_s': 0.3,
-         'roundtrips': 100, 'fe_targets': (2000, 3000), 'fe_free_targets': (2000,)}
+        'fe_free_targets': (100_000,), 'repeats': 5}
+QUICK = {'plant_s': 0.3, 'mujoco_s': 0.1, 'inprocess_s': 0.3, 'graph_s': 0.5,
+         'roundtrips': 100, 'fe_targets': (2000, 3000), 'fe_free_targets': (2000,),
+         'repeats': 3}
+#: ``--quick``: one method on one short closed-loop run (a smoke run of the study).
+QUICK_STUDY = {'methods': (('rosenbrock_w', 2),), 'free_s': 0.05, 'closed_s': 0.2,
+               'runs': (('no_load', 'regression'),)}
 
 
-def _attempt(name: str, notes: dict, func: Callable[[], dict], say) -> dict | None:
+def _attempt(name: str, notes: dict, errors: list, func: Callable[[], dict], say) -> dict | None:
     say(f'[twin bench] {name} ...')
     try:
         return func()
+    except BenchResolutionError as exc:  # loud: reported as an error, never as a figure
+        errors.append(str(exc))
+        notes[name] = f'ERROR: {exc}'
+        say(f'[twin bench] ERROR {exc}')
+        return None
     except Exception as exc:  # a failed layer is reported in the table, not fatal
         notes[name] = f'{type(exc).__name__}: {" ".join(str(exc).split())[:3000]}'
         say(f'[twin bench] {name}: failed: {notes[name]}')
         return None
 
 
-def _fast_files() -> list[Path]:
+def _accurate_files() -> list[Path]:
     from twin_bringup.scenarios import param_files as scenario_files
-    from twin_plant.bench import fast_param_file
+    from twin_plant.bench import accurate_param_file
 
-    return scenario_files(None, 'no_load', [fast_param_file()])
+    return scenario_files(None, 'no_load', [accurate_param_file()])
 
 
 def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
               params: dict | None = None, fe_solver: str = 'auto') -> dict:
-    """Every layer in one run; keys as the module docstring, plus the same layers with
-    ``config/fast_plant.yaml`` (``*_fast``: the exponential RK4 at 2 sub-steps),
-    ``details``, ``notes`` (reasons for ``None`` values) and ``machine``. ``params``
-    overrides :data:`FULL` / :data:`QUICK`."""
-    from twin_plant.bench import bench_plant, default_param_files, fast_param_file
+    """Every layer in one run; keys as the module docstring, plus ``details`` (every
+    layer's figures with their spread), ``notes`` (reasons for ``None`` values), ``errors``
+    (measurements below their resolution) and ``machine``. ``params`` overrides
+    :data:`FULL` / :data:`QUICK`."""
+    from twin_plant.bench import accurate_param_file, default_param_files
+
+    from twin_analysis.integrator_study import run_study
 
     p = params or (QUICK if quick else FULL)
     notes: dict[str, str] = {}
-    repeats = 1 if quick else 3
-    plant = _attempt('plant', notes, lambda: bench_plant(p['plant_s'], repeats=repeats), say)
-    plant_fast = _attempt('plant_fast', notes, lambda: bench_plant(
-        p['plant_s'], [*default_param_files(), fast_param_file()], repeats=repeats), say)
-    mujoco = _attempt('mujoco', notes, lambda: bench_mujoco(
-        p['mujoco_s'], repeats=1 if quick else 3, check_s=0.02 if quick else 0.2), say)
-    inprocess = _attempt('inprocess', notes, lambda: bench_inprocess(
-        p['inprocess_s'], repeats=1 if quick else 2), say)
-    graph = _attempt('graph', notes, lambda: bench_graph(p['graph_s'], record=False), say)
-    graph_rec = _attempt('graph_recording', notes, lambda: bench_graph(p['graph_s'],
-                                                                        record=True), say)
-    inprocess_fast = _attempt('inprocess_fast', notes, lambda: bench_inprocess(
-        p['inprocess_s'], _fast_files(), repeats=1 if quick else 2), say)
-    graph_fast = _attempt('graph_fast', notes, lambda: bench_graph(
-        p['graph_s'], record=False, param_files=_fast_files()), say)
-    graph_rec_fast = _attempt('graph_recording_fast', notes, lambda: bench_graph(
-        p['graph_s'], record=True, param_files=_fast_files()), say)
-    roundtrip = _attempt('rclpy_roundtrip', notes, lambda: bench_roundtrip(
-        p['roundtrips'], warmup=20 if quick else 100), say)
+    errors: list[str] = []
+    repeats = p['repeats']
+
+    def attempt(name, func):
+        return _attempt(name, notes, errors, func, say)
+
+    plant = attempt('plant', lambda: bench_plant_layer(p['plant_s'], repeats=repeats))
+    plant_accurate = attempt('plant_accurate', lambda: bench_plant_layer(
+        p['plant_s'], [*default_param_files(), accurate_param_file()], repeats=repeats,
+        layer='plant_accurate'))
+    mujoco = attempt('mujoco', lambda: bench_mujoco(
+        p['mujoco_s'], repeats=repeats, check_s=0.02 if quick else 0.2))
+    inprocess = attempt('inprocess', lambda: bench_inprocess(p['inprocess_s'],
+                                                             repeats=repeats))
+    inprocess_accurate = attempt('inprocess_accurate', lambda: bench_inprocess(
+        p['inprocess_s'], _accurate_files(), repeats=1 if quick else 2,
+        layer='inprocess_accurate'))
+    graph = attempt('graph', lambda: bench_graph(p['graph_s'], record=False))
+    graph_rec = attempt('graph_recording', lambda: bench_graph(p['graph_s'], record=True))
+    roundtrip = attempt('rclpy_roundtrip', lambda: bench_roundtrip(
+        p['roundtrips'], warmup=20 if quick else 100))
+    study = attempt('integrator_study', lambda: run_study(say=say, **(
+        QUICK_STUDY if quick else {})))
     fe, fe_notes = run_fe(p['fe_targets'], p['fe_free_targets'], fe_solver, say)
     notes.update(fe_notes)
 
@@ -357,25 +423,28 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
 
     return {
         'plant_rtf': get(plant, 'rtf'),
+        'plant_rtf_accurate': get(plant_accurate, 'rtf'),
         'mujoco_rtf': get(mujoco, 'rtf'),
+        'plant_us_per_period': get(plant, 'us_per_period'),
+        'mujoco_us_per_period': get(mujoco, 'us_per_period'),
+        'plant_cost_vs_mujoco': None if plant is None or mujoco is None
+        else plant['us_per_period'] / mujoco['us_per_period'],
         'inprocess_rtf': get(inprocess, 'rtf'),
+        'inprocess_rtf_accurate': get(inprocess_accurate, 'rtf'),
         'graph_rtf': get(graph, 'rtf'),
         'graph_rtf_recording': get(graph_rec, 'rtf'),
         'rclpy_roundtrip_us': None if roundtrip is None else {
             'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
         'fe_modal_s': _fe_seconds(fe, 'clamped'),
         'fe_modal_free_s': _fe_seconds(fe, 'free'),
-        'plant_rtf_fast': get(plant_fast, 'rtf'),
-        'inprocess_rtf_fast': get(inprocess_fast, 'rtf'),
-        'graph_rtf_fast': get(graph_fast, 'rtf'),
-        'graph_rtf_recording_fast': get(graph_rec_fast, 'rtf'),
+        'integrator_study': study,
         'quick': quick,
-        'details': {'plant': plant, 'mujoco': mujoco, 'inprocess': inprocess,
-                    'graph': graph, 'graph_recording': graph_rec, 'rclpy_roundtrip': roundtrip,
-                    'fe_modal': fe, 'plant_fast': plant_fast,
-                    'inprocess_fast': inprocess_fast, 'graph_fast': graph_fast,
-                    'graph_recording_fast': graph_rec_fast},
+        'details': {'plant': plant, 'plant_accurate': plant_accurate, 'mujoco': mujoco,
+                    'inprocess': inprocess, 'inprocess_accurate': inprocess_accurate,
+                    'graph': graph, 'graph_recording': graph_rec,
+                    'rclpy_roundtrip': roundtrip, 'fe_modal': fe},
         'notes': notes,
+        'errors': errors,
         'machine': machine(),
     }
 
@@ -419,54 +488,58 @@ def format_fe_table(fe: dict | None, notes: dict, machine_info: dict) -> str:
     return _table(fe_rows(fe, notes), machine_info)
 
 
-def _table(rows: list[tuple[str, str, str]], m: dict) -> str:
+def _table(rows: list[tuple[str, str, str]], m: dict, errors: Sequence[str] = ()) -> str:
     width = max(len(r[0]) for r in rows)
     lines = [f'{"quantity":<{width}}  {"value":>8}  notes',
              f'{"-" * width}  {"-" * 8}  -----']
     lines += [f'{a:<{width}}  {b:>8}  {c}' for a, b, c in rows]
-    lines.append(f'(real-time factors = sim s / wall s; {m["nproc"]} CPUs, {m["cpu_model"]}, '
-                 f'load average {m["load_average"]})')
+    lines.append(f'(real-time factors = sim s / wall s, medians; {m["nproc"]} CPUs, '
+                 f'{m["cpu_model"]}, load average {m["load_average"]})')
+    lines += [f'ERROR: {error}' for error in errors]
     return '\n'.join(lines)
 
 
+def _range(layer: dict | None) -> str:
+    if not layer or 'spread' not in layer:
+        return ''
+    sp = layer['spread']
+    return f' [{sp["min"]:.2f}-{sp["max"]:.2f} over {sp["runs"]} runs]'
+
+
 def format_table(result: dict) -> str:
-    """The table ``twin bench`` prints."""
+    """The table ``twin bench`` prints (medians; the range over the runs in brackets)."""
     d, notes = result['details'], result['notes']
 
     def num(x, fmt='{:.2f}'):
         return 'null' if x is None else fmt.format(x)
 
     rows = []
-    plant, mj = d['plant'], d['mujoco']
-    rows.append(('plant alone (RK4, shipped sub-step)', num(result['plant_rtf']),
-                 notes.get('plant') or f'{plant["substeps"]} sub-steps of '
-                 f'{plant["substep_s"] * 1e6:.4g} us, {plant["us_per_period"]:.0f} us/period, '
-                 f'CPU RTF {plant["rtf_cpu"]:.2f}'))
-    rows.append(('MuJoCo, equivalent MJCF (RK4, same h)', num(result['mujoco_rtf']),
-                 notes.get('mujoco') or f'{mj["us_per_period"]:.0f} us/period, CPU RTF '
-                 f'{mj["rtf_cpu"]:.2f}; max |q_mj - q_plant| = '
-                 f'{mj["max_abs_dq_vs_plant_rad"]:.2g} rad over {mj["check_s"]:g} s '
-                 f'(motion {mj["motion_rad"]:.2g} rad)'))
-    if plant and mj:
-        rows.append(('  plant / MuJoCo', num(result['plant_rtf'] / result['mujoco_rtf']), ''))
-    fast = d['plant_fast']
-    rows.append(('plant alone, fast (exponential RK4)', num(result['plant_rtf_fast']),
-                 notes.get('plant_fast') or f'{fast["substeps"]} sub-steps of '
-                 f'{fast["substep_s"] * 1e6:.4g} us, {fast["us_per_period"]:.0f} us/period, '
-                 f'CPU RTF {fast["rtf_cpu"]:.2f}'))
+    for key, name, label in (('plant', 'plant_rtf', 'plant alone (default integrator)'),
+                             ('plant_accurate', 'plant_rtf_accurate',
+                              'plant alone (accurate RK4)')):
+        pl = d[key]
+        rows.append((label, num(result[name]), notes.get(key) or
+                     f'{pl["integrator"]}, {pl["substeps"]} sub-steps of '
+                     f'{pl["substep_s"] * 1e6:.4g} us, {pl["us_per_period"]:.0f} us/period, '
+                     f'CPU RTF {pl["rtf_cpu"]:.2f}{_range(pl)}'))
+    mj = d['mujoco']
+    rows.append(('MuJoCo, equivalent MJCF (RK4)', num(result['mujoco_rtf']),
+                 notes.get('mujoco') or f'{mj["substeps"]} sub-steps, '
+                 f'{mj["us_per_period"]:.0f} us/period, CPU RTF {mj["rtf_cpu"]:.2f}; '
+                 f'max |q_mj - q_plant| = {mj["max_abs_dq_vs_plant_rad"]:.2g} rad over '
+                 f'{mj["check_s"]:g} s (motion {mj["motion_rad"]:.2g} rad){_range(mj)}'))
+    rows.append(('  default plant cost / MuJoCo cost', num(result['plant_cost_vs_mujoco']),
+                 'per control period'))
     for key, name, label in (('inprocess', 'inprocess_rtf', 'in-process closed loop (no DDS)'),
-                             ('inprocess_fast', 'inprocess_rtf_fast',
-                              'in-process closed loop, fast plant')):
+                             ('inprocess_accurate', 'inprocess_rtf_accurate',
+                              'in-process closed loop, accurate RK4')):
         ip = d[key]
         rows.append((label, num(result[name]), notes.get(key) or
                      f'{ip["us_per_tick"]:.0f} us/tick, CPU RTF {ip["rtf_cpu"]:.2f}, '
-                 f'{ip["scenario"]}, {ip["mode"]}'))
+                     f'{ip["scenario"]}, {ip["mode"]}{_range(ip)}'))
     for key, name, label in (('graph', 'graph_rtf', 'lockstep graph, 1 kHz'),
                              ('graph_recording', 'graph_rtf_recording',
-                              'lockstep graph, 1 kHz, recording'),
-                             ('graph_fast', 'graph_rtf_fast', 'lockstep graph, fast plant'),
-                             ('graph_recording_fast', 'graph_rtf_recording_fast',
-                              'lockstep graph, fast plant, recording')):
+                              'lockstep graph, 1 kHz, recording')):
         g = d[key]
         rows.append((label, num(result[name]), notes.get(key) or
                      f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick'))
@@ -475,8 +548,13 @@ def format_table(result: dict) -> str:
                  'null' if rt is None else f'{rt["median"]:.0f}',
                  notes.get('rclpy_roundtrip') or f'median; p90 {rt["p90"]:.0f} us, '
                  f'{d["rclpy_roundtrip"]["count"]} pings'))
+    study = result['integrator_study']
+    rows.append(('integrator study: default by budget', 'null' if study is None else
+                 str(study['default']), notes.get('integrator_study') or
+                 f'{len(study["methods"])} methods, {len(study["runs"])} closed-loop runs of '
+                 f'{study["closed_s"]:g} s; strict budget: {study["default_strict"]}'))
     rows += fe_rows(d['fe_modal'], notes)
-    return _table(rows, result['machine'])
+    return _table(rows, result['machine'], result.get('errors', ()))
 
 
 def write_json(result: dict, path: Path) -> None:

@@ -77,4 +77,8 @@ def _bench(args) -> int:
     print(table)
     if args.json is not None:
         write_json(result, args.json)
+    if result.get('errors'):
+        print(f'twin bench: {len(result["errors"])} measurement(s) below their resolution '
+              '(see ERROR lines); no figure was reported for them', file=sys.stderr)
+        return 1
     return 0
