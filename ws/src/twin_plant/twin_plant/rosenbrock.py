@@ -37,9 +37,10 @@ Two implementations of the same arithmetic:
   ``pin.aba`` calls (Pinocchio stays the one source of the link dynamics). They agree to
   round-off (tests/test_plant_kernels.py, 1e-12).
 
-Layout of a tableau row (as in :mod:`twin_plant.plant`): ``y = (q, theta, qd, thd, 1, tau)``
-(31 entries, ``tau`` the link-torque slots); ``A`` is the ``31 x 31`` tableau matrix whose
-rows ``_QD`` are empty (ABA fills them) and rows ``_TAU`` give ``tau_link``.
+Layout of a tableau row (as in :mod:`twin_plant.plant`, ``n`` joints):
+``y = (q, theta, qd, thd, 1, tau)`` (``5 n + 1`` entries, ``tau`` the link-torque slots);
+``A`` is the square tableau matrix whose ``qd`` rows are empty (ABA fills them) and whose
+``tau`` rows give ``tau_link``.
 """
 
 from collections.abc import Callable
@@ -50,11 +51,6 @@ import numpy as np
 
 #: ``gamma`` of ROS2, ``1 + 1/sqrt(2)`` (L-stability).
 GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
-_N = 6
-_STATE = 24  # (q, theta, qd, thd)
-_ONE = 24
-_QD0, _QD1 = 12, 18
-_TAU0, _TAU1 = 25, 31
 
 
 def rosenbrock_w_reference(
@@ -69,11 +65,11 @@ def rosenbrock_w_reference(
 
     Parameters
     ----------
-    y : (>= 25,) array
-        ``(q, theta, qd, thd, 1, ...)`` at the period start.
-    A : (31, 31) array
-        The plant's tableau matrix (held inputs in column 24).
-    minv : (6, 6) array
+    y : (>= 4 n + 1,) array
+        ``(q, theta, qd, thd, 1, ...)`` at the period start (``n`` joints).
+    A : (5 n + 1, 5 n + 1) array
+        The plant's tableau matrix (held inputs in column ``4 n``).
+    minv : (n, n) array
         ``M(q_k)^-1`` (symmetric).
     h : float
         Sub-step [s].
@@ -84,20 +80,22 @@ def rosenbrock_w_reference(
 
     Returns
     -------
-    (24,) array
+    (4 n,) array
         The state at the period end.
     """
-    jac = A[:_STATE, :_STATE].copy()
-    jac[_QD0:_QD1] = minv @ A[_TAU0:_TAU1, :_STATE]
-    w = np.eye(_STATE) - GAMMA * h * jac
+    n = (A.shape[0] - 1) // 5  # joints; the tableau is (q, theta, qd, thd, 1, tau)
+    state, qd, tau = slice(0, 4 * n), slice(2 * n, 3 * n), slice(4 * n + 1, 5 * n + 1)
+    jac = A[state, state].copy()
+    jac[qd] = minv @ A[tau, state]
+    w = np.eye(4 * n) - GAMMA * h * jac
 
     def rhs(x):
-        extended = np.concatenate([x, [1.0], np.zeros(_N)])
+        extended = np.concatenate([x, [1.0], np.zeros(n)])
         s = A @ extended
-        s[_QD0:_QD1] = link_acceleration(x[:_N], x[_QD0:_QD1], s[_TAU0:_TAU1])
-        return s[:_STATE]
+        s[qd] = link_acceleration(x[:n], x[qd], s[tau])
+        return s[state]
 
-    x = np.array(y[:_STATE], dtype=float)
+    x = np.array(y[state], dtype=float)
     for _ in range(substeps):
         k1 = np.linalg.solve(w, rhs(x))
         k2 = np.linalg.solve(w, rhs(x + h * k1) - 2.0 * k1)
@@ -106,25 +104,27 @@ def rosenbrock_w_reference(
 
 
 # -- compiled kernels (cache=True: compiled once per machine, loaded from __pycache__) ----
+# The joint count n comes from the tableau's shape: (5 n + 1) rows (q, theta, qd, thd, 1, tau).
 @numba.njit(cache=True)
 def prepare(A, minv_upper, gamma_h, lu, pivots):  # pragma: no cover - compiled
     """LU factors (partial pivoting, in ``lu`` and ``pivots``) of ``W = I - gamma h A_W``
     from the tableau matrix and the upper triangle of ``M_k^-1`` (Pinocchio's
     ``computeMinverse`` fills only that)."""
+    nj = (A.shape[0] - 1) // 5
+    n, qd0, tau0 = 4 * nj, 2 * nj, 4 * nj + 1
     w = lu
-    for i in range(_STATE):
-        for j in range(_STATE):
+    for i in range(n):
+        for j in range(n):
             w[i, j] = -gamma_h * A[i, j]
         w[i, i] += 1.0
-    for i in range(_N):
-        for j in range(_STATE):
+    for i in range(nj):
+        for j in range(n):
             acc = 0.0
-            for m in range(_N):
+            for m in range(nj):
                 mij = minv_upper[i, m] if i <= m else minv_upper[m, i]
-                acc += mij * A[_TAU0 + m, j]
-            w[_QD0 + i, j] = -gamma_h * acc
-        w[_QD0 + i, _QD0 + i] += 1.0
-    n = _STATE
+                acc += mij * A[tau0 + m, j]
+            w[qd0 + i, j] = -gamma_h * acc
+        w[qd0 + i, qd0 + i] += 1.0
     for k in range(n):
         p = k
         big = abs(w[k, k])
@@ -147,7 +147,7 @@ def prepare(A, minv_upper, gamma_h, lu, pivots):  # pragma: no cover - compiled
 @numba.njit(cache=True)
 def _solve(lu, pivots, b, x):  # pragma: no cover - compiled
     """``x = W^-1 b`` from the factors of :func:`prepare` (``b`` is not changed)."""
-    n = _STATE
+    n = lu.shape[0]
     for i in range(n):
         x[i] = b[i]
     for k in range(n):
@@ -167,8 +167,10 @@ def _solve(lu, pivots, b, x):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _matvec(A, y, out, rows, cols):  # pragma: no cover - compiled
-    for i in range(rows):
+def _slope(A, y, out):  # pragma: no cover - compiled
+    """``out = A y`` over the state and the constant (every row, columns 0 .. 4 n)."""
+    cols = 4 * ((A.shape[0] - 1) // 5) + 1
+    for i in range(A.shape[0]):
         acc = 0.0
         for j in range(cols):
             acc += A[i, j] * y[j]
@@ -177,35 +179,39 @@ def _matvec(A, y, out, rows, cols):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def slope(A, y, s):  # pragma: no cover - compiled
-    """``s = A y`` over the state and the constant (rows 0..30, columns 0..24)."""
-    _matvec(A, y, s, _TAU1, _ONE + 1)
+    """``s = A y``: the first stage's slope (``qdd`` rows empty, ``tau`` rows filled)."""
+    _slope(A, y, s)
 
 
 @numba.njit(cache=True)
 def stage1(lu, pivots, s, qdd, h, y, z, k1, s_next, A):  # pragma: no cover - compiled
     """``k1 = W^-1 F(y)`` (``s`` = slope with ``qdd`` filled in), ``z = y + h k1`` and the
     slope ``s_next = A z`` of the second stage."""
-    for i in range(_N):
-        s[_QD0 + i] = qdd[i]
+    nj = qdd.shape[0]
+    n = 4 * nj
+    for i in range(nj):
+        s[2 * nj + i] = qdd[i]
     _solve(lu, pivots, s, k1)
-    for i in range(_STATE):
+    for i in range(n):
         z[i] = y[i] + h * k1[i]
-    z[_ONE] = 1.0
-    _matvec(A, z, s_next, _TAU1, _ONE + 1)
+    z[n] = 1.0
+    _slope(A, z, s_next)
 
 
 @numba.njit(cache=True)
 def stage2(lu, pivots, s2, qdd, h, y, k1, k2, s_next, A):  # pragma: no cover - compiled
     """``k2 = W^-1 (F(z) - 2 k1)``, ``y += h (3/2 k1 + 1/2 k2)`` and the next sub-step's
     first slope ``s_next = A y``."""
-    for i in range(_N):
-        s2[_QD0 + i] = qdd[i]
-    for i in range(_STATE):
+    nj = qdd.shape[0]
+    n = 4 * nj
+    for i in range(nj):
+        s2[2 * nj + i] = qdd[i]
+    for i in range(n):
         s2[i] -= 2.0 * k1[i]
     _solve(lu, pivots, s2, k2)
-    for i in range(_STATE):
+    for i in range(n):
         y[i] += h * (1.5 * k1[i] + 0.5 * k2[i])
-    _matvec(A, y, s_next, _TAU1, _ONE + 1)
+    _slope(A, y, s_next)
 
 
 @numba.njit(cache=True)
@@ -219,12 +225,14 @@ def all_finite(x):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def state_within(y, max_position, max_velocity):  # pragma: no cover - compiled
-    """Whether ``(q, theta)`` are finite and within ``max_position`` and ``(qd, thd)``
-    within ``max_velocity`` (the plant's divergence check, fast path)."""
-    for i in range(2 * _N):
+    """Whether the state ``y = (q, theta, qd, thd)`` (length 4 n) is finite, ``(q, theta)``
+    within ``max_position`` and ``(qd, thd)`` within ``max_velocity`` (the plant's
+    divergence check, fast path)."""
+    half = y.shape[0] // 2
+    for i in range(half):
         if not abs(y[i]) <= max_position:
             return False
-    for i in range(2 * _N, _STATE):
+    for i in range(half, 2 * half):
         if not abs(y[i]) <= max_velocity:
             return False
     return True
