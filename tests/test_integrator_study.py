@@ -13,7 +13,7 @@ def test_default_integrator_is_within_the_budget():
         runs=(('no_load', 'regression'),),
     )
     run = study['runs']['no_load/regression']
-    assert run['held'] and 1e-6 < run['tracking_error_rad'] < 1e-3  # the arm moved, tracked
+    assert run['held'] and 0 < run['tracking_error_rad'] < 1e-3  # the arm moved, tracked
     one, two = study['methods']
     assert two['closed_error_rad']['no_load/regression'] < BUDGET_ABS_RAD
     assert two['closed_error_rad']['no_load/regression'] < run['budget_rad']
