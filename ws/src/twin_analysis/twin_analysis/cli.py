@@ -16,6 +16,7 @@ _COMMANDS = (
     'twin_analysis.commands.graph',
     'twin_analysis.commands.view',
     'twin_analysis.commands.foxglove',
+    'twin_analysis.commands.goal',
     'twin_analysis.commands.sweep',
     'twin_analysis.commands.experiment',
     'twin_analysis.commands.control',
