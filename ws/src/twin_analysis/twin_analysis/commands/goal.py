@@ -15,7 +15,7 @@ def add_parser(subparsers) -> None:
     goal = subparsers.add_parser('goal', help='move the running reference to joint positions '
                                  '(quintic from its current state, limits checked)')
     goal.add_argument('positions', type=float, nargs='+', metavar='Q',
-                      help='target joint positions [rad], one per joint in the arm\'s order')
+                      help="target joint positions [rad], one per joint in the arm's order")
     goal.add_argument('--time', type=float, required=True, metavar='T',
                       help='time from now to reach them [s] (sim time)')
     goal.add_argument('--joints', nargs='+', default=None, metavar='NAME',
