@@ -8,6 +8,12 @@ the plant's last tick was answered (and, when recording, the recorder holds ever
 then the nodes get SIGINT in order (plant, reference, controller, recorder last, so the
 bag closes with everything in it). SIGINT/SIGTERM of the launcher take the same path. A
 node that dies makes the launch fail with that node's last log lines.
+
+``controller_node`` may be any executable that honours the contract (docs/CONTRACTS.md,
+"Bring your own controller"): it runs under the node name ``controller_node`` with the
+same params files. The launcher checks the contract on the first commands (joint names
+and stamps, as the plant checks them) and fails the run with the reason; at the end, a
+plant run record with rejected commands fails the run too.
 """
 
 from dataclasses import dataclass, field
@@ -24,13 +30,21 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from twin_common.params_file import read_node_params, write_params_file
 from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
+from twin_description.arm import arm_from_params
 
 from twin_bringup.disturbance_client import call_disturbance, disturbance_request
-from twin_bringup.processes import LaunchError, NodeProcess, executable, wait_all
+from twin_bringup.processes import (
+    LaunchError,
+    NodeProcess,
+    executable,
+    resolve_executable,
+    wait_all,
+)
 from twin_bringup.scenarios import LaunchPlan
 
 STALL_TIMEOUT_S = 30.0
@@ -47,6 +61,7 @@ class LaunchOptions:
     log_dir: Path | None = None
     quiet: bool = False
     extra_args: dict[str, object] = field(default_factory=dict)
+    controller_node: str | None = None  # any executable in place of the built-in controller
 
 
 EXIT_DIVERGED = 3  # the plant diverged (as plant_node's own exit code)
@@ -102,6 +117,13 @@ class GraphLauncher:
             options.record.parent / f'{options.record.name}.logs' if options.record
             else Path(os.environ.get('TMPDIR', '/tmp')) / f'twin-launch-{stamp}-{os.getpid()}')
         self.plant_record_path = self.log_dir / 'plant_run.json'
+        self.joint_names = tuple(arm_from_params(plant, ', '.join(
+            str(f) for f in options.files)).joint_names)
+        self._controller_exe = (resolve_executable(options.controller_node)
+                                if options.controller_node else None)
+        self._contract_problem: str | None = None
+        self._checked_commands = 0
+        self._clock_stamps: set[int] = set()
         self.nodes: list[NodeProcess] = []
         self._interrupted = 0
         self._clock_ticks = 0
@@ -110,9 +132,11 @@ class GraphLauncher:
 
     # -- processes -------------------------------------------------------------------
     def _node(self, package: str, name: str, overrides: Path,
-              pre_args: list[str] = ()) -> NodeProcess:
-        command = [str(executable(package, name)), *pre_args,
+              pre_args: list[str] = (), path: Path | None = None) -> NodeProcess:
+        command = [str(path or executable(package, name)), *pre_args,
                    *_ros_args([*self.options.files, overrides], {})]
+        if path is not None:  # a user's controller: it runs under the contract's node name
+            command += ['-r', f'__node:={name}']
         return NodeProcess(name, command, self.log_dir / f'{name}.log')
 
     def _write_overrides(self) -> Path:
@@ -155,7 +179,8 @@ class GraphLauncher:
         overrides = self._write_overrides()
         first = [self._node('twin_description', 'description_node', overrides),
                  self._node('trajectory', 'reference_node', overrides),
-                 self._node('twin_controller', 'controller_node', overrides)]
+                 self._node('twin_controller', 'controller_node', overrides,
+                            path=self._controller_exe)]
         if self.options.record is not None:
             first.append(self._node('twin_bringup', 'recorder_node', overrides,
                                     [str(self.options.record), '--storage',
@@ -212,6 +237,10 @@ class GraphLauncher:
                 if (result.plant or {}).get('status') == 'diverged':
                     result.exit_code = EXIT_DIVERGED
                     result.message = result.plant['divergence']['message']
+                elif result.exit_code == 0 and (result.plant or {}).get('rejected_commands'):
+                    result.exit_code = 1
+                    result.message = (f'the plant rejected {result.plant["rejected_commands"]} '
+                                      'commands: ' + result.plant.get('first_rejection', ''))
             executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown(context=context)
@@ -262,6 +291,7 @@ class GraphLauncher:
             def on_clock(_msg):
                 self._clock_ticks += 1
             node.create_subscription(Clock, '/clock', on_clock, qos)
+        self._watch_contract(node, qos)
         for proc in first:
             self.nodes.append(proc)
             proc.start(env)
@@ -296,6 +326,12 @@ class GraphLauncher:
         while True:
             self._check_alive()
             self._spin(executor, 0.05)
+            if self._contract_problem is not None:
+                raise self._fail(f'the controller breaks the contract: {self._contract_problem}')
+            if self._checked_commands >= self.CONTRACT_TICKS and self._contract_subscriptions:
+                for sub in self._contract_subscriptions:  # checked: no more 1 kHz callbacks
+                    node.destroy_subscription(sub)
+                self._contract_subscriptions = []
             ticks = self._ticks()
             now = time.monotonic()
             if ticks != last_ticks:
@@ -312,6 +348,36 @@ class GraphLauncher:
                 break
         wall = time.monotonic() - start_wall
         return LaunchResult(0, ticks, ticks * self.period_s, wall, None)
+
+    CONTRACT_TICKS = 20  # the first commands checked by the launcher itself
+
+    def _watch_contract(self, node, qos) -> None:
+        """Check the first :data:`CONTRACT_TICKS` commands as the plant does: the arm's joint
+        names (any order, each once) and a stamp of a published tick. In lockstep a broken
+        command is never integrated, so the run would only stall; this says why."""
+        names = sorted(self.joint_names)
+
+        def on_clock(msg):
+            if len(self._clock_stamps) < 4 * self.CONTRACT_TICKS:
+                self._clock_stamps.add(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+        def on_command(msg):
+            if self._checked_commands >= self.CONTRACT_TICKS or self._contract_problem:
+                return
+            self._checked_commands += 1
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if sorted(msg.name) != names:
+                self._contract_problem = (f'/effort_command names {list(msg.name)}, expected '
+                                          f'each of {list(self.joint_names)} once')
+            elif len(msg.effort) != len(names):
+                self._contract_problem = (f'/effort_command has {len(msg.effort)} efforts for '
+                                          f'{len(names)} joints')
+            elif not self.options.realtime and stamp not in self._clock_stamps:
+                self._contract_problem = (f'/effort_command stamped {stamp / 1e9:.6f} s, not '
+                                          'the stamp of a tick the plant published')
+        self._contract_subscriptions = [
+            node.create_subscription(Clock, '/clock', on_clock, qos),
+            node.create_subscription(JointState, '/effort_command', on_command, qos)]
 
     def _start_plant(self, node, executor) -> None:
         """Call ``/start``; repeat it while neither a reply nor ticks came back (a service

@@ -7,12 +7,18 @@ node so a failed node's last lines can be shown.
 
 from collections import deque
 from dataclasses import dataclass, field
+import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import time
 
-from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+from ament_index_python.packages import (
+    PackageNotFoundError,
+    get_package_prefix,
+    get_packages_with_prefixes,
+)
 
 
 class LaunchError(RuntimeError):
@@ -31,6 +37,25 @@ def executable(package: str, name: str) -> Path:
     if not path.exists():
         raise LaunchError(f'{path}: not installed (run scripts/setup)')
     return path
+
+
+def resolve_executable(spec: str) -> Path:
+    """``--controller-node``: a path, a command on ``PATH``, or the name of a console script
+    installed under ``lib/<package>/`` of any package in the ament index."""
+    path = Path(spec)
+    if '/' in spec:
+        if not (path.is_file() and os.access(path, os.X_OK)):
+            raise ValueError(f'--controller-node {spec}: not an executable file')
+        return path.resolve()
+    found = shutil.which(spec)
+    if found:
+        return Path(found)
+    for package, prefix in sorted(get_packages_with_prefixes().items()):
+        candidate = Path(prefix) / 'lib' / package / spec
+        if candidate.is_file() and os.access(candidate, os.X_OK):
+            return candidate
+    raise ValueError(f'--controller-node {spec}: no such executable (a path, a command on '
+                      'PATH, or a console script of an installed package)')
 
 
 @dataclass

@@ -7,6 +7,12 @@ sqlite3 transaction is committed, or the open MCAP chunk is closed and flushed, 
 whose recorder is SIGKILLed is readable up to the last flush (``twin info`` reads the
 storage file when ``metadata.yaml`` is missing). Counts of received and written messages
 are published on ``/recorder/status`` (std_msgs/String, JSON) and reported at close.
+
+Recording ``/robot_description`` and ``/joint_states``, the recorder also writes ``/tf``
+(one tf2_msgs/TFMessage per joint state, from forward kinematics of the recorded URDF,
+stamped like it: :class:`twin_bringup.tf_messages.TfPublisher`) and ``/tf_static``, so
+Foxglove's 3D panel places every link of a bag. Joint states that arrive before the
+description are held and get their ``/tf`` once it is in.
 """
 
 import importlib
@@ -30,6 +36,7 @@ from twin_common.topics import (
 )
 
 from twin_bringup.bag import TYPESTORE
+from twin_bringup.tf_messages import TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TfPublisher
 
 _PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 
@@ -68,6 +75,14 @@ class RecorderNode(Node):
         self._written = dict.fromkeys(topics, 0)
         self._connections = {}
         self.hot_subscriptions = []
+        self._tf: TfPublisher | None = None
+        self._tf_pending: list[bytes] | None = None
+        if '/robot_description' in topics and '/joint_states' in topics:
+            self._tf_pending = []
+            for topic in (TF_TOPIC, TF_STATIC_TOPIC):
+                self._connections[topic] = self._writer.add_connection(
+                    topic, TF_TYPE, typestore=TYPESTORE)
+                self._written[topic] = 0
         for topic, msgtype in topics.items():
             self._connections[topic] = self._writer.add_connection(
                 topic, msgtype, typestore=TYPESTORE)
@@ -94,7 +109,37 @@ class RecorderNode(Node):
             write(connection, header_stamp_ns(data) if stamped else clock.now().nanoseconds,
                   data)
             written[topic] += 1
-        return callback
+        if self._tf_pending is None or topic not in ('/joint_states', '/robot_description'):
+            return callback
+
+        def with_tf(data: bytes) -> None:
+            callback(data)
+            if topic == '/robot_description':
+                self._on_description(data)
+            elif self._tf is not None:
+                self._write_tf(data)
+            else:
+                self._tf_pending.append(data)
+        return with_tf
+
+    def _on_description(self, data: bytes) -> None:
+        urdf = TYPESTORE.deserialize_cdr(data, 'std_msgs/msg/String').data
+        try:
+            self._tf = TfPublisher(urdf)
+        except ValueError as exc:
+            self.get_logger().error(f'/robot_description: no /tf ({exc})')
+            return
+        first = header_stamp_ns(self._tf_pending[0]) if self._tf_pending else 0
+        self._writer.write(self._connections[TF_STATIC_TOPIC], first, self._tf.static(first))
+        self._written[TF_STATIC_TOPIC] += 1
+        for pending in self._tf_pending:
+            self._write_tf(pending)
+        self._tf_pending = []
+
+    def _write_tf(self, joint_state: bytes) -> None:
+        stamp, tf = self._tf.from_joint_state(joint_state)
+        self._writer.write(self._connections[TF_TOPIC], stamp, tf)
+        self._written[TF_TOPIC] += 1
 
     def _flush(self) -> None:
         storage = self._writer.storage
@@ -118,6 +163,9 @@ class RecorderNode(Node):
         """Close the bag and print the counts as one JSON line (the launcher reads it)."""
         counts = self.close()
         lost = {t: counts['received'][t] - counts['written'][t] for t in counts['received']}
+        if self._tf_pending:
+            self.get_logger().warning(f'{len(self._tf_pending)} joint states without /tf '
+                                      '(no /robot_description arrived)')
         print(json.dumps({'bag': str(self._bag), **counts, 'lost': lost}), flush=True)
 
 

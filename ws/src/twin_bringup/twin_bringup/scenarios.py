@@ -6,11 +6,14 @@ during a run (duration, disturbance). Pure: no rclpy.
 """
 
 from dataclasses import dataclass
+import hashlib
 import math
 from pathlib import Path
+import tempfile
 
-from twin_common.params_file import ParamsError, read_node_params
+from twin_common.params_file import ParamsError, read_node_params, write_params_file
 from twin_common.share import share_file, share_path
+from twin_description.arm import ElasticArm, RobotFiles
 from twin_description.structure import parameter_set_file
 
 DEFAULTS = (
@@ -60,17 +63,47 @@ def scenario_file(name: str) -> Path:
 structure_file = parameter_set_file  # ``--params`` of every command
 
 
+def robot_set_file(robot: RobotFiles, arm: ElasticArm) -> Path:
+    """The params file that makes every node run ``arm`` (``/**``: ``robot.urdf_file``,
+    ``robot.joints_file``; the plant's friction from the joints file). Written once per
+    content to the temporary directory (its name is the content's hash)."""
+    sections = {
+        '/**': {'robot.urdf_file': str(Path(robot.urdf).resolve()),
+                'robot.joints_file': str(Path(robot.joints).resolve())},
+        'plant_node': {
+            'plant.friction.viscous_nms_per_rad': arm.friction_viscous_nms_per_rad.tolist(),
+            'plant.friction.coulomb_nm': arm.friction_coulomb_nm.tolist()},
+    }
+    digest = hashlib.sha256(repr(sections).encode()).hexdigest()[:16]
+    path = Path(tempfile.gettempdir()) / f'twin-robot-{arm.robot}-{digest}.yaml'
+    if not path.exists():
+        tmp = path.with_suffix(f'.{digest}.tmp')
+        write_params_file(tmp, sections, header=f'Written by twin: the arm {arm.robot} '
+                          f'({robot.urdf}, {robot.joints}) for every node.')
+        tmp.replace(path)
+    return path
+
+
 def param_files(params: str | Path | None = None, scenario: str | None = 'no_load',
-                extra: list[Path] | tuple = ()) -> list[Path]:
+                extra: list[Path] | tuple = (),
+                robot: tuple[RobotFiles, ElasticArm] | None = None) -> list[Path]:
     """The ordered params files of a run: structure, package defaults, the set's plant
     integrator (:data:`SET_PLANT_FILES`) and controller mode (:data:`SET_CONTROLLER_FILES`),
-    scenario, extra."""
-    files = [structure_file(params)]
+    scenario, extra. With ``robot`` (any arm): no
+    structural set; after the defaults :func:`robot_set_file` and the arm's own params
+    file (its per-joint plant, reference and controller settings)."""
+    if robot is not None and params is not None:
+        raise ParamsError('--params and --robot: give one arm, not both')
+    files = [] if robot is not None else [structure_file(params)]
     files += [share_file(pkg, 'config', name) for pkg, name in DEFAULTS]
     files += [share_file(pkg, 'config', name)
               for pkg, name in SET_PLANT_FILES.get(str(params), ())]
     files += [share_file(pkg, 'config', name)
               for pkg, name in SET_CONTROLLER_FILES.get(str(params), ())]
+    if robot is not None:
+        files.append(robot_set_file(*robot))
+        if robot[0].params is not None:
+            files.append(Path(robot[0].params))
     if scenario is not None:
         files.append(scenario_file(scenario))
     files += [Path(p) for p in extra]
@@ -79,7 +112,8 @@ def param_files(params: str | Path | None = None, scenario: str | None = 'no_loa
 
 @dataclass(frozen=True)
 class Disturbance:
-    """A torque on one joint: ``joint`` 1..6, [N m], from ``start_s`` for ``duration_s``."""
+    """A torque on one joint: ``joint`` 1..N, [N m], from ``start_s`` for ``duration_s`` (the
+    plant checks ``joint`` against its arm)."""
 
     joint: int
     torque_nm: float
@@ -87,8 +121,8 @@ class Disturbance:
     duration_s: float = math.inf
 
     def __post_init__(self):
-        if not 1 <= self.joint <= 6:
-            raise ParamsError(f'launch.disturbance.joint: expected 1..6, found {self.joint}')
+        if not 1 <= self.joint:
+            raise ParamsError(f'launch.disturbance.joint: expected >= 1, found {self.joint}')
         if not math.isfinite(self.torque_nm):
             raise ParamsError(f'launch.disturbance.torque_nm: expected a finite value, found '
                               f'{self.torque_nm}')

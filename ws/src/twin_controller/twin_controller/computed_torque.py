@@ -169,10 +169,11 @@ class ControllerConfig:
     motor_damping_nms_per_rad: np.ndarray
     payload_mass_kg: float
     origin: str = field(default='<params>', compare=False)
+    n_joints: int = N_JOINTS
 
     def __post_init__(self):
         o = self.origin
-        CONTROLLER_SCHEMA.check_fields(self, o, ControllerConfigError, N_JOINTS)
+        CONTROLLER_SCHEMA.check_fields(self, o, ControllerConfigError, self.n_joints)
         if self.control_period_s * self.sigma > 1.0:
             raise ControllerConfigError(
                 f"{o}: key '{PREFIX}sigma': expected Ts*sigma <= 1 (leakage factor 1 - "
@@ -237,7 +238,8 @@ class ControllerConfig:
         """
         values = CONTROLLER_SCHEMA.select(params, origin, ControllerConfigError)
         return cls(**values, modal_omega_rad_s=tuple(structure.modal_omega_rad_s[:2]),
-                   modal_damping_ratio=float(structure.modal_damping_ratio[0]), origin=origin)
+                   modal_damping_ratio=float(structure.modal_damping_ratio[0]), origin=origin,
+                   n_joints=len(structure.joint_names))
 
 
 @dataclass(frozen=True)
@@ -293,7 +295,10 @@ class ComputedTorqueController:
         if config.rotor_inertia_in_model:
             self.model.armature = np.array(structure.rotor_inertia_kgm2, dtype=float)
         self.data = self.model.createData()
-        n = N_JOINTS
+        n = self._n = len(self.joint_names)
+        if config.n_joints != n:
+            raise ControllerConfigError(f'{config.origin}: expected gains for the {n} joints '
+                                        f'{list(self.joint_names)}, found {config.n_joints}')
         self._alpha = config.effective_alpha_reg
         self._motor_term = config.uses_motor_state
         self._gamma = config.gamma_matrix
@@ -359,8 +364,8 @@ class ComputedTorqueController:
             raise StaleInputError(f't: expected a time after the last computed tick '
                                   f'{self._t_last!r} s, found {t!r} s')
         for name, value in arrays.items():
-            if np.shape(value) != (N_JOINTS,):
-                raise ControllerInputError(f'{name}: expected shape ({N_JOINTS},), found '
+            if np.shape(value) != (self._n,):
+                raise ControllerInputError(f'{name}: expected shape ({self._n},), found '
                                            f'{np.shape(value)}')
             finite = np.isfinite(value)
             if not finite.all():

@@ -35,7 +35,7 @@ from twin_common.ros.node import run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
 from twin_common.ros.stamps import stamp_ns, time_msg
-from twin_description.ros_params import declare_structure
+from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from twin_controller.computed_torque import (
@@ -74,7 +74,7 @@ class ControllerNode(Node):
     def __init__(self, argv: list[str] | None = None):
         super().__init__(NODE_NAME)
         origin = params_origin(NODE_NAME, sys.argv if argv is None else argv)
-        structure = declare_structure(self)
+        structure = declare_arm(self)
         values = declare_schema(self, CONTROLLER_SCHEMA)
         reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS, argv=argv)
         config = ControllerConfig.from_params(values, structure, origin=origin)

@@ -36,6 +36,7 @@ from pathlib import Path
 import xml.etree.ElementTree as ET
 
 import numpy as np
+from twin_common.schema import Param, Schema
 from twin_common.share import share_path
 import yaml
 
@@ -62,6 +63,32 @@ _RULES = {
 
 class ArmError(ValueError):
     """A URDF or joints file that does not describe a simulable arm (names file and joint)."""
+
+
+# Every node receives these through /** (``twin launch --robot``); unset or empty: the arm is
+# the paper's, built from the structural parameter set.
+ROBOT_SCHEMA = Schema('robot', 'robot.', (
+    Param('robot.urdf_file', 'string', '-', "the arm's URDF (any serial arm); empty: the "
+          'paper arm of the structural set'),
+    Param('robot.joints_file', 'string', '-', "the arm's joints file: per joint K, D, J, "
+          'friction, limits (twin_description.arm)'),
+))
+
+
+def arm_from_params(params: Mapping, origin: str = '<params>'):
+    """The arm a node runs: :class:`ElasticArm` of ``robot.urdf_file`` and
+    ``robot.joints_file`` when set, else the structural set
+    (:class:`~twin_description.structure.StructuralParams`) of ``params``."""
+    from twin_description.structure import StructuralParams
+
+    urdf = params.get('robot.urdf_file') or ''
+    if not urdf:
+        return StructuralParams.from_params(params, origin)
+    joints = params.get('robot.joints_file') or ''
+    if not joints:
+        raise ArmError(f"{origin}: key 'robot.joints_file': missing (robot.urdf_file {urdf} "
+                       'needs its joints file)')
+    return ElasticArm.from_files(urdf, joints)
 
 
 @dataclass(frozen=True)
@@ -168,6 +195,31 @@ class ElasticArm:
     @property
     def n_joints(self) -> int:
         return len(self.joint_names)
+
+    @property
+    def parameter_set(self) -> str:
+        """The name reports use (as for a structural set)."""
+        return f'{self.robot} ({self.origin})'
+
+    @property
+    def modal_omega_rad_s(self) -> np.ndarray:
+        """``sqrt(K_i / J_i)`` sorted [rad/s]: the rotor-on-spring frequencies, which the
+        regression mode's regressor (paper eq. 20) uses as ``omega1, omega2`` for an arm
+        without an FE modal analysis."""
+        return np.sort(np.sqrt(self.stiffness_nm_per_rad / self.rotor_inertia_kgm2))
+
+    @property
+    def modal_damping_ratio(self) -> np.ndarray:
+        """``D_i / (2 sqrt(K_i J_i))`` in the order of :attr:`modal_omega_rad_s`."""
+        K, D, J = self.stiffness_nm_per_rad, self.damping_nms_per_rad, self.rotor_inertia_kgm2
+        order = np.argsort(np.sqrt(K / J))
+        return (D / (2.0 * np.sqrt(K * J)))[order]
+
+    @property
+    def tool_frame(self) -> str:
+        """Where a payload sits: the child link of the last elastic joint."""
+        tree = TfTree(self.urdf)
+        return tree.movable_frames()[tree.joint_names.index(self.joint_names[-1])][1]
 
     def build_model(self):
         """The Pinocchio model (the N elastic joints; locked joints fixed)."""

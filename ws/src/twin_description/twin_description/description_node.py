@@ -6,8 +6,9 @@ from twin_common.ros.node import run_node
 from twin_common.ros.params import reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
 
+from twin_description.arm import ElasticArm
 from twin_description.robot_description import urdf_from_structure
-from twin_description.ros_params import declare_structure
+from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 NODE_NAME = 'description_node'
@@ -18,11 +19,13 @@ class DescriptionNode(Node):
 
     def __init__(self):
         super().__init__(NODE_NAME)
-        structure = declare_structure(self)
+        structure = declare_arm(self)
         reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
         self._publisher = self.create_publisher(String, '/robot_description',
                                                 topic_qos('/robot_description'))
-        self._publisher.publish(String(data=urdf_from_structure(structure)))
+        urdf = structure.urdf if isinstance(structure, ElasticArm) else urdf_from_structure(
+            structure)
+        self._publisher.publish(String(data=urdf))
         self.get_logger().info(f'robot_description from parameter set {structure.parameter_set!r}')
 
 

@@ -133,16 +133,34 @@ def urdf_from_structure(structure: StructuralParams, payload: Payload | None = N
     return '\n'.join(lines) + '\n'
 
 
-def build_model(structure: StructuralParams, payload: Payload | None = None):
-    """Build the Pinocchio model (fixed base, 6 revolute joints, gravity ``-z``).
+def build_model(structure, payload: Payload | None = None):
+    """Build the Pinocchio model (fixed base, revolute joints, gravity ``-z``).
+
+    Parameters
+    ----------
+    structure : StructuralParams or ElasticArm
+        The paper's arm (URDF generated from the set) or any arm of
+        :mod:`twin_description.arm` (its URDF, the payload added to the link of
+        :attr:`~twin_description.arm.ElasticArm.tool_frame`).
 
     Returns
     -------
     pinocchio.Model
-        ``model.nq == model.nv == 6``; frame ``tool0`` (and ``payload`` if given).
+        ``model.nq == model.nv == N``; frame ``tool0`` (and ``payload`` if given) of the
+        paper's arm.
     """
     import pinocchio as pin
 
+    from twin_description.arm import ElasticArm
+
+    if isinstance(structure, ElasticArm):
+        model = structure.build_model()
+        if payload is not None and payload.mass_kg > 0:
+            frame = model.frames[model.getFrameId(structure.tool_frame)]
+            inertia = pin.Inertia(payload.mass_kg, np.asarray(payload.com_m, dtype=float),
+                                  np.diag(payload.inertia_diag_kgm2))
+            model.appendBodyToJoint(frame.parentJoint, inertia, frame.placement)
+        return model
     model = pin.buildModelFromXML(urdf_from_structure(structure, payload))
     model.gravity.linear = np.array([0.0, 0.0, -structure.gravity_m_s2])
     return model

@@ -16,6 +16,8 @@ from twin_common.params_file import ParamsError, checked_vector, read_node_param
 from twin_common.schema import JOINTS, Param, Schema
 from twin_common.share import share_path
 
+from twin_description.arm import ROBOT_SCHEMA
+
 N_JOINTS = 6
 AXES = {'x': (1.0, 0.0, 0.0), 'y': (0.0, 1.0, 0.0), 'z': (0.0, 0.0, 1.0)}
 
@@ -80,8 +82,9 @@ FE_INPUT_SCHEMA = Schema('FE inputs of a parameter set', 'fe.', (
     Param('fe.material.tensile_strength_pa', 'double', 'Pa', 'Table 2: tensile strength',
           'positive'),
 ))
-# What every node receives through the parameter set's /** section.
-PARAMETER_SET_SCHEMAS = (STRUCTURE_SCHEMA, FE_INPUT_SCHEMA)
+# What every node receives through the parameter set's /** section (or, for any other
+# arm, the robot files of twin_description.arm).
+PARAMETER_SET_SCHEMAS = (STRUCTURE_SCHEMA, FE_INPUT_SCHEMA, ROBOT_SCHEMA)
 
 
 def _vector(params: Mapping[str, Any], name: str, origin: str, *, size: int | None,

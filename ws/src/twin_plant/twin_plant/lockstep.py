@@ -58,6 +58,7 @@ class TickProtocol:
         self.started = False
         self.finished = False
         self.rejected = 0
+        self.first_rejection = ''
         self.safe_periods = 0
         self.divergence: Divergence | None = None
         self._reject_burst = 0
@@ -100,8 +101,11 @@ class TickProtocol:
             return f'stamp {seconds(stamp_ns):.6f} s, expected <= {seconds(awaited):.6f} s'
         return None
 
-    def reject(self) -> bool:
-        """Count a rejected command; True if it starts a burst (log its reason once)."""
+    def reject(self, reason: str = '') -> bool:
+        """Count a rejected command (the first ``reason`` goes to the run record); True if
+        it starts a burst (log its reason once)."""
+        if not self.rejected:
+            self.first_rejection = reason
         self.rejected += 1
         self._reject_burst += 1
         return self._reject_burst == 1
@@ -137,6 +141,8 @@ class TickProtocol:
         record = {'status': status, 'mode': self.mode, 'ticks': self.published,
                   'last_tick_s': seconds(last * self.period_ns),
                   'rejected_commands': self.rejected, 'safe_periods': self.safe_periods}
+        if self.rejected:
+            record['first_rejection'] = self.first_rejection
         if self.divergence is not None:
             d = self.divergence
             record['divergence'] = {'time_s': d.time_s, 'joint': d.joint,

@@ -44,7 +44,8 @@ Assumptions, each a choice where the paper is silent:
 
 Implementation of the hot loop: the state ``y = (q, theta, qd, thd, 1)`` and its four RK4
 slopes are rows of one tableau; everything linear (kinematics, motor side, spring torque,
-viscous friction, the held inputs through the constant ``1``) is one ``31 x 31`` matrix
+viscous friction, the held inputs through the constant ``1``) is one ``(5n+1)``-square matrix
+(31 x 31 for six joints)
 product, then one ``pin.aba`` call fills the link accelerations. Per sub-step: 4 ABA,
 4 matrix products, 4 small products for the stage states, no Python arithmetic on arrays
 and no allocation except the array ``pin.aba`` returns.
@@ -61,6 +62,7 @@ import numpy as np
 import pinocchio as pin
 from twin_common.params_file import ParamsError, read_node_params
 from twin_common.schema import JOINTS, Param, Schema
+from twin_description.arm import ElasticArm, arm_from_params
 from twin_description.robot_description import Payload, build_model
 from twin_description.structure import StructuralParams
 
@@ -124,11 +126,13 @@ PLANT_SCHEMA = Schema('plant', 'plant.', (
           'write the run record (JSON) here at exit; empty = none'),
 ))
 
-# State layout of the integration tableau (see the module docstring).
-_N = 6
-_Q, _TH, _QD, _THD, _ONE, _TAU = (slice(0, 6), slice(6, 12), slice(12, 18), slice(18, 24),
-                                  24, slice(25, 31))
-_WIDTH = 31
+
+
+def tableau_layout(n: int) -> tuple:
+    """Slices ``q, theta, qd, thd``, the index of the constant ``1``, the held-torque slice
+    and the width of the integration tableau of an ``n``-joint arm (module docstring)."""
+    return (slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n), slice(3 * n, 4 * n), 4 * n,
+            slice(4 * n + 1, 5 * n + 1), 5 * n + 1)
 
 
 class PlantConfigError(ParamsError):
@@ -186,10 +190,11 @@ class PlantConfig:
 
     def __post_init__(self):
         origin = self.origin
-        if not isinstance(self.structure, StructuralParams):
-            raise PlantConfigError(f'{origin}: structure: expected StructuralParams, found '
-                                   f'{type(self.structure).__name__}')
-        PLANT_SCHEMA.check_fields(self, origin, PlantConfigError, _N)
+        if not isinstance(self.structure, (StructuralParams, ElasticArm)):
+            raise PlantConfigError(f'{origin}: structure: expected StructuralParams or '
+                                   f'ElasticArm, found {type(self.structure).__name__}')
+        PLANT_SCHEMA.check_fields(self, origin, PlantConfigError,
+                                  len(self.structure.joint_names))
         if self.integrator != 'rk4' and np.any(self.friction_coulomb_nm > 0):
             # Its tanh is far from linear around qd = 0: the remainder would be stiff.
             raise PlantConfigError(f"{origin}: key 'plant.integrator': {self.integrator} "
@@ -255,7 +260,7 @@ class PlantConfig:
             A ``plant.*`` key is missing, unknown, mistyped or out of range, or the
             sub-step does not resolve the stiffest mode.
         """
-        structure = StructuralParams.from_params(params, origin)
+        structure = arm_from_params(params, origin)
         values = PLANT_SCHEMA.select(params, origin, PlantConfigError)
         mass, com, inertia = (PLANT_SCHEMA[f'plant.payload.{n}'].check(
             values.pop(f'payload_{n}'), origin, PlantConfigError)
@@ -312,6 +317,9 @@ class FlexibleJointPlant:
         self.config = config
         s = config.structure
         self.joint_names = s.joint_names
+        self._n = len(s.joint_names)
+        (self._Q, self._TH, self._QD, self._THD, self._ONE, self._TAU,
+         self._WIDTH) = tableau_layout(self._n)
         self.model = build_model(s, config.payload)
         self.data = self.model.createData()
         self._K = np.array(s.stiffness_nm_per_rad, dtype=float)
@@ -327,15 +335,15 @@ class FlexibleJointPlant:
         self._coulomb = np.array(config.friction_coulomb_nm, dtype=float)
         self._has_coulomb = bool(np.any(self._coulomb > 0))
         self._inv_velocity_scale = 1.0 / config.coulomb_velocity_scale_rad_s
-        self._A_torque = self._system_matrix(np.zeros(_N), locked=False)
+        self._A_torque = self._system_matrix(np.zeros(self._n), locked=False)
         self._A_brake = self._system_matrix(np.array(config.brake_damping_nms_per_rad),
                                             locked=False)
-        self._A_hold = self._system_matrix(np.zeros(_N), locked=True)
+        self._A_hold = self._system_matrix(np.zeros(self._n), locked=True)
         # Tableau rows: y, k1..k4; stage-state and final weights of classical RK4.
-        self._Y = np.zeros((5, _WIDTH))
-        self._stage = np.zeros(_WIDTH)
-        self._increment = np.zeros(_WIDTH)
-        self._friction = np.zeros(_N)
+        self._Y = np.zeros((5, self._WIDTH))
+        self._stage = np.zeros(self._WIDTH)
+        self._increment = np.zeros(self._WIDTH)
+        self._friction = np.zeros(self._n)
         self._exponential = config.integrator == 'exponential_rk4'
         if self._exponential:
             self._init_exponential(h)
@@ -346,11 +354,11 @@ class FlexibleJointPlant:
         self._c3 = np.array([1.0, 0.0, h / 2, 0.0, 0.0])
         self._c4 = np.array([1.0, 0.0, 0.0, h, 0.0])
         self._weights = np.array([h / 6, h / 3, h / 3, h / 6])
-        self._tau_ext = np.zeros(_N)
+        self._tau_ext = np.zeros(self._n)
         self._motor_side = config.disturbance_side == 'motor'
         self._has_tip_force = bool(np.any(config.tip_force_n != 0))
         self._tool_frame = self.model.getFrameId('tool0')
-        self._schedule = DisturbanceSchedule(_N)
+        self._schedule = DisturbanceSchedule(self._n)
         q0 = np.array(config.initial_q_rad, dtype=float)
         self.equilibrium_torque = self.gravity_torque(q0) - self.tip_force_torque(q0)
         self.equilibrium_torque.setflags(write=False)
@@ -359,21 +367,21 @@ class FlexibleJointPlant:
     def _system_matrix(self, motor_damping: np.ndarray, locked: bool) -> np.ndarray:
         K, D, inv_J = self._K, self._D, self._inv_J
         B = np.array(self.config.friction_viscous_nms_per_rad, dtype=float)
-        A = np.zeros((_WIDTH, _WIDTH))
-        eye = np.eye(_N)
-        A[_Q, _QD] = eye
+        A = np.zeros((self._WIDTH, self._WIDTH))
+        eye = np.eye(self._n)
+        A[self._Q, self._QD] = eye
         if not locked:
-            A[_TH, _THD] = eye
-            # J thdd = tau_m - K (th - q) - D (thd - qd) - B_m thd; tau_m / J in column _ONE.
-            A[_THD, _Q] = np.diag(K * inv_J)
-            A[_THD, _TH] = np.diag(-K * inv_J)
-            A[_THD, _QD] = np.diag(D * inv_J)
-            A[_THD, _THD] = np.diag(-(D + motor_damping) * inv_J)
-        # tau_link = K (th - q) + D (thd - qd) - B_v qd + tau_ext (column _ONE); ABA -> qdd.
-        A[_TAU, _Q] = np.diag(-K)
-        A[_TAU, _TH] = np.diag(K)
-        A[_TAU, _QD] = np.diag(-D - B)
-        A[_TAU, _THD] = np.diag(D)
+            A[self._TH, self._THD] = eye
+            # J thdd = tau_m - K (th - q) - D (thd - qd) - B_m thd; tau_m / J in column self._ONE.
+            A[self._THD, self._Q] = np.diag(K * inv_J)
+            A[self._THD, self._TH] = np.diag(-K * inv_J)
+            A[self._THD, self._QD] = np.diag(D * inv_J)
+            A[self._THD, self._THD] = np.diag(-(D + motor_damping) * inv_J)
+        # tau_link = K (th - q) + D (thd - qd) - B_v qd + tau_ext (column self._ONE); ABA -> qdd.
+        A[self._TAU, self._Q] = np.diag(-K)
+        A[self._TAU, self._TH] = np.diag(K)
+        A[self._TAU, self._QD] = np.diag(-D - B)
+        A[self._TAU, self._THD] = np.diag(D)
         return A
 
     # -- state ------------------------------------------------------------------------
@@ -387,15 +395,15 @@ class FlexibleJointPlant:
         y[:] = 0.0
         q = np.array(self.config.initial_q_rad if q is None else q, dtype=float)
         gravity = self.gravity_torque(q) - self.tip_force_torque(q)
-        y[_Q] = q
-        y[_TH] = q + gravity / self._K if theta is None else theta
-        y[_QD] = 0.0 if qd is None else qd
-        y[_THD] = 0.0 if thetad is None else thetad
-        y[_ONE] = 1.0
+        y[self._Q] = q
+        y[self._TH] = q + gravity / self._K if theta is None else theta
+        y[self._QD] = 0.0 if qd is None else qd
+        y[self._THD] = 0.0 if thetad is None else thetad
+        y[self._ONE] = 1.0
         self._tick = 0
         self._tau_motor = gravity
         self._safe = False
-        self._schedule = DisturbanceSchedule(_N)
+        self._schedule = DisturbanceSchedule(self._n)
         self._check(0)
 
     @property
@@ -415,33 +423,33 @@ class FlexibleJointPlant:
     @property
     def q(self) -> np.ndarray:
         """Link angles [rad]."""
-        return self._Y[0, _Q].copy()
+        return self._Y[0, self._Q].copy()
 
     @property
     def qd(self) -> np.ndarray:
         """Link velocities [rad/s]."""
-        return self._Y[0, _QD].copy()
+        return self._Y[0, self._QD].copy()
 
     @property
     def theta(self) -> np.ndarray:
         """Motor angles (joint side of the gear) [rad]."""
-        return self._Y[0, _TH].copy()
+        return self._Y[0, self._TH].copy()
 
     @property
     def thetad(self) -> np.ndarray:
         """Motor velocities [rad/s]."""
-        return self._Y[0, _THD].copy()
+        return self._Y[0, self._THD].copy()
 
     @property
     def state(self) -> np.ndarray:
-        """``(q, theta, qd, thd)``, shape (24,)."""
-        return self._Y[0, :24].copy()
+        """``(q, theta, qd, thd)``, shape (4 n,)."""
+        return self._Y[0, :4 * self._n].copy()
 
     @property
     def joint_torque(self) -> np.ndarray:
         """Measured joint (spring) torque ``K (theta - q) + D (thd - qd)`` [N m]."""
         y = self._Y[0]
-        return self._K * (y[_TH] - y[_Q]) + self._D * (y[_THD] - y[_QD])
+        return self._K * (y[self._TH] - y[self._Q]) + self._D * (y[self._THD] - y[self._QD])
 
     @property
     def tau_motor(self) -> np.ndarray:
@@ -464,7 +472,7 @@ class FlexibleJointPlant:
         """``J_tool(q)^T F`` [N m]: the joint torques of ``plant.tip_force_n`` at ``tool0``
         (zero without a tip force)."""
         if not self._has_tip_force:
-            return np.zeros(_N)
+            return np.zeros(self._n)
         jacobian = pin.computeFrameJacobian(self.model, self.data, np.asarray(q, dtype=float),
                                             self._tool_frame,
                                             pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
@@ -481,11 +489,11 @@ class FlexibleJointPlant:
         ``spring = (theta - q)' K (theta - q) / 2``, ``gravity = U(q)`` (Pinocchio's
         potential energy, zero at height 0 of ``base_link``)."""
         y = self._Y[0]
-        q, qd = y[_Q].copy(), y[_QD].copy()
-        deflection = y[_TH] - y[_Q]
+        q, qd = y[self._Q].copy(), y[self._QD].copy()
+        deflection = y[self._TH] - y[self._Q]
         return {
             'link_kinetic': float(pin.computeKineticEnergy(self.model, self.data, q, qd)),
-            'rotor_kinetic': float(0.5 * np.dot(self._J * y[_THD], y[_THD])),
+            'rotor_kinetic': float(0.5 * np.dot(self._J * y[self._THD], y[self._THD])),
             'spring': float(0.5 * np.dot(self._K * deflection, deflection)),
             'gravity': float(pin.computePotentialEnergy(self.model, self.data, q)),
         }
@@ -530,12 +538,12 @@ class FlexibleJointPlant:
             The state left its bounds during the period.
         """
         tau = np.asarray(tau_motor, dtype=float)
-        if tau.shape != (_N,):
-            raise CommandError(f'tau_motor: expected shape ({_N},), found {tau.shape}')
+        if tau.shape != (self._n,):
+            raise CommandError(f'tau_motor: expected shape ({self._n},), found {tau.shape}')
         if not np.all(np.isfinite(tau)):
             raise CommandError(f'tau_motor: expected finite values, found {tau}')
         A = self._A_torque
-        A[_THD, _ONE] = tau * self._inv_J
+        A[self._THD, self._ONE] = tau * self._inv_J
         self._tau_motor = tau.copy()
         self._safe = False
         self._advance(A)
@@ -544,11 +552,11 @@ class FlexibleJointPlant:
         """Integrate one period in the configured safe mode (``brake`` or ``hold``)."""
         if self.config.safe_mode == 'hold':
             A = self._A_hold
-            self._Y[0, _THD] = 0.0
+            self._Y[0, self._THD] = 0.0
         else:
             A = self._A_brake
-            A[_THD, _ONE] = 0.0
-        self._tau_motor = np.zeros(_N)
+            A[self._THD, self._ONE] = 0.0
+        self._tau_motor = np.zeros(self._n)
         self._safe = True
         self._advance(A)
 
@@ -556,12 +564,12 @@ class FlexibleJointPlant:
         external = self._schedule.torque_at_ns(self._tick * self._period_ns, self._tau_ext)
         if self._motor_side:  # J thdd = tau_m + tau_ext - ... (not with the shaft locked)
             if A is not self._A_hold:
-                A[_THD, _ONE] += external * self._inv_J
-            A[_TAU, _ONE] = 0.0
+                A[self._THD, self._ONE] += external * self._inv_J
+            A[self._TAU, self._ONE] = 0.0
         else:
-            A[_TAU, _ONE] = external
+            A[self._TAU, self._ONE] = external
         if self._has_tip_force:  # J_tool(q_k)^T F, held over the period like tau_ext
-            A[_TAU, _ONE] += self.tip_force_torque(self._Y[0, _Q])
+            A[self._TAU, self._ONE] += self.tip_force_torque(self._Y[0, self._Q])
         if self._rosenbrock:
             self._integrate_rosenbrock(A)
         elif self._exponential:
@@ -570,7 +578,7 @@ class FlexibleJointPlant:
             self._integrate_coulomb(A)
         else:
             self._integrate(A)
-        self._Y[0, _TAU] = 0.0
+        self._Y[0, self._TAU] = 0.0
         self._tick += 1
         self._check(self._tick)
 
@@ -582,9 +590,9 @@ class FlexibleJointPlant:
         y0, k1, k2, k3, k4 = Y
         slopes = Y[1:]
         c2, c3, c4, weights = self._c2, self._c3, self._c4, self._weights
-        q0, v0, qs, vs = y0[_Q], y0[_QD], ys[_Q], ys[_QD]
-        a1, a2, a3, a4 = k1[_QD], k2[_QD], k3[_QD], k4[_QD]
-        t1, t2, t3, t4 = k1[_TAU], k2[_TAU], k3[_TAU], k4[_TAU]
+        q0, v0, qs, vs = y0[self._Q], y0[self._QD], ys[self._Q], ys[self._QD]
+        a1, a2, a3, a4 = k1[self._QD], k2[self._QD], k3[self._QD], k4[self._QD]
+        t1, t2, t3, t4 = k1[self._TAU], k2[self._TAU], k3[self._TAU], k4[self._TAU]
         for _ in range(self._substeps):
             dot(A, y0, out=k1)
             copyto(a1, aba(model, data, q0, v0, t1))
@@ -610,8 +618,8 @@ class FlexibleJointPlant:
         y0 = Y[0]
         slopes = Y[1:]
         c2, c3, c4, weights = self._c2, self._c3, self._c4, self._weights
-        q0, v0, qs, vs = y0[_Q], y0[_QD], ys[_Q], ys[_QD]
-        stages = [(k, k[_QD], k[_TAU]) for k in Y[1:]]
+        q0, v0, qs, vs = y0[self._Q], y0[self._QD], ys[self._Q], ys[self._QD]
+        stages = [(k, k[self._QD], k[self._TAU]) for k in Y[1:]]
         for _ in range(self._substeps):
             for i, (k, a, t) in enumerate(stages):
                 if i == 0:
@@ -630,18 +638,18 @@ class FlexibleJointPlant:
             y0 += incr
 
     def _init_exponential(self, h: float) -> None:
-        w = _ONE + 1  # the exponential integrator's state (q, theta, qd, thd, 1)
+        w = self._ONE + 1  # the exponential integrator's state (q, theta, qd, thd, 1)
         self._h = h
         self._L = np.zeros((w, w))
         # Rows 0-5: tau_link (linear part); rows 6-11: L's qdd rows. One product gives both.
-        self._TL = np.zeros((2 * _N, w))
+        self._TL = np.zeros((2 * self._n, w))
         self._z = np.zeros(w)
         self._E1y, self._E2y, self._t25 = np.zeros(w), np.zeros(w), np.zeros(w)
-        self._k = np.zeros((4, _N))
-        self._w12 = np.zeros(2 * _N)
-        self._lower = np.tril_indices(_N, -1)
+        self._k = np.zeros((4, self._n))
+        self._w12 = np.zeros(2 * self._n)
+        self._lower = np.tril_indices(self._n, -1)
         sigma = np.ones(w)
-        sigma[_QD] = sigma[_THD] = math.sqrt(float(np.max(self._K * self._inv_J)))
+        sigma[self._QD] = sigma[self._THD] = math.sqrt(float(np.max(self._K * self._inv_J)))
         self._expm_scale = np.outer(1.0 / sigma, sigma) * (h / 2)  # S^-1 (.) S h/2
         self._expm_unscale = np.outer(sigma, 1.0 / sigma)  # S (.) S^-1
 
@@ -659,30 +667,31 @@ class FlexibleJointPlant:
         ``y3 = E_1/2 y + h/2 k2``, ``y4 = E y + h E_1/2 k3``,
         ``y+ = E y + h/6 (E k1 + 2 E_1/2 (k2 + k3) + k4)``. One ABA per stage.
         """
-        model, data, h, n = self.model, self.data, self._h, _N
-        y = self._Y[0, :_ONE + 1]
+        model, data, h, n = self.model, self.data, self._h, self._n
+        y = self._Y[0, :self._ONE + 1]
         TL, L = self._TL, self._L
-        TL[:n] = A[_TAU, :_ONE + 1]
-        Minv = pin.computeMinverse(model, data, y[_Q])  # upper triangle filled
+        TL[:n] = A[self._TAU, :self._ONE + 1]
+        Minv = pin.computeMinverse(model, data, y[self._Q])  # upper triangle filled
         Minv[self._lower] = Minv.T[self._lower]
-        gravity = pin.computeGeneralizedGravity(model, data, y[_Q])
-        L[:] = A[:_ONE + 1, :_ONE + 1]
-        np.dot(Minv, TL[:n], out=L[_QD])
-        L[_QD, _ONE] -= Minv @ gravity
-        TL[n:] = L[_QD]
+        gravity = pin.computeGeneralizedGravity(model, data, y[self._Q])
+        L[:] = A[:self._ONE + 1, :self._ONE + 1]
+        np.dot(Minv, TL[:n], out=L[self._QD])
+        L[self._QD, self._ONE] -= Minv @ gravity
+        TL[n:] = L[self._QD]
         # exp(L h/2) = S exp(S^-1 L S h/2) S^-1: the similarity S (velocities scaled by
         # the joint frequency) balances L, so expm needs fewer squarings.
         E1 = expm(L * self._expm_scale) * self._expm_unscale
         E2 = E1 @ E1
-        E1q_h2, E1q_h, E1q_h3 = (E1[:, _QD] * (h / 2), E1[:, _QD] * h, E1[:, _QD] * (h / 3))
-        E2q_h6 = E2[:, _QD] * (h / 6)
+        E1q = E1[:, self._QD]
+        E1q_h2, E1q_h, E1q_h3 = E1q * (h / 2), E1q * h, E1q * (h / 3)
+        E2q_h6 = E2[:, self._QD] * (h / 6)
         z, E1y, E2y, t25, w = self._z, self._E1y, self._E2y, self._t25, self._w12
         k1, k2, k3, k4 = self._k
         tau, lin = w[:n], w[n:]
         dot, subtract, aba = np.dot, np.subtract, pin.aba
-        yq, yv, zq, zv = y[_Q], y[_QD], z[_Q], z[_QD]
+        yq, yv, zq, zv = y[self._Q], y[self._QD], z[self._Q], z[self._QD]
         for _ in range(self._substeps):
-            # k = N(state) = ABA(q, qd, tau_link) - L_qdd state (z[_ONE] = 1 carries G_k).
+            # k = N(state) = ABA(q, qd, tau_link) - L_qdd state (z[self._ONE] = 1 carries G_k).
             dot(TL, y, out=w)
             subtract(aba(model, data, yq, yv, tau), lin, out=k1)
             dot(E1, y, out=E1y)
@@ -707,16 +716,17 @@ class FlexibleJointPlant:
             yv += (h / 6) * k4
 
     def _init_rosenbrock(self, h: float) -> None:
-        w = _ONE + 1
+        w, m = self._ONE + 1, 4 * self._n
         self._h = h
         self._gamma_h = rosenbrock.GAMMA * h
-        self._lu, self._pivots = np.zeros((24, 24)), np.zeros(24, dtype=np.int64)
-        self._rw_s1, self._rw_s2 = np.zeros(_WIDTH), np.zeros(_WIDTH)
+        self._lu, self._pivots = np.zeros((m, m)), np.zeros(m, dtype=np.int64)
+        self._rw_s1, self._rw_s2 = np.zeros(self._WIDTH), np.zeros(self._WIDTH)
         self._rw_z = np.zeros(w)
-        self._rw_k1, self._rw_k2 = np.zeros(24), np.zeros(24)
+        self._rw_k1, self._rw_k2 = np.zeros(m), np.zeros(m)
         y, z = self._Y[0], self._rw_z
+        Q, QD, TAU = self._Q, self._QD, self._TAU
         # Views made once: the hot loop passes them to pin.aba without slicing.
-        self._rw_views = (y[_Q], y[_QD], z[_Q], z[_QD], self._rw_s1[_TAU], self._rw_s2[_TAU])
+        self._rw_views = (y[Q], y[QD], z[Q], z[QD], self._rw_s1[TAU], self._rw_s2[TAU])
 
     def _integrate_rosenbrock(self, A: np.ndarray) -> None:
         """One period of ROS2 (:mod:`twin_plant.rosenbrock`): ``W`` factored once, then per
@@ -733,14 +743,15 @@ class FlexibleJointPlant:
             stage2(lu, pivots, s2, aba(model, data, zq, zv, t2), h, y, k1, k2, s1, A)
 
     def _check(self, tick: int) -> None:
-        y = self._Y[0, :24]
+        n = self._n
+        y = self._Y[0, :4 * n]
         if rosenbrock.state_within(y, self._max_position, self._max_velocity):
             return
         names = ('q', 'theta', 'qd', 'thetad')
         bounds = (self._max_position, self._max_position, self._max_velocity,
                   self._max_velocity)
         for block in range(4):
-            values = y[6 * block:6 * block + 6]
+            values = y[n * block:n * block + n]
             for i, value in enumerate(values):
                 if not np.isfinite(value) or abs(value) > bounds[block]:
                     raise PlantDivergenceError(tick * self._period_s, self.joint_names[i],

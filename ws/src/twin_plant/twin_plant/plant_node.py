@@ -58,7 +58,7 @@ from twin_common.ros.node import run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
 from twin_common.ros.stamps import stamp_ns, time_msg
-from twin_description.ros_params import declare_structure
+from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from twin_plant.command import CommandError, CommandParser
@@ -83,7 +83,7 @@ class PlantNode(Node):
     def __init__(self, argv: list[str] | None = None):
         super().__init__(NODE_NAME)
         origin = params_origin(NODE_NAME, sys.argv if argv is None else argv)
-        structure = declare_structure(self)
+        structure = declare_arm(self)
         values = declare_schema(self, PLANT_SCHEMA)
         reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS, argv=argv)
         self.config = PlantConfig.from_params({**structure.to_params(), **values}, origin)
@@ -227,7 +227,7 @@ class PlantNode(Node):
         except CommandError as exc:
             problem = str(exc)
         if problem is not None:
-            if protocol.reject():
+            if protocol.reject(problem):
                 keep = ('still waiting for a valid one' if protocol.mode == 'lockstep' else
                         'keeping the last valid one')
                 self.get_logger().warning(f'rejected /effort_command: {problem} ({keep}; '

@@ -7,6 +7,8 @@ import sys
 
 from twin_bringup.bag import bag_info, format_info
 
+from twin_analysis.robot_args import add_robot_arguments, robot_from_args
+
 CONTROLLER_MODES = ('conventional', 'regression')
 STORAGES = ('mcap', 'sqlite3')
 
@@ -29,6 +31,13 @@ def add_parser(subparsers) -> None:
                         help='free-running real-time plant instead of lockstep')
     launch.add_argument('--param-file', dest='extra', action='append', type=Path, default=[],
                         help='an extra params file applied last (repeatable)')
+    add_robot_arguments(launch)
+    launch.add_argument('--controller-node', default=None, metavar='EXECUTABLE',
+                        help='run this node in place of the built-in controller (any node '
+                        'honouring docs/CONTRACTS.md, e.g. pd_gravity_node of twin_examples)')
+    launch.add_argument('--foxglove', nargs='?', type=int, const=8765, default=None,
+                        metavar='PORT', help='serve the run to Foxglove on '
+                        'ws://127.0.0.1:PORT (default 8765)')
     launch.set_defaults(func=_launch)
 
     record = subparsers.add_parser('record', help='record topics of a running graph')
@@ -71,10 +80,21 @@ def _launch(args) -> int:
         raise ValueError(f'--record {args.record}: exists already, not overwriting')
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f'--duration: expected > 0, found {args.duration}')
-    files = param_files(args.params, args.scenario, args.extra)
+    files = param_files(args.params, args.scenario, args.extra, robot_from_args(args))
     launcher = GraphLauncher(LaunchOptions(files, args.controller, args.duration, args.record,
-                                           args.storage, args.realtime))
-    result = launcher.run()
+                                           args.storage, args.realtime,
+                                           controller_node=args.controller_node))
+    bridge = None
+    if args.foxglove is not None:
+        from twin_analysis.foxglove_node import BackgroundBridge
+
+        bridge = BackgroundBridge('127.0.0.1', args.foxglove)
+        print(f'[twin launch] Foxglove: ws://127.0.0.1:{bridge.port}/', file=sys.stderr)
+    try:
+        result = launcher.run()
+    finally:
+        if bridge is not None:
+            bridge.stop()
     if result.exit_code == 0:
         print(f'[twin launch] done: {result.ticks} ticks, {result.sim_s:.3f} s sim in '
               f'{result.wall_s:.2f} s wall (real-time factor {result.rtf:.2f})',
