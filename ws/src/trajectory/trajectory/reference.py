@@ -225,7 +225,8 @@ class ReferenceConfig:
     def from_params(cls, params: Mapping[str, Any], origin: str = '<params>'
                     ) -> 'ReferenceConfig':
         """Build from a flat parameter dictionary (names ``reference.*``, see
-        ``config/reference.yaml``); ``joint_names`` comes from the structural set if present.
+        ``config/reference.yaml``); ``joint_names`` comes from the arm (``robot.*``, see
+        :func:`twin_description.arm.arm_from_params`) or the structural set if present.
 
         Flat lists are row-major: ``reference.waypoints_rad`` holds ``n x J`` values. A limit
         may be one value for all joints.
@@ -236,7 +237,12 @@ class ReferenceConfig:
             A key is missing or malformed; the message names ``origin`` and the key.
         """
         REFERENCE_SCHEMA.select(params, origin, ReferenceConfigError, optional=_OPTIONAL)
-        names = tuple(str(n) for n in params.get(KEY_JOINT_NAMES, DEFAULT_JOINT_NAMES))
+        if params.get('robot.urdf_file'):
+            from twin_description.arm import arm_from_params
+
+            names = arm_from_params(params, origin).joint_names
+        else:
+            names = tuple(str(n) for n in params.get(KEY_JOINT_NAMES, DEFAULT_JOINT_NAMES))
         n_joints = max(len(names), 1)
 
         def rows(key: str) -> np.ndarray | None:

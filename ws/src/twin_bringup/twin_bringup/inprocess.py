@@ -35,7 +35,7 @@ from trajectory.reference import ReferenceConfig, ReferenceGenerator, ReferenceT
 from twin_common.params_file import ParamsError, read_node_params
 from twin_common.stamps import seconds
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
-from twin_description.structure import StructuralParams
+from twin_description.arm import arm_from_params
 from twin_plant.lockstep import TickProtocol
 from twin_plant.plant import FlexibleJointPlant, PlantConfig
 
@@ -130,7 +130,7 @@ def build_cores(param_files: Iterable[str | Path], controller_mode: str | None =
     flat = read_node_params(files, 'controller_node')
     if controller_mode is not None:
         flat['controller.mode'] = controller_mode
-    structure = StructuralParams.from_params(flat, origin)
+    structure = arm_from_params(flat, origin)
     controller_config = ControllerConfig.from_params(flat, structure, origin)
     if plant_config.period_ns != round(controller_config.control_period_s * 1e9):
         raise ParamsError(f"{origin}: key controller.control_period_s: expected the plant's "
@@ -184,7 +184,7 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
     if isinstance(disturbance, Disturbance):
         plant.set_disturbance(disturbance.joint - 1, disturbance.torque_nm, disturbance.start_s,
                               disturbance.duration_s)
-    arrays = {name: np.zeros((n, 6)) for name in (
+    arrays = {name: np.zeros((n, len(plant.joint_names))) for name in (
         'q', 'qd', 'joint_torque', 'theta', 'thetad', 'q_des', 'qd_des', 'qdd_des', 'tau_cmd',
         'disturbance', 'theta_norm', 'adapting', 'tau_reg')}
     t = np.zeros(n)

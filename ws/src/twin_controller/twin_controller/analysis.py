@@ -85,12 +85,13 @@ class LoopGains:
     kp: np.ndarray
     kv: np.ndarray
     ki: np.ndarray
-    motor_damping_nms_per_rad: np.ndarray = field(default_factory=lambda: np.zeros(_N))
-    adaptive_stiffness_nm_per_rad: np.ndarray = field(default_factory=lambda: np.zeros(_N))
-    adaptive_damping_nms_per_rad: np.ndarray = field(default_factory=lambda: np.zeros(_N))
+    motor_damping_nms_per_rad: np.ndarray = 0.0
+    adaptive_stiffness_nm_per_rad: np.ndarray = 0.0
+    adaptive_damping_nms_per_rad: np.ndarray = 0.0
     rotor_inertia_in_model: bool = True
 
     def __post_init__(self):
+        n = np.size(self.kp)  # the joints of the arm (kp has one gain per joint)
         for name in (
             'kp',
             'kv',
@@ -99,7 +100,7 @@ class LoopGains:
             'adaptive_stiffness_nm_per_rad',
             'adaptive_damping_nms_per_rad',
         ):
-            value = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (_N,)).copy()
+            value = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), (n,)).copy()
             if not np.all(np.isfinite(value)):
                 raise AnalysisError(f'{name}: expected finite values, found {value}')
             object.__setattr__(self, name, value)
@@ -111,7 +112,7 @@ class LoopGains:
             kp=config.kp,
             kv=config.kv,
             ki=config.ki,
-            motor_damping_nms_per_rad=getattr(config, 'motor_damping_nms_per_rad', np.zeros(_N)),
+            motor_damping_nms_per_rad=getattr(config, 'motor_damping_nms_per_rad', 0.0),
             rotor_inertia_in_model=bool(config.rotor_inertia_in_model),
         )
 
@@ -385,8 +386,9 @@ def open_loop(
     import pinocchio as pin
 
     q0 = np.asarray(q0, dtype=float)
-    if q0.shape != (_N,) or not np.all(np.isfinite(q0)):
-        raise AnalysisError(f'q0: expected {_N} finite angles, found {q0}')
+    n = len(structure.joint_names)
+    if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+        raise AnalysisError(f'q0: expected {n} finite angles, found {q0}')
     if not period_s > 0:
         raise AnalysisError(f'period_s: expected > 0, found {period_s}')
     payload = payload or Payload()
@@ -394,7 +396,7 @@ def open_loop(
     D = np.asarray(structure.damping_nms_per_rad, dtype=float)
     J = np.asarray(structure.rotor_inertia_kgm2, dtype=float)
     Bv = (
-        np.zeros(_N)
+        np.zeros(n)
         if friction_viscous_nms_per_rad is None
         else np.asarray(friction_viscous_nms_per_rad, dtype=float)
     )
@@ -425,7 +427,6 @@ def open_loop(
 
     H = _jacobian(static_ctrl, q0)
 
-    n = _N
     Minv = np.linalg.inv(M0)
     Kd, Dd, Jinv = np.diag(K), np.diag(D), np.diag(1.0 / J)
     A = np.zeros((4 * n, 4 * n))
@@ -475,7 +476,7 @@ def close_loop(
     """
     if delay_ticks not in (0, 1):
         raise AnalysisError(f'delay_ticks: expected 0 or 1, found {delay_ticks}')
-    n, ts, Mc = _N, plant.period_s, plant.Mc
+    n, ts, Mc = plant.Mc.shape[0], plant.period_s, plant.Mc
     with np.errstate(divide='ignore', invalid='ignore'):
         e_int_hold = np.where(
             gains.ki > 0, plant.a_star / gains.ki, np.where(np.abs(plant.a_star) > 0, np.inf, 0.0)

@@ -31,7 +31,7 @@ the structural set, ``K, D, J`` from it).
 """
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 import xml.etree.ElementTree as ET
 
@@ -191,6 +191,8 @@ class ElasticArm:
     effort_limit_nm: np.ndarray
     gravity_m_s2: float = 9.81
     origin: str = field(default='<arm>', compare=False)
+    urdf_file: str = ''
+    joints_file: str = ''
 
     @property
     def n_joints(self) -> int:
@@ -221,6 +223,12 @@ class ElasticArm:
         tree = TfTree(self.urdf)
         return tree.movable_frames()[tree.joint_names.index(self.joint_names[-1])][1]
 
+    def to_params(self) -> dict:
+        """The ``robot.*`` parameters this arm was read from (:func:`arm_from_params`)."""
+        if not self.urdf_file:
+            raise ArmError(f'{self.robot}: not read from files (no robot.* parameters)')
+        return {'robot.urdf_file': self.urdf_file, 'robot.joints_file': self.joints_file}
+
     def build_model(self):
         """The Pinocchio model (the N elastic joints; locked joints fixed)."""
         return model_from_urdf(self.urdf, self.gravity_m_s2)
@@ -248,7 +256,9 @@ class ElasticArm:
             ) from None
         except yaml.YAMLError as exc:
             raise ArmError(f'{joints_path}: not valid YAML ({exc})') from None
-        return cls.from_spec(urdf, spec, f'{urdf_path}', f'{joints_path}')
+        arm = cls.from_spec(urdf, spec, f'{urdf_path}', f'{joints_path}')
+        return replace(arm, urdf_file=str(urdf_path.resolve()),
+                       joints_file=str(joints_path.resolve()))
 
     @classmethod
     def from_spec(

@@ -12,6 +12,7 @@ a node class may provide, read by duck typing:
 
 from collections.abc import Callable
 import sys
+import traceback
 
 import rclpy
 from rclpy.exceptions import ParameterUninitializedException
@@ -76,6 +77,9 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
             code = int(done.result() or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal end
+    except Exception:  # a bug: show it (the sys.exit below would swallow it as exit 0)
+        traceback.print_exc()
+        code = 1
     finally:
         if executor is not None:
             executor.shutdown()

@@ -20,9 +20,15 @@ controller_node:
       mode: conventional
       # error dynamics (s + 20)^3, as for the paper's arm; far below the elastic modes
       # (>= 250 rad/s with K = 7000 N m/rad, docs/foxglove.md)
+      # (the package defaults are the paper arm's, designed in twin_controller/README.md)
       kp: [1200.0, 1200.0, 1200.0, 1200.0, 1200.0, 1200.0, 1200.0]
       kv: [60.0, 60.0, 60.0, 60.0, 60.0, 60.0, 60.0]
       ki: [8000.0, 8000.0, 8000.0, 8000.0, 8000.0, 8000.0, 8000.0]
+      # The flexible-joint term -B_c (thd - qd) (twin_controller README): with D = 1 N m s/rad
+      # the elastic modes have damping ratios near 0.02, and without B_c the loop oscillates
+      # at the torque limits (measured in-process: |theta - q| up to 0.4 rad); with it the
+      # 1.5 s move is tracked within 1e-4 rad.
+      motor_damping: [20.0, 20.0, 20.0, 20.0, 8.0, 8.0, 8.0]
       gamma_joint_scale: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       torque_limit_nm: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]   # the URDF's effort limits
       integral_limit: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
