@@ -13,6 +13,7 @@
 import json
 from pathlib import Path
 import subprocess
+import sys
 
 from conftest import ROOT, TWIN, domain_env, hold_ros_domain
 import numpy as np
@@ -104,15 +105,13 @@ def test_panda_runs_lockstep_bounded_with_tf_at_every_tick(panda_bag):
 
 
 def _modes(signals: np.ndarray, period_s: float, order: int) -> np.ndarray:
-    """Continuous-time poles ``s`` of a multichannel free response (matrix pencil):
-    ``signals`` (n, c) sampled at ``period_s``; ``order`` modes kept (complex poles)."""
-    n = signals.shape[0]
-    rows = n // 2
-    H = np.hstack([np.lib.stride_tricks.sliding_window_view(signals[:, c], rows + 1)
-                   for c in range(signals.shape[1])])  # (n - rows, (rows + 1) c)
-    H = np.vstack([np.lib.stride_tricks.sliding_window_view(signals[:, c], n - rows).T
-                   for c in range(signals.shape[1])]).T
-    Y0, Y1 = H[:-1], H[1:]
+    """Continuous-time poles ``s = ln(z) / Ts`` of a multichannel free response by the
+    matrix pencil method: ``signals`` (n, c), ``order`` singular values kept."""
+    window = signals.shape[0] // 2
+    hankels = [np.lib.stride_tricks.sliding_window_view(signals[:, c], window + 1)
+               for c in range(signals.shape[1])]
+    Y0 = np.hstack([h[:, :-1] for h in hankels]).T
+    Y1 = np.hstack([h[:, 1:] for h in hankels]).T
     U, S, Vt = np.linalg.svd(Y0, full_matrices=False)
     U, S, V = U[:, :order], S[:order], Vt[:order].T
     z = np.linalg.eigvals(np.diag(1 / S) @ U.T @ Y1 @ V)
@@ -120,23 +119,104 @@ def _modes(signals: np.ndarray, period_s: float, order: int) -> np.ndarray:
 
 
 def test_panda_ringing_has_the_linearised_closed_loop_frequencies(panda_bag):
-    """After the pulse the arm rings on its elastic joints; the frequencies identified from
-    the bag (matrix pencil on theta - q of all joints) equal the eigenfrequencies of the
-    closed loop linearised at the held pose (twin_controller.analysis with the Panda's K, D,
-    J, M(q0) and its gains) within 1 %."""
+    """After the pulse the arm rings on its elastic joints. The frequencies identified from
+    the bag (matrix pencil on theta - q of the seven joints) equal, within 1 %, the
+    eigenfrequencies of the closed loop linearised at the held pose: K, D, J of the joints
+    file, M(q0) of the URDF, the controller's gains and motor damping, zero-order hold
+    (twin_controller.analysis)."""
     from twin_bringup.bag import read_topics
-    from twin_controller.analysis import close_loop, open_loop
-    from twin_description.arm import ElasticArm
+    from twin_bringup.scenarios import param_files
+    from twin_common.params_file import read_node_params
+    from twin_controller.analysis import LoopGains, linearise
     from twin_controller.computed_torque import ControllerConfig
+    from twin_description.arm import ElasticArm, robot_files
 
-    arm = ElasticArm.from_files(PANDA / 'panda.urdf', PANDA / 'panda_joints.yaml')
-    series = read_topics(panda_bag, ['/joint_states', '/motor_states'])
+    files = robot_files('panda')
+    arm = ElasticArm.from_files(files.urdf, files.joints)
+    config = ControllerConfig.from_params(
+        read_node_params(param_files(None, 'no_load', (), (files, arm)), 'controller_node'), arm)
+    series = read_topics(panda_bag, ['/joint_states', '/motor_states', '/reference'])
+    q0 = series['/reference'].position[-1]
+    loop = linearise(arm, q0, LoopGains.from_config(config), 1e-3,
+                     friction_viscous_nms_per_rad=arm.friction_viscous_nms_per_rad)
+    s = np.log(np.linalg.eigvals(loop.A).astype(complex)) / 1e-3
+    predicted = np.sort(np.abs(s[(s.imag > 0) & (np.abs(s) > 100)]))
+    assert predicted.size == 7, predicted  # one elastic mode per joint
     t = series['/joint_states'].t
-    window = t >= PULSE_AT_S + PULSE_S + 0.01
+    window = t >= PULSE_AT_S + PULSE_S + 0.003
     deflection = (series['/motor_states'].position - series['/joint_states'].position)[window]
     deflection -= deflection.mean(axis=0)
-    identified = _modes(deflection / np.std(deflection, axis=0), 1e-3, 14)
-    ringing = identified[(identified.imag > 100) & (-identified.real / abs(identified) < 0.2)]
-    q0 = read_topics(panda_bag, ['/reference'])['/reference'].position[-1]
-    del close_loop, open_loop, ControllerConfig, arm, q0
-    assert ringing.size >= 1
+    identified = _modes(deflection / deflection.std(axis=0), 1e-3, 28)
+    identified = np.abs(identified[identified.imag > 0])
+    nearest = np.array([identified[np.argmin(np.abs(identified - w))] for w in predicted])
+    np.testing.assert_allclose(nearest, predicted, rtol=0.01)
+    # The rotor-on-spring frequencies sqrt(K/J) of the joints file set the scale (the link
+    # inertia and the controller move them up): 265 rad/s (joints 1-4), 592 rad/s (5-7).
+    assert predicted.min() > np.sqrt(7000 / 0.1) * 0.9
+
+
+# --- your controller ---------------------------------------------------------------------
+PAPER_NAMES = tuple(f'joint{i}' for i in range(1, 7))
+TEMPLATE_S = 1.0
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_template_controller_runs_in_place_of_the_built_in_one(env, tmp_path, mode):
+    """twin_examples' pd_gravity_node as --controller-node, lockstep and real time: the run
+    completes, no command is rejected, and its bag passes the built-in's checks."""
+    bag = tmp_path / 'bag'
+    run = launch(env, bag, '--controller-node', 'pd_gravity_node', '--duration',
+                 str(TEMPLATE_S), *(['--realtime'] if mode == 'realtime' else []))
+    record = json.loads((tmp_path / 'bag.logs' / 'plant_run.json').read_text())
+    assert record['status'] == 'complete' and record['rejected_commands'] == 0, record
+    log = (tmp_path / 'bag.logs' / 'controller_node.log').read_text()
+    assert 'PD + gravity on 6 joints' in log, log  # the template, not the built-in controller
+    if mode == 'lockstep':
+        check_run_bag(bag, TEMPLATE_S, PAPER_NAMES, max_error_rad=0.2)
+        assert record['safe_periods'] == 0
+    else:  # real time: every tick published, the bag holds what the recorder received
+        from twin_bringup.bag import bag_info
+
+        counts = {t.name: t.count for t in bag_info(bag).topics}
+        assert counts['/joint_states'] == round(TEMPLATE_S / 1e-3), (counts, run.stderr[-500:])
+        assert counts['/tf'] == counts['/joint_states']
+
+
+def test_a_controller_that_breaks_the_contract_fails_the_run_with_the_reason(env, tmp_path):
+    """A node that answers each tick with other joint names: the launch fails fast, saying
+    which names it sent and which the arm has."""
+    bad = tmp_path / 'bad_controller'
+    bad.write_text(f"""#!{sys.executable}
+import rclpy
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+rclpy.init()
+node = Node('bad')
+pub = node.create_publisher(JointState, '/effort_command', 10)
+def on_state(msg):
+    pub.publish(JointState(header=msg.header, name=['a', 'b'], effort=[0.0, 0.0]))
+node.create_subscription(JointState, '/joint_states', on_state, 10)
+node.create_subscription(JointTrajectory, '/reference', lambda m: None, 10)
+try:
+    rclpy.spin(node)
+except Exception:
+    pass
+""")
+    bad.chmod(0o755)
+    run = launch(env, None, '--controller-node', str(bad), '--duration', '0.5', check=False)
+    assert run.returncode == 1, run.stderr[-2000:]
+    assert "the controller breaks the contract: /effort_command names ['a', 'b'], expected " \
+        "each of ['joint1'" in run.stderr, run.stderr[-2000:]
+
+
+def test_bad_robot_files_name_the_joint(env, tmp_path):
+    joints = tmp_path / 'joints.yaml'
+    joints.write_text((PANDA / 'panda_joints.yaml').read_text().replace('panda_joint7:',
+                                                                        'panda_joint9:'))
+    run = launch(env, None, '--robot', str(PANDA / 'panda.urdf'), '--joints', str(joints),
+                 check=False)
+    assert run.returncode == 2
+    assert "joint 'panda_joint9': not in the URDF" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1
