@@ -204,6 +204,34 @@ def _receive(port: int, process, timeout_s: float, enough) -> tuple[dict, dict]:
     )
 
 
+def test_bag_opened_with_mcap_has_tf_for_every_link_at_every_tick(bag):
+    """The recorder writes /tf from forward kinematics at every /joint_states tick (read
+    here with the ``mcap`` library, decoded with rosbags), and /tf_static once."""
+    from mcap.reader import make_reader
+    from twin_bringup.bag import TYPESTORE, read_topics
+
+    joint_stamps = read_topics(bag, ['/joint_states'])['/joint_states'].stamp_ns
+    assert len(joint_stamps) == round(RUN_S / 1e-3)
+    (path,) = bag.glob('*.mcap')
+    frames, static = {}, []
+    with path.open('rb') as handle:
+        for schema, channel, message in make_reader(handle).iter_messages(
+                topics=['/tf', '/tf_static']):
+            assert (schema.name, schema.encoding, channel.message_encoding) == (
+                'tf2_msgs/msg/TFMessage', 'ros2msg', 'cdr')
+            msg = TYPESTORE.deserialize_cdr(message.data, 'tf2_msgs/msg/TFMessage')
+            children = [t.child_frame_id for t in msg.transforms]
+            if channel.topic == '/tf_static':
+                static.append(children)
+                continue
+            assert {t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
+                    for t in msg.transforms} == {message.log_time}
+            frames[message.log_time] = children
+    assert static == [['tool0']]
+    np.testing.assert_array_equal(sorted(frames), joint_stamps)  # one /tf per tick
+    assert all(c == [f'link{i}' for i in range(1, 7)] for c in frames.values())
+
+
 def test_bridge_serves_the_graph_with_tf_and_the_bags_values(env, bag):
     """``twin foxglove`` next to ``twin replay``: a WebSocket client sees the channels with
     their ROS 2 schemas, and the decoded joint states, TF and URDF equal the bag's."""

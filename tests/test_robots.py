@@ -220,3 +220,49 @@ def test_bad_robot_files_name_the_joint(env, tmp_path):
     assert run.returncode == 2
     assert "joint 'panda_joint9': not in the URDF" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+# --- goals at run time -------------------------------------------------------------------
+READY = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398])
+
+
+def test_a_goal_moves_the_reference_through_its_point_and_one_beyond_limits_is_rejected(
+        env, tmp_path):
+    """``twin goal`` on a running Panda graph: the reference node plans a quintic from its
+    current state to the goal (accepted, with its start time); the bag's /reference passes
+    the goal at start + T, continuously and within the limits. A goal beyond a joint limit
+    is rejected with the reason and leaves the path alone."""
+    from twin_bringup.bag import read_topics
+    from twin_description.arm import ElasticArm
+
+    bag = tmp_path / 'bag'
+    launcher = subprocess.Popen(
+        [str(TWIN), 'launch', '--robot', 'panda', '--duration', '3.0', '--record', str(bag)],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        target = READY + np.array([-0.2, 0.1, 0.2, 0.3, -0.2, 0.2, -0.3])
+        goal = [str(TWIN), 'goal', *map(str, target), '--time', '0.8', '--timeout', '120']
+        accepted = subprocess.run(goal, env=env, capture_output=True, text=True, timeout=180)
+        beyond = target.copy()
+        beyond[3] = 0.5  # panda_joint4's upper limit is -0.0698 rad
+        rejected = subprocess.run([*goal[:2], *map(str, beyond), '--time', '0.8'], env=env,
+                                  capture_output=True, text=True, timeout=180)
+        _out, err = launcher.communicate(timeout=600)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert launcher.returncode == 0, err[-3000:]
+    assert accepted.returncode == 0, accepted.stdout + accepted.stderr
+    answer = json.loads(accepted.stdout)
+    assert answer['accepted'] and answer['end_s'] == pytest.approx(answer['start_s'] + 0.8)
+    assert rejected.returncode == 1
+    assert 'panda_joint4 = 0.5 rad is outside its limits [-3.0718, -0.0698] rad' in \
+        json.loads(rejected.stdout)['reason']
+    reference = read_topics(bag, ['/reference'])['/reference']
+    t, q_des = reference.t, reference.position
+    assert answer['end_s'] < t[-1], (answer, t[-1])  # the goal was reached within the run
+    np.testing.assert_allclose(q_des[t >= answer['end_s']], np.tile(target, (
+        int(np.sum(t >= answer['end_s'])), 1)), atol=1e-12)  # reached and held, not undone
+    arm = ElasticArm.from_files(PANDA / 'panda.urdf', PANDA / 'panda_joints.yaml')
+    assert np.all(q_des >= arm.position_lower_rad) and np.all(q_des <= arm.position_upper_rad)
+    assert np.max(np.abs(np.diff(q_des, axis=0))) < 2.175e-3  # continuous, below v_max Ts

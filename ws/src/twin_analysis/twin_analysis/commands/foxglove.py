@@ -4,6 +4,8 @@ twin's Foxglove layout written to a file."""
 from pathlib import Path
 import sys
 
+from twin_analysis.robot_args import add_robot_arguments, robot_from_args
+
 
 def add_parser(subparsers) -> None:
     fox = subparsers.add_parser(
@@ -26,6 +28,7 @@ def add_parser(subparsers) -> None:
     fox.add_argument(
         '--params', default=None, help='--write-layout: structural params file or set name'
     )
+    add_robot_arguments(fox)
     fox.set_defaults(func=_foxglove)
 
 
@@ -37,7 +40,9 @@ def _write_layout(args) -> int:
     from twin_analysis.commands.description import load_structure
     from twin_analysis.foxglove_layout import layout_dict
 
-    tree = TfTree(urdf_from_structure(load_structure(args.params)))
+    robot = robot_from_args(args)
+    tree = TfTree(robot[1].urdf if robot is not None else urdf_from_structure(
+        load_structure(args.params)))
     write_json_atomic(
         args.write_layout, layout_dict(list(tree.joint_names), tree.root_link), indent=2
     )
