@@ -30,8 +30,19 @@ class ReplayNode(Node):
             raise ValueError(f'--rate: expected > 0, found {rate}')
         self.bag, self.rate = bag, rate
         reader, _closed = open_bag(bag)
-        self._connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        connections = [c for c in reader.connections if topics is None or c.topic in topics]
         reader.close()
+        self._connections, self.skipped = [], []
+        for c in connections:
+            try:
+                message_class(c.msgtype)
+            except ImportError:  # e.g. /tf: tf2_msgs is not among the ROS wheels here
+                self.skipped.append(c.topic)
+            else:
+                self._connections.append(c)
+        if self.skipped:
+            self.get_logger().info(f'not replayed (message types not installed): '
+                                   f'{", ".join(self.skipped)}')
         self._topic_publishers = {}
         for c in self._connections:
             # KEEP_ALL + reliable: a slow subscriber slows the replay down instead of losing
