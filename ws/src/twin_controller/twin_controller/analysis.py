@@ -50,7 +50,7 @@ Pure: numpy, scipy, Pinocchio; no rclpy.
 """
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import math
 
 import numpy as np

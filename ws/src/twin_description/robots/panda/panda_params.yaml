@@ -4,6 +4,10 @@
 plant_node:
   ros__parameters:
     plant:
+      # Elastic modes up to ~1300 rad/s: classical RK4 (the default Rosenbrock-W would need
+      # 60 sub-steps for its accuracy budget), as config/accurate_plant.yaml.
+      integrator: rk4
+      substeps: 32
       # Franka's "ready" pose; the plant starts at rest in static equilibrium there.
       initial_q_rad: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]
       brake_damping_nms_per_rad: [1.0, 1.0, 1.0, 1.0, 0.2, 0.2, 0.2]
