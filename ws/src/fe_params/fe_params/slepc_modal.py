@@ -72,6 +72,16 @@ def mpi_runtime() -> dict | None:
     }
 
 
+# Peak memory of one rank [bytes] ≈ C (n / 10⁵)^(4/3) / ranks + the rank's share of the
+# matrices; C fitted to the measurements in docs/performance.md (FE section).
+_RANK_BYTES_AT_1E5 = 0.9e9
+
+
+def estimate_rank_bytes(n_dofs: int, ranks: int) -> float:
+    """Estimated peak memory of one MPI rank solving ``n_dofs`` P2-solid DOFs [bytes]."""
+    return _RANK_BYTES_AT_1E5 * (n_dofs / 1e5) ** (4.0 / 3.0) / ranks + 2e3 * n_dofs / ranks
+
+
 def _axis_order(coords: np.ndarray) -> np.ndarray:
     """Order of points along the longest side of their bounding box."""
     axis = int(np.argmax(np.ptp(coords, axis=0)))
@@ -140,12 +150,28 @@ def solve(
     fe_params.solver_backends.BackendError
         The MPI stack is missing, or the MPI run failed (its last lines in the message).
     """
-    from fe_params.solver_backends import INSTALL, BackendError
+    from fe_params.solver_backends import INSTALL, BackendError, available_memory_bytes
 
     runtime = mpi_runtime()
     if runtime is None:
         raise BackendError(
             f'solver slepc: not installed here; install it with: {INSTALL["slepc"]}'
+        )
+    n_free = 3 * int(free.sum())
+    per_rank = estimate_rank_bytes(n_free, ranks)
+    available = available_memory_bytes()
+    on_this_host = per_rank * (ranks if hostfile is None else 1)
+    if log is not None:
+        log(
+            f'[fe] slepc: ~{per_rank / 1e9:.1f} GB per rank estimated on {ranks} rank(s), '
+            f'{available / 1e9:.1f} GB available here'
+        )
+    if on_this_host > available:
+        need = int(np.ceil(estimate_rank_bytes(n_free, 1) / (0.8 * available)))
+        raise BackendError(
+            f'solver slepc: {n_free} DOFs need ~{on_this_host / 1e9:.1f} GB on '
+            f'this machine, {available / 1e9:.1f} GB available: run on more '
+            f'machines, e.g. --mpi {max(need, ranks + 1)} --hostfile FILE'
         )
     t0 = time.perf_counter()
     workdir = Path(tempfile.mkdtemp(prefix='twin-fe-mpi-', dir=os.environ.get('TWIN_MPI_WORKDIR')))

@@ -27,6 +27,7 @@ to stderr).
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
+import os
 import resource
 import time
 from typing import Any
@@ -798,6 +799,7 @@ def bench_modal(
     list of dict
         Per target: ``target_elements``, ``n_elements``, ``n_dofs``, ``boundary``,
         ``mesh_s``, ``assemble_s``, ``solve_s``, ``total_s`` (mesh to frequencies),
+        ``cpu_s`` (CPU time of this process, all threads), ``load_average`` (at the end),
         ``solver``, ``stages_s`` (mesh, assemble, factor, iterate), ``frequencies_hz``,
         ``rigid_body_modes``.
     """
@@ -815,6 +817,7 @@ def bench_modal(
     rows = []
     for target in n_elements_targets:
         t0 = time.perf_counter()
+        cpu0 = time.process_time()
         mesh = arm_mesh(geometry, int(target))
         t1 = time.perf_counter()
         if log is not None:
@@ -842,6 +845,8 @@ def bench_modal(
                 'assemble_s': t2 - t1,
                 'solve_s': t3 - t2,
                 'total_s': t3 - t0,
+                'cpu_s': time.process_time() - cpu0,
+                'load_average': list(os.getloadavg()),
                 'solver': result.solver,
                 'stages_s': stages,
                 'rigid_body_modes': result.rigid_body_modes,
