@@ -185,6 +185,9 @@ def solve(
             cmd.append('--oversubscribe')
         if hostfile is not None:
             cmd += ['--hostfile', str(hostfile)]
+        # A waiting rank yields its core instead of spinning: on a shared or oversubscribed
+        # machine spinning ranks starve the rank they wait for.
+        cmd += ['--mca', 'mpi_yield_when_idle', '1']
         for name in runtime['env']:
             cmd += ['-x', name]
         cmd += [runtime['python'], '-m', 'fe_params.slepc_modal', str(problem), str(result)]

@@ -45,9 +45,10 @@ INSTALL = {
 }
 SUPERLU_WARN_DOFS = 100_000
 THREADED_MIN_DOFS = 100_000
-# Peak factor memory [bytes] ≈ C (n / 10⁵)^(4/3) (nested dissection in 3D: nnz(L) ~ n^(4/3)),
-# C fitted to P2-tetrahedron arm meshes (docs/performance.md, FE section).
-_FACTOR_BYTES_AT_1E5 = {'pardiso': 0.55e9, 'cholmod': 0.6e9, 'superlu': 2.5e9}
+# Peak factor memory [bytes] ≈ C (n / 10⁵)^1.45: PARDISO's own reports on the arm meshes
+# (docs/performance.md, FE section) grow as n^1.45 (nested dissection in 3D: n^(4/3) and up).
+_FILL_EXPONENT = 1.45
+_FACTOR_BYTES_AT_1E5 = {'pardiso': 0.5e9, 'cholmod': 0.55e9, 'superlu': 2.5e9}
 _MEMORY_HEADROOM = 0.8
 
 Log = Callable[[str], None] | None
@@ -100,7 +101,7 @@ def require(name: str) -> None:
 
 def estimate_factor_bytes(n_dofs: int, backend: str) -> float:
     """Peak memory of factorising ``n_dofs`` P2-solid DOFs with ``backend`` [bytes]."""
-    return _FACTOR_BYTES_AT_1E5[backend] * (n_dofs / 1e5) ** (4.0 / 3.0)
+    return _FACTOR_BYTES_AT_1E5[backend] * (n_dofs / 1e5) ** _FILL_EXPONENT
 
 
 def choose(solver: str, n_dofs: int, log: Log = None) -> str:
