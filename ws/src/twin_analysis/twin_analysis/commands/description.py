@@ -41,6 +41,7 @@ def parameter_tables() -> str:
     """docs/PARAMETERS.md: the tables of every schema, written from the schemas themselves."""
     from trajectory.reference import JOINT_NAMES_SCHEMA, REFERENCE_SCHEMA
     from twin_controller.computed_torque import CONTROLLER_SCHEMA
+    from twin_description.arm import ROBOT_SCHEMA
     from twin_description.structure import FE_INPUT_SCHEMA, STRUCTURE_SCHEMA
     from twin_plant.plant import PLANT_SCHEMA
 
@@ -48,8 +49,8 @@ def parameter_tables() -> str:
              'Written by `twin params --schema` from the schemas of the cores '
              '(`twin_common.schema`); do not edit by hand. Defaults: the package params '
              'files (`config/*.yaml`). A name a node does not declare is an error (exit 2).', '']
-    for schema in (STRUCTURE_SCHEMA, FE_INPUT_SCHEMA, PLANT_SCHEMA, CONTROLLER_SCHEMA,
-                   REFERENCE_SCHEMA, JOINT_NAMES_SCHEMA):
+    for schema in (STRUCTURE_SCHEMA, FE_INPUT_SCHEMA, ROBOT_SCHEMA, PLANT_SCHEMA,
+                   CONTROLLER_SCHEMA, REFERENCE_SCHEMA, JOINT_NAMES_SCHEMA):
         parts.append(schema.markdown())
     return '\n'.join(parts)
 
