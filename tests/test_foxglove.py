@@ -308,3 +308,24 @@ def test_bridge_serves_the_graph_with_tf_and_the_bags_values(env, bag):
                 [*want.translation, *want.rotation],
                 atol=1e-15,
             )
+
+
+def test_launch_foxglove_serves_the_running_graph(env):
+    """``twin launch --foxglove PORT``: the bridge runs beside the graph, which completes."""
+    port = _free_port()
+    launcher = subprocess.Popen([str(TWIN), 'launch', '--duration', '1.0', '--foxglove',
+                                 str(port)], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True)
+    try:
+        def enough(channels, received):
+            counts = {channels[s]['topic']: len(m) for s, m in received.items()}
+            return counts.get('/tf', 0) >= 100 and counts.get('/joint_states', 0) >= 100
+
+        channels, received = _receive(port, launcher, 240, enough)
+        _out, err = launcher.communicate(timeout=300)
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+    assert launcher.returncode == 0, err[-2000:]
+    assert {'/joint_states', '/tf', '/robot_description'} <= set(channels)
+    assert f'Foxglove: ws://127.0.0.1:{port}/' in err

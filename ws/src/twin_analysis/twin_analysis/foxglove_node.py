@@ -5,15 +5,9 @@ transient local on ``/robot_description``; each message's CDR bytes go unchanged
 :meth:`twin_analysis.foxglove_bridge.FoxgloveBridge.publish`.
 """
 
-import threading
-
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from twin_bringup.recorder_node import message_class
-from twin_common.ros.spin import spin_hot
 from twin_common.topics import GRAPH_TOPICS
 
 from twin_analysis.foxglove_bridge import DESCRIPTION_TOPIC, FoxgloveBridge
@@ -59,34 +53,3 @@ class FoxgloveBridgeNode(Node):
 
         return callback
 
-
-class BackgroundBridge:
-    """A bridge and its node in a thread of their own (own rclpy context), beside the
-    launcher in the same process (``twin launch --foxglove``)."""
-
-    def __init__(self, host: str, port: int):
-        self.bridge = FoxgloveBridge(host, port)
-        self._context = Context()
-        rclpy.init(context=self._context)
-        self._executor = SingleThreadedExecutor(context=self._context)
-        self._node = FoxgloveBridgeNode(self.bridge, context=self._context)
-        self._executor.add_node(self._node)
-        self._thread = threading.Thread(target=self._spin, name='foxglove', daemon=True)
-        self._thread.start()
-
-    @property
-    def port(self) -> int:
-        return self.bridge.port
-
-    def _spin(self) -> None:
-        try:
-            spin_hot(self._executor, self._node.hot_subscriptions)
-        except ExternalShutdownException:
-            pass
-
-    def stop(self) -> None:
-        rclpy.try_shutdown(context=self._context)
-        self._thread.join(5.0)
-        self._node.destroy_node()
-        self._executor.shutdown()
-        self.bridge.stop()

@@ -3,6 +3,8 @@
 import json
 import math
 from pathlib import Path
+import signal
+import subprocess
 import sys
 
 from twin_bringup.bag import bag_info, format_info
@@ -84,17 +86,16 @@ def _launch(args) -> int:
     launcher = GraphLauncher(LaunchOptions(files, args.controller, args.duration, args.record,
                                            args.storage, args.realtime,
                                            controller_node=args.controller_node))
-    bridge = None
-    if args.foxglove is not None:
-        from twin_analysis.foxglove_node import BackgroundBridge
-
-        bridge = BackgroundBridge('127.0.0.1', args.foxglove)
-        print(f'[twin launch] Foxglove: ws://127.0.0.1:{bridge.port}/', file=sys.stderr)
+    bridge = _start_bridge(args.foxglove) if args.foxglove is not None else None
     try:
         result = launcher.run()
     finally:
         if bridge is not None:
-            bridge.stop()
+            bridge.send_signal(signal.SIGINT)
+            try:
+                bridge.wait(10)
+            except subprocess.TimeoutExpired:
+                bridge.kill()
     if result.exit_code == 0:
         print(f'[twin launch] done: {result.ticks} ticks, {result.sim_s:.3f} s sim in '
               f'{result.wall_s:.2f} s wall (real-time factor {result.rtf:.2f})',
@@ -104,6 +105,29 @@ def _launch(args) -> int:
     if result.recorder is not None:
         print(f'[twin launch] recorder: {json.dumps(result.recorder)}', file=sys.stderr)
     return result.exit_code
+
+
+def _start_bridge(port: int):
+    """``twin foxglove`` as a child process beside the graph (a bridge in the launcher's own
+    process stalled the lockstep graph at tick 1: two rclpy contexts, one GIL)."""
+    import os
+    import socket
+    import time
+
+    if not 1 <= port <= 65535:
+        raise ValueError(f'--foxglove: expected a port 1..65535, found {port}')
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    bridge = subprocess.Popen([sys.executable, '-m', 'twin_analysis.cli', 'foxglove',
+                               '--port', str(port)], env=env, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while bridge.poll() is None and time.monotonic() < deadline:
+        with socket.socket() as probe:
+            if probe.connect_ex(('127.0.0.1', port)) == 0:
+                print(f'[twin launch] Foxglove: ws://127.0.0.1:{port}/', file=sys.stderr)
+                return bridge
+        time.sleep(0.2)
+    bridge.kill()
+    raise ValueError(f'--foxglove {port}: the bridge did not start (port in use?)')
 
 
 def _record(args) -> int:
