@@ -116,6 +116,7 @@ def test_shipped_layout_is_the_generated_one():
     )
 
 
+@pytest.mark.graph
 def test_foxglove_refuses_a_non_loopback_host():
     run = subprocess.run(
         [str(TWIN), 'foxglove', '--host', '0.0.0.0'], capture_output=True, text=True, timeout=120
@@ -204,6 +205,7 @@ def _receive(port: int, process, timeout_s: float, enough) -> tuple[dict, dict]:
     )
 
 
+@pytest.mark.graph
 def test_bag_opened_with_mcap_has_tf_for_every_link_at_every_tick(bag):
     """The recorder writes /tf from forward kinematics at every /joint_states tick (read
     here with the ``mcap`` library, decoded with rosbags), and /tf_static once."""
@@ -232,6 +234,7 @@ def test_bag_opened_with_mcap_has_tf_for_every_link_at_every_tick(bag):
     assert all(c == [f'link{i}' for i in range(1, 7)] for c in frames.values())
 
 
+@pytest.mark.graph
 def test_bridge_serves_the_graph_with_tf_and_the_bags_values(env, bag):
     """``twin foxglove`` next to ``twin replay``: a WebSocket client sees the channels with
     their ROS 2 schemas, and the decoded joint states, TF and URDF equal the bag's."""
@@ -310,6 +313,7 @@ def test_bridge_serves_the_graph_with_tf_and_the_bags_values(env, bag):
             )
 
 
+@pytest.mark.graph
 def test_launch_foxglove_serves_the_running_graph(env):
     """``twin launch --foxglove PORT``: the bridge runs beside the graph, which completes."""
     port = _free_port()
