@@ -433,7 +433,8 @@ def test_write_tf_chains_to_the_view_kinematics(bag, tmp_path):
                           '--tf-rate', '50'], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     counts = {t.name: t.count for t in bag_info(out).topics}
-    original = {t.name: t.count for t in bag_info(bag).topics}
+    original = {t.name: t.count for t in bag_info(bag).topics
+                if t.name not in ('/tf', '/tf_static')}  # the recorder's, at every tick
     assert {k: v for k, v in counts.items() if k in original} == original
     assert counts['/tf'] == round(RUN_S * 50) and counts['/tf_static'] == 1
     arm = ArmKinematics(robot_description_from_bag(bag))

@@ -39,16 +39,18 @@ def write_tf_bag(src: str | Path, dst: str | Path, urdf: str, rate_hz: float = 1
     writer = Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
     try:
+        # A bag that already has /tf (the recorder writes it) gets the new rate's instead.
         copies = {c.id: writer.add_connection(
             c.topic, c.msgtype, typestore=TYPESTORE,
             offered_qos_profiles=getattr(c.ext, 'offered_qos_profiles', ()))
-            for c in reader.connections}
+            for c in reader.connections if c.topic not in (TF_TOPIC, TF_STATIC_TOPIC)}
         tf = writer.add_connection(TF_TOPIC, TF_TYPE, typestore=TYPESTORE)
         tf_static = writer.add_connection(TF_STATIC_TOPIC, TF_TYPE, typestore=TYPESTORE)
         t0 = int(joint_states.stamp_ns[0])
         writer.write(tf_static, t0, tf_publisher.static(t0))
         for connection, timestamp, data in reader.messages():
-            writer.write(copies[connection.id], timestamp, data)
+            if connection.id in copies:
+                writer.write(copies[connection.id], timestamp, data)
         count, next_ns = 0, t0
         tree = tf_publisher.tree
         for stamp, q in zip(joint_states.stamp_ns, joint_states.position, strict=True):
