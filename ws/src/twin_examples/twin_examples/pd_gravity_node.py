@@ -16,19 +16,15 @@ Parameters: ``pd.natural_frequency_rad_s``, ``pd.damping_ratio`` (its own) and
 ``gravity_m_s2`` (from the twin's parameter files, which every node receives).
 """
 
-import sys
-
 from builtin_interfaces.msg import Time
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
-from twin_common.ros.spin import spin_hot
+from twin_common.ros.node import run_node
 
 from twin_examples.pd_gravity import PdGravityConfig, PdGravityController, PdGravityError
 
@@ -154,26 +150,9 @@ class PdGravityNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    executor = None
-    try:
-        try:
-            node = PdGravityNode()
-        except PdGravityError as exc:
-            print(f'pd_gravity_node: error: {exc}', file=sys.stderr)
-            sys.exit(2)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spin_hot(executor, node.hot_subscriptions)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    # The twin's one node main: rclpy init, bad parameters -> one line and exit 2, the hot
+    # tick subscriptions spun without the executor's overhead, clean SIGINT/SIGTERM.
+    run_node('pd_gravity_node', PdGravityNode, args)
 
 
 if __name__ == '__main__':
