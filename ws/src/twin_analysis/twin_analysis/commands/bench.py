@@ -6,6 +6,8 @@ import sys
 
 from fe_params.solver_backends import CHOICES
 
+from twin_analysis.robot_args import add_robot_arguments, robot_from_args
+
 
 def add_parser(subparsers) -> None:
     bench = subparsers.add_parser('bench', help='real-time factors of the plant (and MuJoCo), '
@@ -24,6 +26,7 @@ def add_parser(subparsers) -> None:
                        '2000)')
     bench.add_argument('--fe-solver', default='auto', choices=CHOICES,
                        help='FE solver backend (default auto)')
+    add_robot_arguments(bench)
     bench.set_defaults(func=_bench)
 
 
@@ -36,6 +39,34 @@ def _counts(text: str) -> tuple[int, ...]:
         raise argparse.ArgumentTypeError(f'expected element counts >= 100 separated by '
                                          f'commas, found {text!r}')
     return counts
+
+
+def _robot_bench(args, robot) -> int:
+    """``twin bench --robot``: the plant, the in-process loop and the lockstep graph of
+    that arm (real-time factors; the paper arm's full table is ``twin bench``)."""
+    import json
+    import os
+
+    from twin_bringup.scenarios import param_files
+
+    from twin_analysis.bench import FULL, QUICK, bench_graph, bench_inprocess, bench_plant_layer
+
+    p = QUICK if args.quick else FULL
+    files = param_files(None, 'no_load', (), robot)
+    # The graph first: a launcher started in this process after the in-process runs
+    # stalled at tick 1 here (not understood yet; the full table runs it the same way).
+    rows = {'graph': bench_graph(p['graph_s'], record=False, param_files=files),
+            'plant': bench_plant_layer(p['plant_s'], files, repeats=1),
+            'inprocess': bench_inprocess(p['inprocess_s'], files, repeats=1)}
+    result = {'robot': robot[1].robot, 'joints': robot[1].n_joints,
+              'load_average': os.getloadavg()[0],
+              **{f'{name}_rtf': row['rtf'] for name, row in rows.items()}}
+    print(json.dumps(result, indent=1))
+    if args.json is not None:
+        from twin_common.atomic_files import write_json_atomic
+
+        write_json_atomic(args.json, result)
+    return 0
 
 
 def _bench(args) -> int:
@@ -52,6 +83,9 @@ def _bench(args) -> int:
 
     if args.json is not None and not args.json.parent.is_dir():
         raise ValueError(f'--json {args.json}: expected an existing directory, found none')
+    robot = robot_from_args(args)
+    if robot is not None:
+        return _robot_bench(args, robot)
 
     def say(text):
         print(text, file=sys.stderr, flush=True)
