@@ -14,6 +14,7 @@ import sys
 _COMMANDS = (
     'twin_analysis.commands.description',
     'twin_analysis.commands.graph',
+    'twin_analysis.commands.bag',
     'twin_analysis.commands.view',
     'twin_analysis.commands.foxglove',
     'twin_analysis.commands.goal',

@@ -1,0 +1,203 @@
+"""Bags that can be verified and recovered: CRCs written, every bit flip caught, a killed
+MCAP recording rebuilt from its closed chunks (the graph-level kill test is in
+test_reliability.py)."""
+
+import json
+from pathlib import Path
+import random
+import subprocess
+
+from conftest import TWIN
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+import pytest
+from rosbags.rosbag2 import StoragePlugin
+from twin_bringup.bag import TYPESTORE, bag_info, raw_messages, read_messages
+from twin_bringup.bag_recover import recover_bag
+from twin_bringup.bag_verify import verify_bag
+from twin_bringup.bag_writer import BagWriter
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+STRING = 'std_msgs/msg/String'
+
+
+def _joint_state(k: int) -> bytes:
+    msg_type = TYPESTORE.types[JOINT_STATE]
+    header = TYPESTORE.types['std_msgs/msg/Header'](
+        TYPESTORE.types['builtin_interfaces/msg/Time'](k // 1000, (k % 1000) * 1_000_000), ''
+    )
+    import numpy as np
+
+    q = np.full(6, 0.001 * k)
+    return TYPESTORE.serialize_cdr(
+        msg_type(header, [f'joint{i}' for i in range(1, 7)], q, -q, 2 * q), JOINT_STATE
+    )
+
+
+def _write_bag(
+    path: Path,
+    n: int = 600,
+    flush_every: int = 100,
+    storage: str = 'mcap',
+    snapshot_at: int | None = None,
+) -> bytes | None:
+    """A bag of ``n`` joint states (1 ms apart) and a string per 100, closing a chunk every
+    ``flush_every`` messages like the recorder's flush; returns the storage file's bytes at
+    message ``snapshot_at`` (what a SIGKILL then leaves)."""
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    writer = BagWriter(path, version=9, storage_plugin=plugin)
+    writer.open()
+    js = writer.add_connection('/joint_states', JOINT_STATE, typestore=TYPESTORE)
+    text = writer.add_connection('/note', STRING, typestore=TYPESTORE)
+    snapshot = None
+    for k in range(n):
+        writer.write(js, k * 1_000_000, _joint_state(k))
+        if k % 100 == 0:
+            writer.write(
+                text,
+                k * 1_000_000,
+                TYPESTORE.serialize_cdr(TYPESTORE.types[STRING](f'note {k}'), STRING),
+            )
+        if (k + 1) % flush_every == 0 and storage == 'mcap':
+            writer.storage.close_chunk()
+            writer.storage.bio.flush()
+        if k + 1 == snapshot_at:
+            if storage == 'mcap':
+                snapshot = (path / f'{path.name}.mcap').read_bytes()
+            else:
+                writer.storage.conn.commit()
+                snapshot = (path / f'{path.name}.db3').read_bytes()
+    writer.close()
+    return snapshot
+
+
+def _twin(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(TWIN), *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture
+def closed_bag(tmp_path) -> Path:
+    bag = tmp_path / 'closed'
+    _write_bag(bag)
+    return bag
+
+
+def test_writer_stores_every_crc(closed_bag):
+    data = closed_bag / 'closed.mcap'
+    # mcap's own reader checks the data section CRC and, with the index, each chunk's.
+    with data.open('rb') as bio:
+        records = list(StreamReader(bio, emit_chunks=True, validate_crcs=True).records)
+    chunks = [r for r in records if type(r).__name__ == 'Chunk']
+    assert len(chunks) == 6 and all(c.uncompressed_crc != 0 for c in chunks)
+    assert next(r for r in records if type(r).__name__ == 'DataEnd').data_section_crc != 0
+    assert next(r for r in records if type(r).__name__ == 'Footer').summary_crc != 0
+    with data.open('rb') as bio:
+        assert sum(1 for _ in make_reader(bio, validate_crcs=True).iter_messages()) == 606
+    report = verify_bag(closed_bag)
+    assert report.ok, report.problems
+    assert report.counts == {'/joint_states': 600, '/note': 6}
+
+
+def test_every_sampled_bit_flip_fails_verify(closed_bag, tmp_path):
+    original = (closed_bag / 'closed.mcap').read_bytes()
+    rng = random.Random(17)
+    size = len(original)
+    # Every region: magic, header, chunks, message indexes, DataEnd, summary, footer.
+    positions = sorted(
+        {*range(0, 16), *range(size - 64, size), *(rng.randrange(size) for _ in range(150))}
+    )
+    passed = []
+    for position in positions:
+        damaged = bytearray(original)
+        damaged[position] ^= 1 << rng.randrange(8)
+        (closed_bag / 'closed.mcap').write_bytes(bytes(damaged))
+        if verify_bag(closed_bag).ok:
+            passed.append(position)
+    (closed_bag / 'closed.mcap').write_bytes(original)
+    assert passed == []
+    assert verify_bag(closed_bag).ok
+
+
+def test_bag_verify_cli_fails_on_a_flipped_bit_and_analysis_refuses_it(closed_bag):
+    path = closed_bag / 'closed.mcap'
+    damaged = bytearray(path.read_bytes())
+    damaged[len(damaged) // 3] ^= 0x04  # inside a chunk's message data
+    path.write_bytes(bytes(damaged))
+    run = _twin('bag', 'verify', str(closed_bag), '--json')
+    assert run.returncode == 1, run.stdout + run.stderr
+    report = json.loads(run.stdout)
+    assert not report['ok'] and any('crc' in p.lower() for p in report['problems'])
+    info = _twin('info', str(closed_bag))
+    assert info.returncode == 2 and len(info.stderr.strip().splitlines()) == 1, info.stderr
+    assert 'corrupted' in info.stderr
+
+
+def test_metadata_disagreeing_with_storage_fails_verify(closed_bag):
+    meta = closed_bag / 'metadata.yaml'
+    meta.write_text(meta.read_text().replace('message_count: 600', 'message_count: 599'))
+    report = verify_bag(closed_bag)
+    assert any('/joint_states' in p and '599' in p for p in report.problems), report.problems
+
+
+def test_killed_mcap_is_reported_and_recovered_up_to_the_kill(tmp_path):
+    full = tmp_path / 'full'
+    _write_bag(full)
+    killed = tmp_path / 'killed'
+    snapshot = _write_bag(tmp_path / 'scratch', snapshot_at=350)
+    # The SIGKILL lands while the next chunk is half written.
+    final = (tmp_path / 'scratch/scratch.mcap').read_bytes()
+    killed.mkdir()
+    (killed / 'killed.mcap').write_bytes(snapshot + final[len(snapshot) : len(snapshot) + 700])
+    info = _twin('info', str(killed))
+    assert info.returncode == 0, info.stderr
+    assert 'unclosed, 303 messages recoverable' in info.stdout  # 3 chunks of 100 + 3 notes
+    assert not verify_bag(killed).ok
+
+    run = _twin('bag', 'recover', str(killed))
+    assert run.returncode == 0, run.stderr
+    assert (killed / 'metadata.yaml').exists() and (killed / 'killed.mcap.unclosed').exists()
+    report = verify_bag(killed)
+    assert report.ok, report.problems
+    recovered = list(raw_messages(killed))
+    expected = list(raw_messages(full))
+    for topic in ('/joint_states', '/note'):
+        got = [(t, d) for tp, _m, t, d in recovered if tp == topic]
+        want = [(t, d) for tp, _m, t, d in expected if tp == topic]
+        assert got == want[: len(got)] and len(got) == {'/joint_states': 300, '/note': 3}[topic]
+    assert bag_info(killed).closed
+    again = _twin('bag', 'recover', str(killed))
+    assert again.returncode == 2 and 'closed already' in again.stderr
+
+
+def test_killed_sqlite_bag_gets_its_metadata(tmp_path):
+    snapshot = _write_bag(tmp_path / 'scratch', storage='sqlite3', snapshot_at=250)
+    killed = tmp_path / 'killed'
+    killed.mkdir()
+    (killed / 'killed.db3').write_bytes(snapshot)
+    assert not verify_bag(killed).ok  # unclosed: no metadata.yaml
+    out = tmp_path / 'rebuilt'
+    result = recover_bag(killed, out)
+    assert result.counts == {'/joint_states': 250, '/note': 3}
+    assert not (killed / 'metadata.yaml').exists()  # --out leaves the original alone
+    report = verify_bag(out)
+    assert report.ok, report.problems
+    stamps = [m.header.stamp.nanosec for _t, _ts, m in read_messages(out, ['/joint_states'])]
+    assert stamps[:3] == [0, 1_000_000, 2_000_000]
+
+
+@pytest.mark.parametrize(
+    'make, match',
+    [
+        (lambda p: p, 'no such bag'),
+        (lambda p: (p.mkdir(), p)[1], 'not a rosbag2 bag'),
+        (
+            lambda p: (p.mkdir(), (p / 'x.mcap').write_bytes(b'garbage' * 10), p)[2],
+            'nothing recoverable',
+        ),
+    ],
+)
+def test_recover_bad_input_is_one_line_exit_2(tmp_path, make, match):
+    bag = make(tmp_path / 'bag')
+    run = _twin('bag', 'recover', str(bag))
+    assert run.returncode == 2 and match in run.stderr, run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1
