@@ -14,6 +14,14 @@ TWIN = ROOT / 'scripts/twin'
 _LOCK_DIR = Path('/tmp/twin_ros_domains')
 
 
+def pytest_configure(config):
+    """The pytest process's own rclpy participants use the twin's loopback-only DDS
+    profile too (Fast DDS reads it once per process, at the first participant)."""
+    from twin_common.dds import use_dds_env
+
+    use_dds_env()
+
+
 @pytest.fixture
 def paper_params_path() -> Path:
     return PAPER_PARAMS
@@ -50,17 +58,20 @@ def hold_ros_domain():
 
 
 def domain_env(domain: int) -> dict[str, str]:
-    """Environment for child processes on ``domain`` with localhost-only discovery."""
-    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    """Environment for child processes on ``domain``, DDS on loopback only."""
+    from twin_common.dds import dds_env
+
+    return dds_env(os.environ, domain)
 
 
 @pytest.fixture
 def ros_domain(monkeypatch) -> int:
-    """A ROS domain id held exclusively by this test, with localhost-only discovery; set in
+    """A ROS domain id held exclusively by this test, DDS on loopback only; set in
     ``os.environ`` so in-process rclpy and child processes both use it."""
     with hold_ros_domain() as domain:
-        monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
-        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        for key, value in domain_env(domain).items():
+            if os.environ.get(key) != value:
+                monkeypatch.setenv(key, value)
         yield domain
 
 

@@ -279,10 +279,12 @@ def bench_roundtrip(count: int = 2000, warmup: int = 100, timeout_s: float = 60.
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
+    from twin_bringup.processes import die_with_parent
+    from twin_common.dds import dds_env
 
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    echo = subprocess.Popen([sys.executable, '-m', 'twin_analysis.bench', '--echo'], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    echo = subprocess.Popen([sys.executable, '-m', 'twin_analysis.bench', '--echo'],
+                            env=dds_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            preexec_fn=die_with_parent())
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node('twin_bench_ping', context=context)

@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from twin_common.dds import use_dds_env
+
+    use_dds_env()  # loopback-only DDS for this process and every one it starts
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -6,7 +6,8 @@ first; once the launcher sees their subscriptions and publishers on the graph, t
 in lockstep, the plant is released with ``/start`` (std_srvs/Trigger). The run ends when
 the plant's last tick was answered (and, when recording, the recorder holds every tick);
 then the nodes get SIGINT in order (plant, reference, controller, recorder last, so the
-bag closes with everything in it). SIGINT/SIGTERM of the launcher take the same path. A
+bag closes with everything in it). SIGINT/SIGTERM/SIGHUP of the launcher take the same
+path; if the launcher dies without it (SIGKILL), the kernel stops every node. A
 node that dies makes the launch fail with that node's last log lines.
 
 ``controller_node`` may be any executable that honours the contract (docs/CONTRACTS.md,
@@ -33,6 +34,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from twin_common.dds import dds_env
 from twin_common.params_file import read_node_params, write_params_file
 from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
@@ -48,6 +50,8 @@ from twin_bringup.processes import (
 from twin_bringup.scenarios import LaunchPlan
 
 STALL_TIMEOUT_S = 30.0
+# Signals that stop the graph in order (SIGHUP: the terminal was closed).
+HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 @dataclass
@@ -211,8 +215,8 @@ class GraphLauncher:
             print(text, file=sys.stderr, flush=True)
 
     def run(self) -> LaunchResult:
-        previous = {s: signal.signal(s, self._on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        previous = {s: signal.signal(s, self._on_signal) for s in HANDLED_SIGNALS}
+        env = dds_env(os.environ)
         context = Context()
         rclpy.init(context=context)
         node = rclpy.create_node('twin_launch', context=context)

@@ -1,11 +1,15 @@
 """Start and stop the graph's node processes (installed console scripts); no rclpy.
 
 Each node runs as its own OS process, in its own session so a terminal's Ctrl-C reaches
-only the launcher, which then stops the nodes in order. Output goes to one log file per
-node so a failed node's last lines can be shown.
+only the launcher, which then stops the nodes in order. Every node dies with the launcher:
+the kernel sends it SIGTERM when the launcher exits for any reason, SIGKILL included
+(``PR_SET_PDEATHSIG``); rclpy turns SIGTERM into a clean shutdown, so a recorder still
+closes its bag. Output goes to one log file per node so a failed node's last lines can be
+shown.
 """
 
 from collections import deque
+import ctypes
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
@@ -19,6 +23,10 @@ from ament_index_python.packages import (
     get_package_prefix,
     get_packages_with_prefixes,
 )
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+DEATH_SIGNAL = signal.SIGTERM
+_prctl = ctypes.CDLL(None, use_errno=True).prctl  # resolved here, not in the forked child
 
 
 class LaunchError(RuntimeError):
@@ -58,6 +66,18 @@ def resolve_executable(spec: str) -> Path:
                       'PATH, or a console script of an installed package)')
 
 
+def die_with_parent(parent_pid: int | None = None):
+    """A ``preexec_fn``: the child gets :data:`DEATH_SIGNAL` when its parent (this process,
+    or rather the thread that starts it) exits."""
+    parent_pid = os.getpid() if parent_pid is None else parent_pid
+
+    def preexec() -> None:
+        _prctl(PR_SET_PDEATHSIG, int(DEATH_SIGNAL), 0, 0, 0)
+        if os.getppid() != parent_pid:  # the parent died before prctl took effect
+            os.kill(os.getpid(), DEATH_SIGNAL)
+    return preexec
+
+
 @dataclass
 class NodeProcess:
     """One running node: its process, log file and the command that started it."""
@@ -73,7 +93,8 @@ class NodeProcess:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = self.log_path.open('w')
         self.process = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
-                                        env=env, start_new_session=True)
+                                        env=env, start_new_session=True,
+                                        preexec_fn=die_with_parent())
 
     @property
     def returncode(self) -> int | None:

@@ -1,0 +1,165 @@
+"""Nothing silent (docs/RELIABILITY.md): DDS on loopback only, no orphaned node.
+
+Every launch here is ``scripts/twin launch`` as a user runs it, on a ROS domain this module
+holds alone.
+"""
+
+import json
+import os
+from pathlib import Path
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+from conftest import TWIN, domain_env, hold_ros_domain
+import pytest
+from twin_bringup.bag import bag_info
+
+pytestmark = pytest.mark.graph
+
+NODES = ('plant_node', 'controller_node', 'reference_node', 'description_node',
+         'recorder_node')
+# A participant that uses only the host's external interface (what issue 17 item 9 found
+# joining the graph): UDPv4 allowed on that address, unicast discovery to it.
+EXTERNAL_PROFILE = """<?xml version="1.0" encoding="UTF-8"?>
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>
+<transport_descriptors><transport_descriptor><transport_id>ext</transport_id><type>UDPv4</type>
+<interfaceWhiteList><address>{ip}</address></interfaceWhiteList></transport_descriptor>
+</transport_descriptors>
+<participant profile_name="ext" is_default_profile="true"><rtps>
+<builtin><initialPeersList><locator><udpv4><address>{ip}</address></udpv4></locator>
+</initialPeersList></builtin>
+<userTransports><transport_id>ext</transport_id></userTransports>
+<useBuiltinTransports>false</useBuiltinTransports></rtps></participant></profiles></dds>
+"""
+PROBE = """
+import json, time, rclpy
+from std_srvs.srv import Trigger
+rclpy.init()
+node = rclpy.create_node('probe')
+client = node.create_client(Trigger, '/start')
+deadline = time.monotonic() + 5.0
+while time.monotonic() < deadline and 'plant_node' not in node.get_node_names():
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(json.dumps({'nodes': sorted(node.get_node_names()),
+                  'service': client.wait_for_service(timeout_sec=1.0)}))
+"""
+
+
+def _external_ipv4() -> str | None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.connect(('192.0.2.1', 9))  # no packet is sent: only picks a source address
+            address = probe.getsockname()[0]
+        except OSError:
+            return None
+    return None if address.startswith('127.') else address
+
+
+def _start(env, bag: Path, duration: float = 30.0) -> subprocess.Popen:
+    return subprocess.Popen([str(TWIN), 'launch', '--duration', str(duration), '--record',
+                             str(bag)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _wait_for_ticks(process: subprocess.Popen, timeout_s: float = 120) -> None:
+    deadline = time.monotonic() + timeout_s
+    seen = []
+    for line in process.stderr:
+        seen.append(line)
+        if re.search(r'sim t =\s+[\d.]*[1-9]', line):
+            return
+        assert time.monotonic() < deadline, ''.join(seen)
+    raise AssertionError('launcher ended early:\n' + ''.join(seen))
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(['pgrep', '-P', str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        status = Path(f'/proc/{pid}/status').read_text()
+    except OSError:
+        return False
+    return 'zombie' not in status.lower()
+
+
+def _udp_sockets(pids: list[int]) -> list[str]:
+    out = subprocess.run(['ss', '-H', '-lunp'], capture_output=True, text=True).stdout
+    tags = tuple(f'pid={pid},' for pid in pids)
+    return [line.split()[3] for line in out.splitlines() if any(t in line for t in tags)]
+
+
+@pytest.fixture(scope='module')
+def env():
+    with hold_ros_domain() as domain:
+        yield domain_env(domain)
+
+
+@pytest.fixture(scope='module')
+def running_graph(env, tmp_path_factory):
+    """One 30 s recorded launch, its launcher and node pids; stopped (or killed) after."""
+    bag = tmp_path_factory.mktemp('reliability') / 'running'
+    launcher = _start(env, bag)
+    _wait_for_ticks(launcher)
+    nodes = _children(launcher.pid)
+    yield launcher, nodes, bag
+    launcher.kill()
+    launcher.communicate(timeout=60)
+
+
+def test_every_dds_socket_of_the_graph_is_bound_to_loopback(running_graph):
+    launcher, nodes, _bag = running_graph
+    assert len(nodes) == len(NODES)
+    sockets = _udp_sockets([launcher.pid, *nodes])
+    assert len(sockets) >= 2 * (len(nodes) + 1)  # discovery + user traffic, per participant
+    assert [s for s in sockets if not s.startswith('127.0.0.1:')] == []
+
+
+def test_a_participant_on_the_external_interface_cannot_join(running_graph, env, tmp_path):
+    address = _external_ipv4()
+    if address is None:
+        pytest.skip('this host has no external IPv4 interface')
+    profile = tmp_path / 'external.xml'
+    profile.write_text(EXTERNAL_PROFILE.format(ip=address))
+    external = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile),
+                    ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET')
+    runs = [subprocess.Popen([sys.executable, '-c', PROBE], env=e, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True) for e in (external, env)]
+    (outside, _e1), (inside, _e2) = (run.communicate(timeout=60) for run in runs)
+    outside, inside = json.loads(outside), json.loads(inside)
+    assert 'plant_node' in inside['nodes'] and inside['service']  # the probe itself works
+    assert not set(NODES) & set(outside['nodes']) and not outside['service'], outside
+
+
+def test_sigkill_of_the_launcher_leaves_no_node(running_graph):
+    launcher, nodes, bag = running_graph
+    assert all(_alive(pid) for pid in nodes)
+    launcher.kill()
+    launcher.wait(10)
+    deadline = time.monotonic() + 3.0
+    while any(_alive(pid) for pid in nodes) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert [pid for pid in nodes if _alive(pid)] == []
+    assert bag_info(bag).closed  # SIGTERM from the kernel: the recorder closed its bag
+
+
+def test_sighup_stops_the_graph_in_order(env, tmp_path):
+    bag = tmp_path / 'hangup'
+    launcher = _start(env, bag)
+    try:
+        _wait_for_ticks(launcher)
+        nodes = _children(launcher.pid)
+        launcher.send_signal(signal.SIGHUP)
+        launcher.communicate(timeout=60)
+    finally:
+        launcher.kill()
+    assert launcher.returncode == 128 + signal.SIGHUP
+    assert len(nodes) == len(NODES) and not [pid for pid in nodes if _alive(pid)]
+    assert bag_info(bag).closed
+    assert os.path.exists(bag / 'metadata.yaml')
