@@ -180,17 +180,15 @@ def test_negative_mass_exit_2_from_the_command_line(tmp_path):
 
 @pytest.fixture
 def cluster_client(request):
-    """A local cluster of 2 worker processes; ``request.param``: the scheduler's
-    ``allowed-failures`` (default: dask's)."""
+    """The sweep's local cluster (TLS) of 2 worker processes; ``request.param``: the
+    scheduler's ``allowed-failures`` (default: dask's)."""
     import dask
-    from distributed import Client, LocalCluster
+    from distributed import Client
+    from twin_analysis.sweep.runner import local_cluster
 
     allowed = getattr(request, 'param', None)
     config = {} if allowed is None else {'distributed.scheduler.allowed-failures': allowed}
-    with dask.config.set(config), \
-            LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                         dashboard_address=None, silence_logs=40) as cluster, \
-            Client(cluster) as client:
+    with dask.config.set(config), local_cluster(2) as cluster, Client(cluster) as client:
         yield client
 
 
@@ -246,10 +244,11 @@ def test_killing_a_worker_loses_no_case(tmp_path, cluster_client):
         os.kill(pids[busy[0]], signal.SIGKILL)
         killed.append(pids[busy[0]])
 
-    # through the scheduler's address, as `twin sweep --scheduler ADDRESS`
+    # through the scheduler's address, as `twin sweep --scheduler ADDRESS --tls-...`
     lines = []
     outcome = run_sweep(spec, tmp_path / 'out', scheduler=cluster_client.scheduler.address,
-                        on_case_done=kill_a_busy_worker, log=lines.append)
+                        security=cluster_client.security, on_case_done=kill_a_busy_worker,
+                        log=lines.append)
     print('\n'.join(lines))
     assert killed
     resubmitted = [line for line in lines if 'worker lost' in line and 'resubmitting' in line]

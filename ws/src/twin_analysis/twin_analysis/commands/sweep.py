@@ -23,7 +23,13 @@ def add_parser(subparsers) -> None:
     sweep.add_argument('--workers', type=int, default=None, metavar='N',
                        help='worker processes of the local cluster (default: all cores)')
     sweep.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                       help='use a running Dask scheduler (tcp://host:8786) instead')
+                       help='use a running Dask scheduler (tls://host:8786) instead; needs '
+                       'TLS credentials (--tls-*, or distributed.comm.tls in the Dask config)')
+    sweep.add_argument('--tls-ca-file', type=Path, default=None, metavar='PEM')
+    sweep.add_argument('--tls-cert', type=Path, default=None, metavar='PEM')
+    sweep.add_argument('--tls-key', type=Path, default=None, metavar='PEM')
+    sweep.add_argument('--dashboard', action='store_true',
+                       help="serve the local cluster's Dask dashboard (on 127.0.0.1)")
     sweep.add_argument('--dry-run', action='store_true',
                        help='validate the spec and list its cases; run nothing')
     sweep.add_argument('--bench', type=int, nargs='+', default=None, metavar='N',
@@ -34,13 +40,25 @@ def add_parser(subparsers) -> None:
 
 def _sweep(args) -> int:
     from twin_analysis.sweep.cases import make_tasks
-    from twin_analysis.sweep.runner import bench_sweep, run_sweep
+    from twin_analysis.sweep.runner import TlsFiles, bench_sweep, run_sweep, scheduler_security
     from twin_analysis.sweep.spec import SweepSpec, expand_cases
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f'--workers: expected an integer >= 1, found {args.workers}')
     if args.workers is not None and args.scheduler is not None:
         raise ValueError('--workers: not with --scheduler (the cluster has its own workers)')
+    tls = [args.tls_ca_file, args.tls_cert, args.tls_key]
+    security = None
+    if any(tls) and args.scheduler is None:
+        raise ValueError('--tls-*: only with --scheduler (the local cluster makes its own '
+                         'credentials)')
+    if args.scheduler is not None:
+        if any(tls) and not (args.tls_ca_file and args.tls_cert):
+            raise ValueError('--tls-ca-file and --tls-cert: both needed')
+        files = TlsFiles(args.tls_ca_file, args.tls_cert, args.tls_key) if any(tls) else None
+        security = scheduler_security(args.scheduler, files)
+    if args.dashboard and args.scheduler is not None:
+        raise ValueError('--dashboard: only for the local cluster')
     spec = SweepSpec.from_file(args.spec)
     if args.dry_run:
         cases = expand_cases(spec)
@@ -58,7 +76,8 @@ def _sweep(args) -> int:
         for n, rate in rates.items():
             print(f'{n} worker(s): {rate:.1f} cases/min')
         return 0
-    outcome = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler)
+    outcome = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                        security=security, dashboard=args.dashboard)
     print(f'[twin sweep] {spec.name}: {outcome.n_run} cases run, {outcome.n_skipped} '
           f'finished before, {outcome.n_diverged} diverged, {len(outcome.failed)} failed; '
           f'{outcome.wall_s:.1f} s wall ({outcome.exec_wall_s:.1f} s running cases)',

@@ -21,7 +21,15 @@ another worker (up to ``distributed.scheduler.allowed-failures`` deaths, then
 The nannies of a local cluster restart killed worker processes.
 
 Rows are written by the client, so workers need the installed packages but no shared file
-system: a study grows past one machine by passing ``--scheduler tcp://host:8786``.
+system: a study grows past one machine by passing ``--scheduler tls://host:8786``.
+
+**Who may submit work.** A Dask client can run any code on the workers, so no cluster here
+accepts an unauthenticated one. The local cluster listens on 127.0.0.1 only, over TLS with
+a key pair made for this sweep (``distributed.Security.temporary()``: mutual TLS, the
+certificate exists only in this process and its workers), and serves no HTTP routes (no
+dashboard, no HTTP API) unless ``dashboard`` is asked for. A remote scheduler must be a
+``tls://`` address, with the client's credentials given as :class:`TlsFiles` or in the
+Dask config (``distributed.comm.tls.ca-file``, ``distributed.comm.tls.client.cert``/``key``).
 """
 
 from collections.abc import Callable, Iterator, Mapping
@@ -55,8 +63,55 @@ PARAMS_DIR = 'params'
 FIGURES_DIR = 'figures'
 
 
+DASHBOARD_ADDRESS = '127.0.0.1:8787'
+
+
 class SweepOutDirError(ValueError):
     """The output directory belongs to another sweep or is in use."""
+
+
+class SweepClusterError(ValueError):
+    """A scheduler address or its credentials that the sweep refuses."""
+
+
+@dataclass(frozen=True)
+class TlsFiles:
+    """A client's TLS credentials for a remote scheduler (PEM files)."""
+
+    ca_file: Path
+    cert: Path
+    key: Path | None = None
+
+
+def scheduler_security(scheduler: str, tls: TlsFiles | None = None):
+    """The ``distributed.Security`` of a client of the remote ``scheduler``.
+
+    Raises
+    ------
+    SweepClusterError
+        ``scheduler`` is not a ``tls://`` address, a credentials file is missing, or there
+        are no credentials (neither ``tls`` nor the Dask config's ``distributed.comm.tls``).
+    """
+    from distributed import Security
+
+    if not scheduler.startswith('tls://'):
+        raise SweepClusterError(f'--scheduler {scheduler}: expected a tls:// address (a '
+                                "cluster that accepts any client runs anyone's code)")
+    if tls is not None:
+        for name, path in (('--tls-ca-file', tls.ca_file), ('--tls-cert', tls.cert),
+                           ('--tls-key', tls.key)):
+            if path is not None and not Path(path).is_file():
+                raise SweepClusterError(f'{name} {path}: no such file')
+        return Security(tls_ca_file=str(tls.ca_file), tls_client_cert=str(tls.cert),
+                        tls_client_key=str(tls.key) if tls.key else None,
+                        require_encryption=True)
+    security = Security(require_encryption=True)
+    if not (security.tls_ca_file and security.tls_client_cert):
+        raise SweepClusterError(f'--scheduler {scheduler}: needs TLS credentials: '
+                                '--tls-ca-file and --tls-cert (and --tls-key), or '
+                                'distributed.comm.tls.ca-file and distributed.comm.tls.client.'
+                                'cert in the Dask config')
+    return security
 
 
 @dataclass(frozen=True)
@@ -173,22 +228,40 @@ def finished_rows(out: Path, case_ids: list[str]) -> dict[str, dict[str, Any]]:
 
 
 @contextlib.contextmanager
-def _cluster(workers: int | None, scheduler: str | None, client) -> Iterator[tuple[Any, str]]:
+def local_cluster(workers: int, dashboard: bool = False) -> Iterator[Any]:
+    """A ``LocalCluster`` only this process can use: 127.0.0.1, mutual TLS with a key pair
+    of its own (``cluster.security`` holds it), no HTTP routes unless ``dashboard``."""
+    import dask
+    from distributed import LocalCluster, Security
+
+    config = {} if dashboard else {'distributed.scheduler.http.routes': [],
+                                   'distributed.worker.http.routes': []}
+    with dask.config.set(config), LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host='127.0.0.1',
+            protocol='tls://', security=Security.temporary(),
+            dashboard_address=DASHBOARD_ADDRESS if dashboard else None,
+            silence_logs=logging.ERROR) as cluster:
+        yield cluster
+
+
+@contextlib.contextmanager
+def _cluster(workers: int | None, scheduler: str | None, client, security, dashboard: bool
+             ) -> Iterator[tuple[Any, str]]:
     if client is not None:
         yield client, f'client {client.scheduler.address}'
         return
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler is not None:
-        with Client(scheduler, timeout='30s') as c:
+        security = security or scheduler_security(scheduler)
+        with Client(scheduler, security=security, timeout='30s') as c:
             n = len(c.scheduler_info()['workers'])
             yield c, f'scheduler {scheduler} ({n} workers)'
         return
     n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as c:
-        yield c, f'local cluster ({n} worker processes x 1 thread)'
+    with local_cluster(n, dashboard) as cluster, Client(cluster) as c:
+        board = f', dashboard http://{DASHBOARD_ADDRESS}/status' if dashboard else ''
+        yield c, f'local cluster ({n} worker processes x 1 thread, TLS{board})'
 
 
 def _warm_up() -> int:
@@ -244,7 +317,8 @@ def _execute(client, tasks: list[CaseTask], out: Path, n_total: int, n_before: i
 
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None,
-              scheduler: str | None = None, client=None, log: Callable[[str], None] = _stderr,
+              scheduler: str | None = None, security=None, dashboard: bool = False,
+              client=None, log: Callable[[str], None] = _stderr,
               on_case_done: Callable[[dict], None] | None = None, retries: int = 2,
               resubmits: int = 2, outputs: bool = True) -> SweepOutcome:
     """Run every unfinished case of ``spec`` and write the results into ``out_dir``.
@@ -257,7 +331,11 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
     workers : int, optional
         Worker processes of the local cluster (default: all cores), one thread each.
     scheduler : str, optional
-        Address of a running Dask scheduler instead of a local cluster.
+        Address (``tls://``) of a running Dask scheduler instead of a local cluster.
+    security : distributed.Security, optional
+        The client's credentials for ``scheduler`` (default: :func:`scheduler_security`).
+    dashboard : bool
+        Serve the local cluster's dashboard on 127.0.0.1:8787.
     client : distributed.Client, optional
         Use this client (tests); neither closed nor restarted.
     log : callable
@@ -275,8 +353,12 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         A case a core rejects: raised before ``DIR`` is created or anything runs.
     SweepOutDirError
         ``DIR`` holds another sweep or is in use.
+    SweepClusterError
+        ``scheduler`` is not ``tls://`` or has no credentials.
     """
     t0 = time.perf_counter()
+    if scheduler is not None and client is None and security is None:
+        security = scheduler_security(scheduler)  # before anything is written
     cases = expand_cases(spec)
     tasks = make_tasks(spec, cases)  # validates every case with the cores' checks
     out = prepare_out_dir(spec, out_dir)
@@ -290,7 +372,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         cluster = 'none (all cases finished before)'
         exec_wall, failed = 0.0, []
         if pending:
-            with _cluster(workers, scheduler, client) as (c, cluster):
+            with _cluster(workers, scheduler, client, security, dashboard) as (c, cluster):
                 log(f'[twin sweep] {spec.name}: {len(cases)} cases, {len(before)} finished '
                     f'before, {len(pending)} to run on {cluster}; rows in {out / CASES_DIR}')
                 c.run(_warm_up)  # imports the cores on every worker, outside the timing
