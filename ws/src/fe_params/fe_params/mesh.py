@@ -398,6 +398,53 @@ def _parse_cdb_materials_and_constraints(path: Path) -> tuple[dict, list[int]]:
     return materials, constrained
 
 
+_CDB_NUMBERS = re.compile(r'^[\s0-9eE+\-.]*$')
+_CDB_FORMAT_COUNT = re.compile(r'\((\d+)i\d+\)', re.IGNORECASE)
+
+
+def _check_cdb_blocks(path: Path) -> None:
+    """Refuse an archive whose NBLOCK, EBLOCK or CMBLOCK is cut short or holds non-numbers.
+
+    ``ansys.mapdl.reader`` parses these blocks in C and crashes (SIGSEGV) on a file cut in
+    the middle of one, so a truncated or damaged archive is caught here, by line.
+    """
+    lines = path.read_text(errors='replace').splitlines()
+    i = 0
+    while i < len(lines):
+        fields = [f.strip() for f in lines[i].split('!')[0].split(',')]
+        head = fields[0].upper()
+        if head in ('NBLOCK', 'EBLOCK', 'CMBLOCK'):
+            start = i
+            if head == 'CMBLOCK':
+                per_line = _CDB_FORMAT_COUNT.search(lines[i + 1]) if i + 1 < len(lines) else None
+                try:
+                    count = int(fields[3])
+                except (IndexError, ValueError):
+                    raise MeshError(f'{path}: line {i + 1}: damaged CMBLOCK header') from None
+                n_lines = -(-count // int(per_line.group(1))) if per_line else -1
+                block = lines[i + 2:i + 2 + n_lines]
+                if n_lines < 0 or len(block) < n_lines:
+                    raise MeshError(f'{path}: CMBLOCK at line {start + 1} is cut short (a '
+                                    'truncated file)')
+                end = i + 2 + n_lines
+            else:
+                end = i + 2
+                while end < len(lines) and not (
+                        lines[end].strip().upper().startswith('N,') if head == 'NBLOCK'
+                        else lines[end].strip() == '-1'):
+                    end += 1
+                if end >= len(lines):
+                    raise MeshError(f'{path}: {head} at line {start + 1} has no end (a '
+                                    'truncated file)')
+                block = lines[i + 2:end]
+            for offset, line in enumerate(block):
+                if not _CDB_NUMBERS.match(line):
+                    raise MeshError(f'{path}: line {i + 3 + offset}: damaged {head} '
+                                    f'(expected numbers, found {line.strip()[:30]!r})')
+            i = end
+        i += 1
+
+
 def read_cdb(path: str | Path) -> SolidMesh:
     """Read an ANSYS archive with ``ansys.mapdl.reader.Archive``.
 
@@ -413,11 +460,15 @@ def read_cdb(path: str | Path) -> SolidMesh:
     from ansys.mapdl import reader as mapdl_reader
 
     path = Path(path)
+    _check_cdb_blocks(path)
     try:
         archive = mapdl_reader.Archive(str(path))
         grid = archive.grid
     except Exception as exc:  # the reader raises assorted types on foreign files
         raise MeshError(f'{path}: not a readable ANSYS archive ({exc})') from None
+    if grid is None or grid.n_cells == 0 or grid.n_points == 0:
+        raise MeshError(f'{path}: no elements (an empty, truncated or foreign file, not an '
+                        'ANSYS archive with NBLOCK and EBLOCK)')
     kinds = {}
     for vtk_type, conn in grid.cells_dict.items():
         if int(vtk_type) in _VTK_KIND:

@@ -49,6 +49,12 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `twin ... | head`: the reader went away; not an error of ours
         sys.stderr.close()
         return 141
+    except OSError as exc:  # a file the user named: missing, unwritable, a directory...
+        if exc.filename is None:
+            raise
+        print(f'twin {args.command}: error: {exc.filename}: {exc.strerror or exc}',
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == '__main__':

@@ -34,6 +34,9 @@ def storage_file(path: Path) -> tuple[Path, bool]:
     if not path.exists():
         raise BagError(f'{path}: no such bag')
     if path.is_file():
+        if path.suffix not in ('.mcap', '.db3'):
+            raise BagError(f'{path}: not a rosbag2 bag (expected a bag directory, or its '
+                           '.mcap or .db3 file)')
         return path, False
     closed = (path / 'metadata.yaml').exists()
     files = sorted(p for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
@@ -163,6 +166,8 @@ def raw_messages(path: str | Path, topics: list[str] | None = None
     reader, _closed = open_bag(path)
     try:
         connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        if not connections:  # rosbags reads every connection for an empty list
+            return
         messages = reader.messages(connections=connections)
         while True:
             try:

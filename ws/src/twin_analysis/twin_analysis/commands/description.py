@@ -32,7 +32,9 @@ def _urdf(args) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        args.out.write_text(text)
+        from twin_common.output_paths import writable_parent
+
+        writable_parent(args.out, '--out').write_text(text)
         print(f'wrote {args.out}')
     return 0
 

@@ -78,6 +78,7 @@ def _command_line() -> str:
 
 
 def _experiment(args: argparse.Namespace) -> int:
+    from twin_common.output_paths import writable_dir
     from twin_common.params_file import ParamsError
     from twin_description.structure import package_config
 
@@ -89,6 +90,7 @@ def _experiment(args: argparse.Namespace) -> int:
         except ParamsError:
             return False
 
+    writable_dir(args.out, '--out')  # before minutes of runs
     started = time.monotonic()
     missing = [s for s in args.sets if s in SETS and not _shipped(s)]
     for name in missing:
@@ -133,5 +135,8 @@ def _experiment(args: argparse.Namespace) -> int:
 
 
 def _analyze(args: argparse.Namespace) -> int:
+    from twin_common.output_paths import writable_dir
+
+    writable_dir(args.out, '--out')
     write_analysis(list(args.bags), args.out, _command_line())
     return 0

@@ -80,6 +80,10 @@ def _launch(args) -> int:
 
     if args.record is not None and args.record.exists():
         raise ValueError(f'--record {args.record}: exists already, not overwriting')
+    if args.record is not None:
+        from twin_common.output_paths import writable_parent
+
+        writable_parent(args.record, '--record')
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f'--duration: expected > 0, found {args.duration}')
     files = param_files(args.params, args.scenario, args.extra, robot_from_args(args))
@@ -132,7 +136,11 @@ def _start_bridge(port: int):
 
 def _record(args) -> int:
     from twin_bringup import recorder_node
+    from twin_common.output_paths import writable_parent
 
+    if args.bag.exists():
+        raise ValueError(f'bag {args.bag}: exists already, not overwriting')
+    writable_parent(args.bag, 'BAG')
     argv = ['recorder_node', str(args.bag), '--storage', args.storage, *args.topics]
     recorder_node.main(argv)
     return 0
@@ -177,6 +185,13 @@ def _disturb(args) -> int:
 
     if not args.clear and (args.joint is None or args.torque is None):
         raise ValueError('--joint and --torque are required (or --clear)')
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ValueError(f'--timeout: expected a finite time > 0 [s], found {args.timeout}')
+    for name, value in (('--torque', args.torque), ('--at', args.at)):
+        if value is not None and not math.isfinite(value):
+            raise ValueError(f'{name}: expected a finite number, found {value}')
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f'--duration: expected > 0 [s], found {args.duration}')
     rclpy, context, executor = _ros()
     node = rclpy.create_node('twin_disturb', context=context)
     executor.add_node(node)

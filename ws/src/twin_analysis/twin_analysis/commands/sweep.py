@@ -60,6 +60,10 @@ def _sweep(args) -> int:
     if args.dashboard and args.scheduler is not None:
         raise ValueError('--dashboard: only for the local cluster')
     spec = SweepSpec.from_file(args.spec)
+    if not args.dry_run:
+        from twin_common.output_paths import writable_parent
+
+        writable_parent(args.out, '--out')
     if args.dry_run:
         cases = expand_cases(spec)
         make_tasks(spec, cases)

@@ -63,8 +63,10 @@ def _view(args) -> int:
     app = None
     try:
         app = ViewApp(source, urdf, options, title)
-        print(f'[twin view] serving http://{args.host}:{args.port}/ ({title})', file=sys.stderr,
-              flush=True)
+        port = app.server.get_port()  # viser moves on when the asked-for port is taken
+        moved = f'; port {args.port} was taken' if port != args.port else ''
+        print(f'[twin view] serving http://{args.host}:{port}/ ({title}{moved})',
+              file=sys.stderr, flush=True)
         app.run()
     except KeyboardInterrupt:
         return 0
