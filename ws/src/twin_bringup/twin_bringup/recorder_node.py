@@ -2,11 +2,15 @@
 
 No re-serialisation: each message's CDR bytes go to the bag as received, stamped with the
 receive time on the ROS clock (sim time under ``use_sim_time``). Reliable QoS with a deep
-queue, so a lockstep graph loses nothing. Crash safety: every ``flush_period_s`` the
-sqlite3 transaction is committed, or the open MCAP chunk is closed and flushed, so a bag
-whose recorder is SIGKILLed is readable up to the last flush (``twin info`` reads the
-storage file when ``metadata.yaml`` is missing). Counts of received and written messages
-are published on ``/recorder/status`` (std_msgs/String, JSON) and reported at close.
+queue, so a lockstep graph loses nothing. MCAP files carry their chunk, data section and
+summary CRCs (:class:`twin_bringup.bag_writer.BagWriter`; ``twin bag verify`` checks them).
+Crash safety: every ``flush_period_s`` the sqlite3 transaction is committed, or the open
+MCAP chunk is closed (with its CRC) and flushed, so a bag whose recorder is SIGKILLed holds
+everything up to the last flush but no ``metadata.yaml``: ``twin info`` reads a sqlite3
+file directly and says of an MCAP file "unclosed, N messages recoverable";
+``twin bag recover`` rewrites either as a closed bag. Counts of received and written
+messages (and this process's pid, so a launcher counts only its own recorder) are
+published on ``/recorder/status`` (std_msgs/String, JSON) and reported at close.
 
 Recording ``/robot_description`` and ``/joint_states``, the recorder also writes ``/tf``
 (one tf2_msgs/TFMessage per joint state, from forward kinematics of the recorded URDF,
@@ -17,6 +21,7 @@ description are held and get their ``/tf`` once it is in.
 
 import importlib
 import json
+import os
 from pathlib import Path
 import struct
 import sys
@@ -24,7 +29,7 @@ import sys
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 from std_msgs.msg import String
 from twin_common.ros.node import run_node
 from twin_common.ros.qos import topic_qos
@@ -36,6 +41,7 @@ from twin_common.topics import (
 )
 
 from twin_bringup.bag import TYPESTORE
+from twin_bringup.bag_writer import BagWriter
 from twin_bringup.tf_messages import TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TfPublisher
 
 _PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
@@ -68,7 +74,7 @@ class RecorderNode(Node):
         if storage not in _PLUGINS:
             raise ValueError(f'storage: expected one of {sorted(_PLUGINS)}, found {storage!r}')
         self._bag = bag
-        self._writer = Writer(bag, version=9, storage_plugin=_PLUGINS[storage])
+        self._writer = BagWriter(bag, version=9, storage_plugin=_PLUGINS[storage])
         self._writer.open()
         self._storage = storage
         self._received = dict.fromkeys(topics, 0)
@@ -150,7 +156,7 @@ class RecorderNode(Node):
                 storage.close_chunk()
             storage.bio.flush()
         self._status.publish(String(data=json.dumps(
-            {'received': self._received, 'written': self._written})))
+            {'pid': os.getpid(), 'received': self._received, 'written': self._written})))
 
     def close(self) -> dict:
         """Close the bag (metadata.yaml written) and return the counts."""
