@@ -1,17 +1,14 @@
 """Shared fixtures: paths, the shipped parameter set, and a private ROS domain per test."""
 
 import contextlib
-import fcntl
 import os
 from pathlib import Path
-import random
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_PARAMS = ROOT / 'ws/src/twin_description/config/paper_as_printed.yaml'
 TWIN = ROOT / 'scripts/twin'
-_LOCK_DIR = Path('/tmp/twin_ros_domains')
 
 
 def pytest_configure(config):
@@ -36,25 +33,15 @@ def structure():
 
 @contextlib.contextmanager
 def hold_ros_domain():
-    """Hold a ROS domain id exclusively (a lock file per id, across all pytest processes on
-    this machine); yields the id."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    ids = list(range(1, 101))
-    random.shuffle(ids)
-    for domain in ids:
-        handle = open(_LOCK_DIR / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            continue
-        try:
+    """Hold a ROS domain id exclusively (its lock file, shared with every pytest process and
+    every unpinned ``twin launch`` on this machine: twin_bringup.domains); yields the id."""
+    from twin_bringup.domains import DomainError, reserve_domain
+
+    try:
+        with reserve_domain() as domain:
             yield domain
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-            handle.close()
-        return
-    pytest.fail('no free ROS domain id in 1..100')
+    except DomainError as exc:
+        pytest.fail(str(exc))
 
 
 def domain_env(domain: int) -> dict[str, str]:

@@ -17,6 +17,7 @@ and stamps, as the plant checks them) and fails the run with the reason; at the 
 plant run record with rejected commands fails the run too.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 import json
 import math
@@ -40,6 +41,8 @@ from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
 
 from twin_bringup.disturbance_client import call_disturbance, disturbance_request
+from twin_bringup.domains import hold_domain, pinned_domain
+from twin_bringup.inprocess import build_cores
 from twin_bringup.processes import (
     LaunchError,
     NodeProcess,
@@ -47,9 +50,11 @@ from twin_bringup.processes import (
     resolve_executable,
     wait_all,
 )
-from twin_bringup.scenarios import LaunchPlan
 
 STALL_TIMEOUT_S = 30.0
+# A real-time run with more than this fraction of its periods in the safe mode (or late)
+# failed: the controller did not control the plant.
+DEGRADED_FRACTION = 0.01
 # Signals that stop the graph in order (SIGHUP: the terminal was closed).
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -66,9 +71,14 @@ class LaunchOptions:
     quiet: bool = False
     extra_args: dict[str, object] = field(default_factory=dict)
     controller_node: str | None = None  # any executable in place of the built-in controller
+    domain: int | None = None  # pinned ROS domain (None: ROS_DOMAIN_ID if set, else free)
+    on_domain: Callable[[int], None] | None = None  # called with the domain once held
+    max_degraded_fraction: float = DEGRADED_FRACTION
 
 
+EXIT_PARAMS = 2  # a node refused its parameters (as the nodes' own exit code)
 EXIT_DIVERGED = 3  # the plant diverged (as plant_node's own exit code)
+EXIT_DEGRADED = 4  # real time: too many safe-mode or late periods; lockstep: rejected commands
 
 
 @dataclass
@@ -94,6 +104,10 @@ class _InterruptedError(Exception):
     pass
 
 
+class _ParamsRefusedError(LaunchError):
+    """A node exited with :data:`EXIT_PARAMS`: a bad or unknown parameter (one line)."""
+
+
 def _ros_args(files: list[Path], overrides: dict[str, str]) -> list[str]:
     args = ['--ros-args']
     for path in files:
@@ -108,10 +122,12 @@ class GraphLauncher:
 
     def __init__(self, options: LaunchOptions):
         self.options = options
-        self.plan = LaunchPlan.from_files(options.files)
+        # Every config as the nodes build them, before any process starts: a bad value, an
+        # unknown key under a schema's prefix or two control periods fail here, in one line.
+        cores = build_cores(options.files, options.controller_mode)
+        self.plan = cores.plan
         self.duration_s = options.duration_s or self.plan.duration_s
-        plant = read_node_params(options.files, 'plant_node')
-        self.period_s = float(plant.get('plant.control_period_s', 1e-3))
+        self.period_s = cores.plant.config.control_period_s
         self.n_ticks = int(round(self.duration_s / self.period_s))
         if self.n_ticks < 1:
             raise ValueError(f'--duration {self.duration_s}: expected at least one control '
@@ -121,6 +137,7 @@ class GraphLauncher:
             options.record.parent / f'{options.record.name}.logs' if options.record
             else Path(os.environ.get('TMPDIR', '/tmp')) / f'twin-launch-{stamp}-{os.getpid()}')
         self.plant_record_path = self.log_dir / 'plant_run.json'
+        plant = read_node_params(options.files, 'plant_node')
         self.joint_names = tuple(arm_from_params(plant, ', '.join(
             str(f) for f in options.files)).joint_names)
         self._controller_exe = (resolve_executable(options.controller_node)
@@ -129,6 +146,7 @@ class GraphLauncher:
         self._checked_commands = 0
         self._clock_stamps: set[int] = set()
         self.nodes: list[NodeProcess] = []
+        self.domain: int | None = None
         self._interrupted = 0
         self._clock_ticks = 0
         self._recorder_status: dict | None = None
@@ -202,6 +220,12 @@ class GraphLauncher:
 
     def _check_alive(self) -> None:
         for node in self.nodes:
+            if node.returncode == EXIT_PARAMS:
+                prefix = f'{node.name}: error:'
+                line = next((ln for ln in reversed(node.tail(40).splitlines())
+                             if ln.startswith(prefix)), None)
+                if line is not None:  # the node refused its parameters: its one line
+                    raise _ParamsRefusedError(line)
             if node.returncode is not None:
                 raise self._fail(f'node {node.name} exited unexpectedly '
                                  f'(code {node.returncode})')
@@ -215,10 +239,29 @@ class GraphLauncher:
             print(text, file=sys.stderr, flush=True)
 
     def run(self) -> LaunchResult:
+        """Run the graph in a ROS domain of its own (:mod:`twin_bringup.domains`).
+
+        Raises
+        ------
+        DomainError
+            The pinned domain is held by another running graph.
+        """
+        pinned = pinned_domain(self.options.domain)
+        with hold_domain(pinned, f'twin launch {self.plan.scenario}') as domain:
+            self.domain = domain
+            if self.options.on_domain is not None:
+                self.options.on_domain(domain)
+            self._say(f'[twin launch] ROS domain {domain} ('
+                      + ('pinned' if pinned is not None else
+                         'a free one, held for this run; pin one with --domain')
+                      + '; twin disturb, view and record find it)')
+            return self._run_in_domain()
+
+    def _run_in_domain(self) -> LaunchResult:
         previous = {s: signal.signal(s, self._on_signal) for s in HANDLED_SIGNALS}
-        env = dds_env(os.environ)
+        env = dds_env(os.environ, self.domain)
         context = Context()
-        rclpy.init(context=context)
+        rclpy.init(context=context, domain_id=self.domain)
         node = rclpy.create_node('twin_launch', context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -231,7 +274,8 @@ class GraphLauncher:
                                   self.period_s, time.monotonic() - start_wall, None,
                                   'interrupted')
         except LaunchError as exc:
-            result = LaunchResult(1, self._ticks(), self._ticks() * self.period_s,
+            code = EXIT_PARAMS if isinstance(exc, _ParamsRefusedError) else 1
+            result = LaunchResult(code, self._ticks(), self._ticks() * self.period_s,
                                   time.monotonic() - start_wall, None, str(exc))
         finally:
             recorder = self._shutdown()
@@ -241,16 +285,32 @@ class GraphLauncher:
                 if (result.plant or {}).get('status') == 'diverged':
                     result.exit_code = EXIT_DIVERGED
                     result.message = result.plant['divergence']['message']
-                elif result.exit_code == 0 and (result.plant or {}).get('rejected_commands'):
-                    result.exit_code = 1
-                    result.message = (f'the plant rejected {result.plant["rejected_commands"]} '
-                                      'commands: ' + result.plant.get('first_rejection', ''))
+                elif result.exit_code == 0:
+                    self._check_plant_record(result)
             executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown(context=context)
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         return result
+
+    def _check_plant_record(self, result: LaunchResult) -> None:
+        """A run counts as done only when its own plant says so: every tick, and (real
+        time) safe-mode and late periods, (lockstep) rejected commands within bounds."""
+        record = result.plant
+        if record is None:
+            result.exit_code = 1
+            result.message = f'the plant wrote no run record ({self.plant_record_path})'
+            return
+        if record.get('ticks', 0) < self.n_ticks:
+            result.exit_code = 1
+            result.message = (f'the plant published {record.get("ticks", 0)} of '
+                              f'{self.n_ticks} ticks (status {record.get("status")})')
+            return
+        degraded = degraded_message(record, self.n_ticks, self.options.max_degraded_fraction)
+        if degraded:
+            result.exit_code = EXIT_DEGRADED
+            result.message = degraded
 
     def _plant_record(self) -> dict | None:
         """The plant's run record (written at its exit), or None if it wrote none."""
@@ -289,7 +349,12 @@ class GraphLauncher:
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         if recording:
             def on_status(msg):
-                self._recorder_status = json.loads(msg.data)
+                status = json.loads(msg.data)
+                recorder = next((p for p in self.nodes if p.name == 'recorder_node'), None)
+                # Only this launch's recorder: another graph's in the domain is not progress.
+                if recorder is not None and recorder.process is not None \
+                        and status.get('pid') == recorder.process.pid:
+                    self._recorder_status = status
             node.create_subscription(String, RECORDER_STATUS_TOPIC, on_status, 10)
         else:
             def on_clock(_msg):
@@ -312,6 +377,11 @@ class GraphLauncher:
             and _endpoint_nodes(node.get_publishers_info_by_topic('/effort_command'))
             >= {'controller_node'}
             and (not recording or node.count_publishers(RECORDER_STATUS_TOPIC) >= 1)))
+        clocks = node.get_publishers_info_by_topic('/clock')
+        if clocks:
+            raise self._fail(f'ROS domain {self.domain}: /clock is published already (by '
+                             f'{", ".join(sorted(_endpoint_nodes(clocks)))}): another graph '
+                             'or replay runs in this domain; not starting a second plant')
         plant = self._plant_node(node)
         self.nodes.append(plant)
         plant.start(env)
@@ -345,6 +415,10 @@ class GraphLauncher:
                                  f'(no progress for {STALL_TIMEOUT_S:g} s)')
             if now - last_progress >= 1.0:
                 last_progress = now
+                if node.count_publishers('/clock') > 1:
+                    raise self._fail(f'ROS domain {self.domain}: a second /clock publisher '
+                                     'joined during the run (another graph?): its ticks '
+                                     "would count as this run's")
                 sim = ticks * self.period_s
                 self._say(f'[twin launch] sim t = {sim:7.3f} s / {self.duration_s:g} s, '
                           f'real-time factor {sim / max(now - start_wall, 1e-9):.2f}')
@@ -424,3 +498,23 @@ class GraphLauncher:
                         recorder_counts = json.loads(line)
                         break
         return recorder_counts
+
+
+def degraded_message(record: dict, n_ticks: int, max_fraction: float = DEGRADED_FRACTION
+                     ) -> str:
+    """Why a completed run did not control its plant ('' if it did), from the plant's run
+    record: real time, safe-mode plus late periods over ``max_fraction`` of the ticks;
+    lockstep, any rejected command (every tick's command is exactly the awaited one)."""
+    if record.get('mode') == 'realtime':
+        bad = int(record.get('safe_periods', 0)) + int(record.get('late_periods', 0))
+        if bad > max_fraction * n_ticks:
+            return (f'real-time run degraded: {record.get("safe_periods", 0)} safe-mode and '
+                    f'{record.get("late_periods", 0)} late periods of {n_ticks} (more than '
+                    f'{max_fraction:.0%}): the controller did not keep up')
+        return ''
+    rejected = int(record.get('rejected_commands', 0))
+    if rejected:
+        first = record.get('first_rejection', '')
+        return (f'the plant rejected {rejected} commands in lockstep (a second controller '
+                'in the ROS domain, or a broken one)' + (f': {first}' if first else ''))
+    return ''

@@ -35,10 +35,12 @@ counted; the first of a burst is logged with its reason, the end of a burst with
 count, and the shutdown line gives the totals:
 ``plant_node: stopped at tick k (t=... s): R commands rejected, S safe-mode periods``.
 
-Exit codes: 0 on SIGINT, 2 for a bad parameter (one line naming the key), 3 when the plant
-diverges (error log with time and joint). With ``plant.run_record_file`` set, the run record
-of :class:`twin_plant.lockstep.TickProtocol` (status, ticks, counters, divergence) is written
-there as JSON at exit: the launcher reads it, nothing parses the log.
+Exit codes: 0 on SIGINT, 2 for a bad parameter (one line naming the key) or when another
+``/clock`` publisher (another plant, a replay) is in the ROS domain at tick 0 (one line; no
+tick is published), 3 when the plant diverges (error log with time and joint). With
+``plant.run_record_file`` set, the run record of :class:`twin_plant.lockstep.TickProtocol`
+(status, ticks, counters, divergence) is written there as JSON at exit: the launcher reads
+it, nothing parses the log.
 """
 
 from pathlib import Path
@@ -54,7 +56,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from twin_common.atomic_files import write_json_atomic
-from twin_common.ros.node import run_node
+from twin_common.ros.node import EXIT_PARAMS, fail_line, run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
 from twin_common.ros.stamps import stamp_ns, time_msg
@@ -148,10 +150,25 @@ class PlantNode(Node):
                                   '(incompatible QoS?)')
         return True
 
+    def _foreign_clock(self) -> str | None:
+        """Why this plant must not start: another ``/clock`` publisher in its domain (another
+        plant or a replay: two clocks would drive each other's graph), or None."""
+        publishers = self.get_publishers_info_by_topic('/clock')
+        if len(publishers) <= 1:  # this plant's own
+            return None
+        return (f'ROS domain {self.context.get_domain_id()}: /clock has {len(publishers) - 1} '
+                'other publisher(s) (another plant or a replay runs in this domain); '
+                'refusing to start')
+
     def _on_ready_poll(self) -> None:
         if not (self._start_requested and self._ready()):
             return
         self._ready_timer.cancel()
+        refusal = self._foreign_clock()
+        if refusal is not None:
+            print(fail_line(NODE_NAME, refusal), file=sys.stderr, flush=True)
+            self._stop(EXIT_PARAMS)
+            return
         self.protocol.start()
         self.get_logger().info('subscribers matched: publishing tick 0')
         self._publish_tick()

@@ -40,12 +40,15 @@ def add_parser(subparsers) -> None:
     launch.add_argument('--foxglove', nargs='?', type=int, const=8765, default=None,
                         metavar='PORT', help='serve the run to Foxglove on '
                         'ws://127.0.0.1:PORT (default 8765)')
+    _domain_argument(launch, 'run in this ROS domain (default: ROS_DOMAIN_ID if set, else a '
+                     'free one, held for the run); refused if another graph runs there')
     launch.set_defaults(func=_launch)
 
     record = subparsers.add_parser('record', help='record topics of a running graph')
     record.add_argument('bag', type=Path)
     record.add_argument('--storage', choices=STORAGES, default='mcap')
     record.add_argument('topics', nargs='*', help='topics (default: every graph topic)')
+    _domain_argument(record, JOIN_HELP)
     record.set_defaults(func=_record)
 
     replay = subparsers.add_parser('replay', help='republish a bag with its recorded timing')
@@ -71,7 +74,39 @@ def add_parser(subparsers) -> None:
                          help='[s] (default: until cleared)')
     disturb.add_argument('--clear', action='store_true', help='remove the disturbance')
     disturb.add_argument('--timeout', type=float, default=10.0)
+    _domain_argument(disturb, JOIN_HELP)
     disturb.set_defaults(func=_disturb)
+
+
+JOIN_HELP = ("the running graph's ROS domain (default: ROS_DOMAIN_ID if set, else the only "
+             'graph twin launch runs on this machine)')
+
+
+def _domain_argument(parser, text: str) -> None:
+    parser.add_argument('--domain', type=int, default=None, metavar='ID', help=text)
+
+
+def join_graph(args, tool: str) -> int:
+    """Point this process's ROS domain at the graph a tool joins; says which it took."""
+    import os
+
+    from twin_bringup.domains import graph_domain
+
+    domain, how = graph_domain(args.domain)
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    print(f'[twin {tool}] ROS domain {domain} ({how})', file=sys.stderr, flush=True)
+    return domain
+
+
+def _foxglove_starter(args, bridges: list):
+    """``--foxglove``: the bridge, started in the run's ROS domain once the launcher holds
+    it (``LaunchOptions.on_domain``)."""
+    if args.foxglove is None:
+        return None
+
+    def start(domain: int) -> None:
+        bridges.append(_start_bridge(args.foxglove, domain))
+    return start
 
 
 def _launch(args) -> int:
@@ -87,14 +122,16 @@ def _launch(args) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f'--duration: expected > 0, found {args.duration}')
     files = param_files(args.params, args.scenario, args.extra, robot_from_args(args))
+    bridges: list = []
     launcher = GraphLauncher(LaunchOptions(files, args.controller, args.duration, args.record,
                                            args.storage, args.realtime,
-                                           controller_node=args.controller_node))
-    bridge = _start_bridge(args.foxglove) if args.foxglove is not None else None
+                                           controller_node=args.controller_node,
+                                           domain=args.domain,
+                                           on_domain=_foxglove_starter(args, bridges)))
     try:
         result = launcher.run()
     finally:
-        if bridge is not None:
+        for bridge in bridges:
             bridge.send_signal(signal.SIGINT)
             try:
                 bridge.wait(10)
@@ -111,18 +148,22 @@ def _launch(args) -> int:
     return result.exit_code
 
 
-def _start_bridge(port: int):
-    """``twin foxglove`` as a child process beside the graph (a bridge in the launcher's own
-    process stalled the lockstep graph at tick 1: two rclpy contexts, one GIL)."""
-    import os
+def _start_bridge(port: int, domain: int):
+    """``twin foxglove`` as a child process beside the graph, in its ROS domain (a bridge in
+    the launcher's own process stalled the lockstep graph at tick 1: two rclpy contexts, one
+    GIL); it dies with the launcher like the nodes."""
     import socket
     import time
 
+    from twin_bringup.processes import die_with_parent
+    from twin_common.dds import dds_env
+
     if not 1 <= port <= 65535:
         raise ValueError(f'--foxglove: expected a port 1..65535, found {port}')
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     bridge = subprocess.Popen([sys.executable, '-m', 'twin_analysis.cli', 'foxglove',
-                               '--port', str(port)], env=env, start_new_session=True)
+                               '--port', str(port), '--domain', str(domain)],
+                              env=dds_env(None, domain), start_new_session=True,
+                              preexec_fn=die_with_parent())
     deadline = time.monotonic() + 60
     while bridge.poll() is None and time.monotonic() < deadline:
         with socket.socket() as probe:
@@ -141,6 +182,7 @@ def _record(args) -> int:
     if args.bag.exists():
         raise ValueError(f'bag {args.bag}: exists already, not overwriting')
     writable_parent(args.bag, 'BAG')
+    join_graph(args, 'record')
     argv = ['recorder_node', str(args.bag), '--storage', args.storage, *args.topics]
     recorder_node.main(argv)
     return 0
@@ -192,6 +234,7 @@ def _disturb(args) -> int:
             raise ValueError(f'{name}: expected a finite number, found {value}')
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f'--duration: expected > 0 [s], found {args.duration}')
+    join_graph(args, 'disturb')
     rclpy, context, executor = _ros()
     node = rclpy.create_node('twin_disturb', context=context)
     executor.add_node(node)

@@ -30,6 +30,9 @@ def add_parser(subparsers) -> None:
     view.add_argument('--tf-rate', type=float, default=100.0, metavar='HZ',
                       help='--write-tf: /tf messages per sim second (default 100)')
     add_robot_arguments(view)
+    view.add_argument('--domain', type=int, default=None, metavar='ID',
+                      help="live: the running graph's ROS domain (default: ROS_DOMAIN_ID if "
+                      'set, else the only graph twin launch runs on this machine)')
     view.set_defaults(func=_view)
 
 
@@ -55,8 +58,10 @@ def _view(args) -> int:
         urdf = robot_description_from_bag(args.bag) if args.params is None else None
         title = f'twin view: bag {args.bag}'
     else:
+        from twin_analysis.commands.graph import join_graph
         from twin_analysis.view.live_source import LiveSource
 
+        join_graph(args, 'view')
         source = LiveSource()
         title = 'twin view: live'
     urdf = urdf or _fallback_urdf(args)
