@@ -74,7 +74,29 @@ CASES = {
         'plant.control_period_s'),
     'bad structural value': (lambda t: ['launch', '--params', str(_params_with(
         t, 'mass_kg: [0.117', 'mass_kg: [-0.117'))], 'link.mass_kg'),
+    'scenario joint 2.7': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
+        joint='2.7', torque='1.0')))], 'launch.disturbance.joint: expected an integer'),
+    'scenario joint true': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
+        joint='true', torque='1.0')))], 'launch.disturbance.joint: expected an integer'),
+    'list-valued torque': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
+        joint='2', torque='[1.0, 2.0]')))], 'launch.disturbance.torque_nm: expected a number'),
+    '1e6 N m disturbance': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
+        joint='2', torque='1.0e+6')))], 'plant.max_disturbance_nm'),
+    'sweep linspace of 1e8 points': (lambda t: ['sweep', str(_extra(t, _SWEEP)), '--out',
+                                                str(t / 'out'), '--dry-run'],
+                                     'expected at most 10000 points'),
 }
+_SCENARIO = ('twin_launch:\n  ros__parameters:\n    launch.disturbance.joint: {joint}\n'
+             '    launch.disturbance.torque_nm: {torque}\n')
+_SWEEP = """name: huge
+base: {scenario: no_load}
+duration_s: 0.05
+parameters:
+  plant.payload.mass_kg: {linspace: [0.0, 1.0, 100000000]}
+metrics:
+  columns:
+    steady_pp_rad: [max]
+"""
 
 
 def _write(path: Path, data: bytes) -> Path:

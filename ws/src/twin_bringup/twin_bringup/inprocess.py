@@ -136,9 +136,14 @@ def build_cores(param_files: Iterable[str | Path], controller_mode: str | None =
         raise ParamsError(f"{origin}: key controller.control_period_s: expected the plant's "
                           f'period {plant_config.control_period_s!r} s, found '
                           f'{controller_config.control_period_s!r} s')
+    plan = LaunchPlan.from_files(files)
+    if plan.disturbance is not None \
+            and not abs(plan.disturbance.torque_nm) <= plant_config.max_disturbance_nm:
+        raise ParamsError(f'{origin}: key launch.disturbance.torque_nm: expected |torque| <= '
+                          f'{plant_config.max_disturbance_nm:g} N m (plant.max_disturbance_nm), '
+                          f'found {plan.disturbance.torque_nm!r}')
     return InprocessCores(FlexibleJointPlant(plant_config), ReferenceGenerator(reference_config),
-                          ComputedTorqueController(controller_config, structure),
-                          LaunchPlan.from_files(files))
+                          ComputedTorqueController(controller_config, structure), plan)
 
 
 def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = None,

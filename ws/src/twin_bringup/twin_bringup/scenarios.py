@@ -110,6 +110,23 @@ def param_files(params: str | Path | None = None, scenario: str | None = 'no_loa
     return files
 
 
+def _integer(flat: dict, key: str) -> int:
+    """``flat[key]`` as an integer, never coerced (2.7 or true is not joint 2 or 1)."""
+    value = flat[key]
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParamsError(f'key {key}: expected an integer, found {type(value).__name__} '
+                          f'{value!r}')
+    return value
+
+
+def _real(flat: dict, key: str, default: float) -> float:
+    value = flat.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParamsError(f'key {key}: expected a number, found {type(value).__name__} '
+                          f'{value!r}')
+    return float(value)
+
+
 @dataclass(frozen=True)
 class Disturbance:
     """A torque on one joint: ``joint`` 1..N, [N m], from ``start_s`` for ``duration_s`` (the
@@ -152,10 +169,10 @@ class LaunchPlan:
         if 'launch.disturbance.joint' in flat:
             try:
                 disturbance = Disturbance(
-                    int(flat['launch.disturbance.joint']),
-                    float(flat.get('launch.disturbance.torque_nm', 0.0)),
-                    float(flat.get('launch.disturbance.start_s', 0.0)),
-                    float(flat.get('launch.disturbance.duration_s', math.inf)))
+                    _integer(flat, 'launch.disturbance.joint'),
+                    _real(flat, 'launch.disturbance.torque_nm', 0.0),
+                    _real(flat, 'launch.disturbance.start_s', 0.0),
+                    _real(flat, 'launch.disturbance.duration_s', math.inf))
             except ParamsError as exc:
                 raise ParamsError(f'{origin}: {exc}') from None
         return cls(str(flat.get('launch.scenario', 'custom')), duration, disturbance)

@@ -59,6 +59,10 @@ plant_node:
       # Where the external joint torque (the disturbance) acts: link (joint output, the
       # default) or motor (on the rotor, like the motor torque).
       disturbance_side: link
+      # Largest |tau_ext| [N m] a disturbance (scenario or /set_disturbance) may ask for; a
+      # larger one is rejected up front (1e6 N m was accepted and then diverged the run).
+      # Ten times the paper's 10 N m.
+      max_disturbance_nm: 100.0
       divergence:
         # Bounds beyond which the state counts as diverged (PlantDivergenceError, exit 3).
         max_position_rad: 1000.0

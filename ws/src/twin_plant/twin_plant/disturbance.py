@@ -142,8 +142,16 @@ def _number(values: Mapping[str, object], name: str) -> float:
     return float(value)
 
 
+def check_disturbance_torque(torque_nm: float, max_torque_nm: float) -> None:
+    """Refuse a torque beyond the plant's bound ``plant.max_disturbance_nm``."""
+    if not abs(torque_nm) <= max_torque_nm:
+        raise DisturbanceRequestError(f'torque_nm: expected |torque| <= {max_torque_nm:g} N m '
+                                      f'(plant.max_disturbance_nm), found {torque_nm!r}')
+
+
 def parse_disturbance_request(values: Mapping[str, object], now_s: float,
-                              n_joints: int = 6) -> DisturbanceRequest:
+                              n_joints: int = 6, max_torque_nm: float = math.inf
+                              ) -> DisturbanceRequest:
     """Validate the parameters of a ``/set_disturbance`` request.
 
     Parameters
@@ -201,6 +209,7 @@ def parse_disturbance_request(values: Mapping[str, object], now_s: float,
     torque = _number(values, 'torque_nm')
     if not math.isfinite(torque):
         raise DisturbanceRequestError(f'torque_nm: expected a finite value, found {torque!r}')
+    check_disturbance_torque(torque, max_torque_nm)
     duration = _number(values, 'duration_s') if 'duration_s' in values else math.inf
     if math.isnan(duration) or duration <= 0:
         raise DisturbanceRequestError(f'duration_s: expected a value > 0 (or inf), found '

@@ -68,7 +68,7 @@ from twin_description.structure import StructuralParams
 
 from twin_plant import rosenbrock
 from twin_plant.command import CommandError
-from twin_plant.disturbance import DisturbanceSchedule, seconds_to_ns
+from twin_plant.disturbance import DisturbanceSchedule, check_disturbance_torque, seconds_to_ns
 from twin_plant.integration import SUBSTEP_CHECKS, SubstepError, expm, linearised_spectrum
 
 NODE_NAME = 'plant_node'
@@ -122,6 +122,9 @@ PLANT_SCHEMA = Schema('plant', 'plant.', (
     Param('plant.disturbance_side', 'string', '-',
           'link | motor: where the external joint torque tau_ext acts',
           choices=DISTURBANCE_SIDES),
+    Param('plant.max_disturbance_nm', 'double', 'N m',
+          'largest |tau_ext| a disturbance may ask for; a larger one is rejected', 'positive',
+          field='max_disturbance_nm'),
     Param('plant.run_record_file', 'string', '-',
           'write the run record (JSON) here at exit; empty = none'),
 ))
@@ -183,6 +186,7 @@ class PlantConfig:
     max_velocity_rad_s: float
     tip_force_n: np.ndarray
     disturbance_side: str
+    max_disturbance_nm: float
     run_record_file: str
     origin: str = field(default='<params>', compare=False)
     substep_s: float = field(init=False, repr=False)
@@ -506,7 +510,14 @@ class FlexibleJointPlant:
     def set_disturbance(self, joint_index0: int, torque_nm: float, start_s: float | None = None,
                         duration_s: float = math.inf) -> None:
         """External torque ``torque_nm`` [N m] on joint ``joint_index0`` (0-based) from
-        ``start_s`` (default: now) for ``duration_s`` [s] (:mod:`twin_plant.disturbance`)."""
+        ``start_s`` (default: now) for ``duration_s`` [s] (:mod:`twin_plant.disturbance`).
+
+        Raises
+        ------
+        DisturbanceRequestError
+            ``|torque_nm|`` above ``plant.max_disturbance_nm``.
+        """
+        check_disturbance_torque(torque_nm, self.config.max_disturbance_nm)
         self._schedule.set(joint_index0, float(torque_nm),
                            self.time_s if start_s is None else float(start_s),
                            float(duration_s))

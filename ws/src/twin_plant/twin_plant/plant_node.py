@@ -281,7 +281,8 @@ class PlantNode(Node):
                 if p.name in values:
                     raise DisturbanceRequestError(f'parameter {p.name!r} given twice')
                 values[p.name] = parameter_value_to_python(p.value)
-            r = parse_disturbance_request(values, now_s, len(self.plant.joint_names))
+            r = parse_disturbance_request(values, now_s, len(self.plant.joint_names),
+                                          self.config.max_disturbance_nm)
             if r.clear:
                 self.plant.clear_disturbance(at_s=r.start_s, joint_index0=r.joint_index)
             else:

@@ -75,6 +75,10 @@ KNOWN_PARAMETERS = frozenset((
 JOINT_REDUCTIONS = tuple(f'joint{i}' for i in range(1, 7))
 REDUCTIONS = ('max', 'mean', *JOINT_REDUCTIONS, 'per_joint')
 DISTRIBUTIONS = ('uniform', 'normal')
+# Caps, checked before anything is expanded: a linspace of 1e8 points or a product of
+# millions of cases is a typo, not a study (each case is a closed-loop run of seconds).
+MAX_POINTS = 10_000
+MAX_CASES = 100_000
 MODE_PARAMETER = 'controller.mode'
 
 
@@ -213,6 +217,9 @@ class ParameterSpec:
             if isinstance(n, bool) or not isinstance(n, int) or n < 1:
                 raise SweepSpecError(f'{where}.linspace: expected n >= 1 points (a non-empty '
                                      f'range), found {n!r}')
+            if n > MAX_POINTS:
+                raise SweepSpecError(f'{where}.linspace: expected at most {MAX_POINTS} points, '
+                                     f'found {n}')
             if n > 1 and start == stop:
                 raise SweepSpecError(f'{where}.linspace: expected start != stop for n > 1, '
                                      f'found [{start}, {stop}, {n}]')
@@ -351,6 +358,12 @@ class SweepSpec:
                 self.samples < 1:
             raise SweepSpecError(f'{o}: monte_carlo.samples: expected an integer >= 1, found '
                                  f'{self.samples!r}')
+        if self.samples > MAX_CASES:
+            raise SweepSpecError(f'{o}: monte_carlo.samples: expected at most {MAX_CASES}, '
+                                 f'found {self.samples}')
+        if self.n_cases > MAX_CASES:
+            raise SweepSpecError(f'{o}: parameters: {self.n_cases} cases, expected at most '
+                                 f'{MAX_CASES} (fewer points or samples)')
         if has_distribution and self.seed is None:
             raise SweepSpecError(f'{o}: monte_carlo: expected {{samples: n, seed: s}} for the '
                                  'distribution parameters, found none')
