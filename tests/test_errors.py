@@ -51,43 +51,121 @@ def _file(tmp: Path) -> Path:
 
 
 CASES = {
-    'out dir under a file': (lambda t: ['analyze', str(t / 'bag'), '--out',
-                                        str(_file(t) / 'out')], 'a_file is a file'),
-    'out dir unwritable': (lambda t: ['analyze', str(t / 'bag'), '--out', '/proc/sys/twin'],
-                           '--out /proc/sys/twin: cannot write there'),
-    'record under a file': (lambda t: ['launch', '--record', str(_file(t) / 'bag')],
-                            '--record'),
-    'experiment out under a file': (lambda t: ['experiment', 'paper', '--out',
-                                               str(_file(t) / 'x')], '--out'),
-    'empty cdb': (lambda t: ['fe', 'modal', str(_write(t / 'e.cdb', b'')), '--free',
-                             '--json', str(t / 'm.json')], 'e.cdb: no elements'),
-    'garbage cdb': (lambda t: ['fe', 'modal', str(_write(t / 'g.cdb', bytes(range(256)) * 4)),
-                               '--free', '--json', str(t / 'm.json')], 'g.cdb'),
-    'truncated cdb': (lambda t: ['fe', 'modal', str(_write(t / 't.cdb', _hex_beam()[:40000])),
-                                 '--free', '--json', str(t / 'm.json')], 'truncated'),
-    'analyze a corrupted bag': (lambda t: ['analyze', str(_corrupted_bag(t)), '--out',
-                                           str(t / 'out')], 'corrupted'),
-    'disturb timeout nan': (lambda t: ['disturb', '--joint', '2', '--torque', '1',
-                                       '--timeout', 'nan'], '--timeout'),
-    'control period 0': (lambda t: ['launch', '--param-file', str(_extra(
-        t, 'plant_node:\n  ros__parameters:\n    plant:\n      control_period_s: 0.0\n'))],
-        'plant.control_period_s'),
-    'bad structural value': (lambda t: ['launch', '--params', str(_params_with(
-        t, 'mass_kg: [0.117', 'mass_kg: [-0.117'))], 'link.mass_kg'),
-    'scenario joint 2.7': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
-        joint='2.7', torque='1.0')))], 'launch.disturbance.joint: expected an integer'),
-    'scenario joint true': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
-        joint='true', torque='1.0')))], 'launch.disturbance.joint: expected an integer'),
-    'list-valued torque': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
-        joint='2', torque='[1.0, 2.0]')))], 'launch.disturbance.torque_nm: expected a number'),
-    '1e6 N m disturbance': (lambda t: ['launch', '--param-file', str(_extra(t, _SCENARIO.format(
-        joint='2', torque='1.0e+6')))], 'plant.max_disturbance_nm'),
-    'sweep linspace of 1e8 points': (lambda t: ['sweep', str(_extra(t, _SWEEP)), '--out',
-                                                str(t / 'out'), '--dry-run'],
-                                     'expected at most 10000 points'),
+    'out dir under a file': (
+        lambda t: ['analyze', str(t / 'bag'), '--out', str(_file(t) / 'out')],
+        'a_file is a file',
+    ),
+    'out dir unwritable': (
+        lambda t: ['analyze', str(t / 'bag'), '--out', '/proc/sys/twin'],
+        '--out /proc/sys/twin: cannot write there',
+    ),
+    'record under a file': (lambda t: ['launch', '--record', str(_file(t) / 'bag')], '--record'),
+    'experiment out under a file': (
+        lambda t: ['experiment', 'paper', '--out', str(_file(t) / 'x')],
+        '--out',
+    ),
+    'empty cdb': (
+        lambda t: [
+            'fe',
+            'modal',
+            str(_write(t / 'e.cdb', b'')),
+            '--free',
+            '--json',
+            str(t / 'm.json'),
+        ],
+        'e.cdb: no elements',
+    ),
+    'garbage cdb': (
+        lambda t: [
+            'fe',
+            'modal',
+            str(_write(t / 'g.cdb', bytes(range(256)) * 4)),
+            '--free',
+            '--json',
+            str(t / 'm.json'),
+        ],
+        'g.cdb',
+    ),
+    'truncated cdb': (
+        lambda t: [
+            'fe',
+            'modal',
+            str(_write(t / 't.cdb', _hex_beam()[:40000])),
+            '--free',
+            '--json',
+            str(t / 'm.json'),
+        ],
+        'truncated',
+    ),
+    'analyze a corrupted bag': (
+        lambda t: ['analyze', str(_corrupted_bag(t)), '--out', str(t / 'out')],
+        'corrupted',
+    ),
+    'disturb timeout nan': (
+        lambda t: ['disturb', '--joint', '2', '--torque', '1', '--timeout', 'nan'],
+        '--timeout',
+    ),
+    'control period 0': (
+        lambda t: [
+            'launch',
+            '--param-file',
+            str(
+                _extra(
+                    t, 'plant_node:\n  ros__parameters:\n    plant:\n      control_period_s: 0.0\n'
+                )
+            ),
+        ],
+        'plant.control_period_s',
+    ),
+    'bad structural value': (
+        lambda t: [
+            'launch',
+            '--params',
+            str(_params_with(t, 'mass_kg: [0.117', 'mass_kg: [-0.117')),
+        ],
+        'link.mass_kg',
+    ),
+    'scenario joint 2.7': (
+        lambda t: [
+            'launch',
+            '--param-file',
+            str(_extra(t, _SCENARIO.format(joint='2.7', torque='1.0'))),
+        ],
+        'launch.disturbance.joint: expected an integer',
+    ),
+    'scenario joint true': (
+        lambda t: [
+            'launch',
+            '--param-file',
+            str(_extra(t, _SCENARIO.format(joint='true', torque='1.0'))),
+        ],
+        'launch.disturbance.joint: expected an integer',
+    ),
+    'list-valued torque': (
+        lambda t: [
+            'launch',
+            '--param-file',
+            str(_extra(t, _SCENARIO.format(joint='2', torque='[1.0, 2.0]'))),
+        ],
+        'launch.disturbance.torque_nm: expected a number',
+    ),
+    '1e6 N m disturbance': (
+        lambda t: [
+            'launch',
+            '--param-file',
+            str(_extra(t, _SCENARIO.format(joint='2', torque='1.0e+6'))),
+        ],
+        'plant.max_disturbance_nm',
+    ),
+    'sweep linspace of 1e8 points': (
+        lambda t: ['sweep', str(_extra(t, _SWEEP)), '--out', str(t / 'out'), '--dry-run'],
+        'expected at most 10000 points',
+    ),
 }
-_SCENARIO = ('twin_launch:\n  ros__parameters:\n    launch.disturbance.joint: {joint}\n'
-             '    launch.disturbance.torque_nm: {torque}\n')
+_SCENARIO = (
+    'twin_launch:\n  ros__parameters:\n    launch.disturbance.joint: {joint}\n'
+    '    launch.disturbance.torque_nm: {torque}\n'
+)
 _SWEEP = """name: huge
 base: {scenario: no_load}
 duration_s: 0.05
@@ -107,8 +185,13 @@ def _write(path: Path, data: bytes) -> Path:
 @pytest.mark.parametrize('case', sorted(CASES))
 def test_bad_input_is_one_line_and_exit_2(case, tmp_path):
     make_args, needle = CASES[case]
-    run = subprocess.run([str(TWIN), *make_args(tmp_path)], capture_output=True, text=True,
-                         timeout=300, cwd=tmp_path)
+    run = subprocess.run(
+        [str(TWIN), *make_args(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
+    )
     lines = [ln for ln in run.stderr.splitlines() if not ln.startswith('[setup]')]
     assert run.returncode == 2, run.stderr[-2000:]
     assert len(lines) == 1 and needle in lines[0], run.stderr[-2000:]

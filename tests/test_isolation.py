@@ -33,8 +33,13 @@ while True:
 
 
 def _launch(env, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([str(TWIN), 'launch', *args], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [str(TWIN), 'launch', *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _error_lines(stderr: str) -> list[str]:
@@ -64,8 +69,13 @@ def test_a_second_launch_in_a_pinned_domain_refuses(tmp_path):
             for line in first.stderr:
                 if 'sim t =' in line:
                     break
-            second = subprocess.run([str(TWIN), 'launch', '--duration', '1'], env=env,
-                                    capture_output=True, text=True, timeout=TIMEOUT_S)
+            second = subprocess.run(
+                [str(TWIN), 'launch', '--duration', '1'],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=TIMEOUT_S,
+            )
         finally:
             first.kill()
             first.communicate(timeout=60)
@@ -78,12 +88,18 @@ def test_a_second_launch_in_a_pinned_domain_refuses(tmp_path):
 def test_a_foreign_clock_in_the_domain_stops_the_launch_before_its_plant(tmp_path):
     with hold_ros_domain() as domain:
         env = domain_env(domain)
-        clock = subprocess.Popen([sys.executable, '-c', CLOCK_PUBLISHER], env=env,
-                                 stdout=subprocess.PIPE, text=True)
+        clock = subprocess.Popen(
+            [sys.executable, '-c', CLOCK_PUBLISHER], env=env, stdout=subprocess.PIPE, text=True
+        )
         try:
             assert clock.stdout.readline().strip() == 'ready'
-            run = subprocess.run([str(TWIN), 'launch', '--duration', '1'], env=env,
-                                 capture_output=True, text=True, timeout=TIMEOUT_S)
+            run = subprocess.run(
+                [str(TWIN), 'launch', '--duration', '1'],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=TIMEOUT_S,
+            )
         finally:
             clock.kill()
             clock.wait(30)
@@ -94,16 +110,21 @@ def test_a_foreign_clock_in_the_domain_stops_the_launch_before_its_plant(tmp_pat
 
 def test_two_unpinned_launches_at_once_give_the_bags_of_solo_runs(tmp_path, unpinned_env):
     args = ('--duration', str(RUN_S), '--controller', 'regression')
-    pair = [_launch(unpinned_env, *args, '--record', str(tmp_path / name))
-            for name in ('a', 'b')]
+    pair = [_launch(unpinned_env, *args, '--record', str(tmp_path / name)) for name in ('a', 'b')]
     outputs = [p.communicate(timeout=TIMEOUT_S) for p in pair]
     for process, (_out, err) in zip(pair, outputs, strict=True):
         assert process.returncode == 0, err[-3000:]
-    domains = [int(re.search(r'ROS domain (\d+) \(a free one', err).group(1))
-               for _out, err in outputs]
+    domains = [
+        int(re.search(r'ROS domain (\d+) \(a free one', err).group(1)) for _out, err in outputs
+    ]
     assert domains[0] != domains[1]
-    solo = subprocess.run([str(TWIN), 'launch', *args, '--record', str(tmp_path / 'solo')],
-                          env=unpinned_env, capture_output=True, text=True, timeout=TIMEOUT_S)
+    solo = subprocess.run(
+        [str(TWIN), 'launch', *args, '--record', str(tmp_path / 'solo')],
+        env=unpinned_env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
     assert solo.returncode == 0, solo.stderr[-3000:]
     reference = _messages(tmp_path / 'solo')
     n_ticks = round(RUN_S / 1e-3)

@@ -1,0 +1,80 @@
+"""The launcher's verdicts and the domain registry, without DDS (docs/RELIABILITY.md)."""
+
+import pytest
+from twin_bringup.domains import DomainError, graph_domain, hold_domain, pinned_domain
+from twin_bringup.launcher import degraded_message
+
+
+def test_a_realtime_run_mostly_in_the_safe_mode_is_degraded():
+    # Issue 17 item 3: 1989 of 2000 periods in the safe mode and exit 0.
+    record = {
+        'status': 'complete',
+        'mode': 'realtime',
+        'ticks': 2000,
+        'safe_periods': 1989,
+        'rejected_commands': 0,
+    }
+    assert 'real-time run degraded: 1989 safe-mode' in degraded_message(record, 2000)
+    late = dict(record, safe_periods=0, late_periods=30)
+    assert '30 late periods' in degraded_message(late, 2000)
+    assert degraded_message(dict(record, safe_periods=20), 2000) == ''  # 1 %: within bound
+    assert degraded_message(dict(record, safe_periods=21), 2000) != ''
+
+
+def test_a_lockstep_run_with_rejected_commands_is_degraded():
+    record = {
+        'status': 'complete',
+        'mode': 'lockstep',
+        'ticks': 2000,
+        'safe_periods': 0,
+        'rejected_commands': 0,
+    }
+    assert degraded_message(record, 2000) == ''
+    assert 'rejected 3 commands' in degraded_message(dict(record, rejected_commands=3), 2000)
+
+
+@pytest.fixture
+def registry(tmp_path, monkeypatch):
+    monkeypatch.setenv('TWIN_DOMAIN_DIR', str(tmp_path))
+    monkeypatch.delenv('ROS_DOMAIN_ID', raising=False)
+    return tmp_path
+
+
+def test_unpinned_graphs_take_distinct_free_domains_and_tools_find_them(registry):
+    with pytest.raises(DomainError, match='no twin graph is running'):
+        graph_domain()
+    with hold_domain(None, 'twin launch a') as first:
+        assert graph_domain() == (first, graph_domain()[1])
+        with hold_domain(None, 'twin launch b') as second:
+            assert second != first
+            with pytest.raises(DomainError, match='2 twin graphs are running'):
+                graph_domain()
+            assert graph_domain(second)[0] == second  # told which
+        assert graph_domain()[0] == first
+    assert not list((registry / 'graphs').glob('*.json'))
+
+
+def test_a_pinned_domain_with_a_graph_is_refused(registry):
+    with hold_domain(7, 'twin launch first'):
+        with pytest.raises(DomainError, match='ROS domain 7: another twin graph runs there'):
+            with hold_domain(7, 'twin launch second'):
+                pass
+        with hold_domain(None, 'twin launch free') as free:
+            assert free != 7
+
+
+def test_a_stale_entry_does_not_hold_its_domain(registry):
+    (registry / 'graphs').mkdir(parents=True)
+    (registry / 'graphs' / '7-999999.json').write_text(
+        '{"domain": 7, "pid": 999999, "start_ticks": 1, "started": "00:00:00", '
+        '"command": "twin launch", "pinned": true}'
+    )
+    with hold_domain(7, 'twin launch') as domain:
+        assert domain == 7
+
+
+@pytest.mark.parametrize('value', ['x', '-1', '233'])
+def test_a_bad_pinned_domain_is_one_line(monkeypatch, value):
+    monkeypatch.setenv('ROS_DOMAIN_ID', value)
+    with pytest.raises(DomainError, match='ROS_DOMAIN_ID: expected a ROS domain id 0..232'):
+        pinned_domain()
