@@ -42,6 +42,12 @@ def _launch(env, *args: str) -> subprocess.Popen:
     )
 
 
+def _launch_to_end(env, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(TWIN), 'launch', *args], env=env, capture_output=True, text=True, timeout=TIMEOUT_S
+    )
+
+
 def _error_lines(stderr: str) -> list[str]:
     return [ln for ln in stderr.splitlines() if 'error' in ln or 'failed' in ln]
 
@@ -69,13 +75,7 @@ def test_a_second_launch_in_a_pinned_domain_refuses(tmp_path):
             for line in first.stderr:
                 if 'sim t =' in line:
                     break
-            second = subprocess.run(
-                [str(TWIN), 'launch', '--duration', '1'],
-                env=env,
-                capture_output=True,
-                text=True,
-                timeout=TIMEOUT_S,
-            )
+            second = _launch_to_end(env, '--duration', '1')
         finally:
             first.kill()
             first.communicate(timeout=60)
@@ -93,13 +93,7 @@ def test_a_foreign_clock_in_the_domain_stops_the_launch_before_its_plant(tmp_pat
         )
         try:
             assert clock.stdout.readline().strip() == 'ready'
-            run = subprocess.run(
-                [str(TWIN), 'launch', '--duration', '1'],
-                env=env,
-                capture_output=True,
-                text=True,
-                timeout=TIMEOUT_S,
-            )
+            run = _launch_to_end(env, '--duration', '1')
         finally:
             clock.kill()
             clock.wait(30)
@@ -118,13 +112,7 @@ def test_two_unpinned_launches_at_once_give_the_bags_of_solo_runs(tmp_path, unpi
         int(re.search(r'ROS domain (\d+) \(a free one', err).group(1)) for _out, err in outputs
     ]
     assert domains[0] != domains[1]
-    solo = subprocess.run(
-        [str(TWIN), 'launch', *args, '--record', str(tmp_path / 'solo')],
-        env=unpinned_env,
-        capture_output=True,
-        text=True,
-        timeout=TIMEOUT_S,
-    )
+    solo = _launch_to_end(unpinned_env, *args, '--record', str(tmp_path / 'solo'))
     assert solo.returncode == 0, solo.stderr[-3000:]
     reference = _messages(tmp_path / 'solo')
     n_ticks = round(RUN_S / 1e-3)

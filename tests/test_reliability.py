@@ -68,6 +68,12 @@ def _start(env, bag: Path, duration: float = 30.0) -> subprocess.Popen:
     )
 
 
+def _twin(env, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [str(TWIN), *args], env=env, capture_output=True, text=True, timeout=timeout
+    )
+
+
 def _wait_for_ticks(
     process: subprocess.Popen, timeout_s: float = 120, t_min: float = 1e-3
 ) -> None:
@@ -184,13 +190,7 @@ def test_a_sigkilled_mcap_recording_is_recovered_up_to_the_kill(env, tmp_path):
     """Issue 17 item 6: the default (MCAP) bag of a SIGKILLed recorder is rebuilt from its
     closed chunks; its messages are those of the same run recorded to the end."""
     full = tmp_path / 'full'
-    run = subprocess.run(
-        [str(TWIN), 'launch', '--duration', '1.0', '--record', str(full)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    run = _twin(env, 'launch', '--duration', '1.0', '--record', str(full))
     assert run.returncode == 0, run.stderr[-3000:]
     killed = tmp_path / 'killed'
     launcher = _start(env, killed)
@@ -208,26 +208,12 @@ def test_a_sigkilled_mcap_recording_is_recovered_up_to_the_kill(env, tmp_path):
         launcher.kill()
     assert launcher.returncode != 0 and 'recorder_node' in err
     assert not (killed / 'metadata.yaml').exists()
-    info = subprocess.run(
-        [str(TWIN), 'info', str(killed)], env=env, capture_output=True, text=True, timeout=120
-    )
+    info = _twin(env, 'info', str(killed))
     assert info.returncode == 0, info.stderr
     recoverable = int(re.search(r'unclosed, (\d+) messages recoverable', info.stdout).group(1))
-    fix = subprocess.run(
-        [str(TWIN), 'bag', 'recover', str(killed)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    fix = _twin(env, 'bag', 'recover', str(killed))
     assert fix.returncode == 0, fix.stderr
-    verify = subprocess.run(
-        [str(TWIN), 'bag', 'verify', str(killed)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    verify = _twin(env, 'bag', 'verify', str(killed))
     assert verify.returncode == 0, verify.stdout
     from twin_bringup.bag import raw_messages
 
@@ -254,13 +240,7 @@ def test_a_misspelt_key_fails_the_launch_in_one_line(env, tmp_path, section, key
     """Issue 17 item 4: a misspelt parameter was ignored (a bit-identical run)."""
     extra = tmp_path / 'typo.yaml'
     extra.write_text(f'{section}:\n  ros__parameters:\n    {key}: 0.001\n')
-    run = subprocess.run(
-        [str(TWIN), 'launch', '--duration', '0.01', '--param-file', str(extra)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    run = _twin(env, 'launch', '--duration', '0.01', '--param-file', str(extra))
     assert run.returncode == 2, run.stderr
     lines = [ln for ln in run.stderr.splitlines() if 'error' in ln]
     assert len(lines) == 1 and repr(key) in lines[0] and hint in lines[0], run.stderr
@@ -269,13 +249,7 @@ def test_a_misspelt_key_fails_the_launch_in_one_line(env, tmp_path, section, key
 def test_plant_and_controller_periods_must_agree(env, tmp_path):
     extra = tmp_path / 'period.yaml'
     extra.write_text('plant_node:\n  ros__parameters:\n    plant.control_period_s: 0.0005\n')
-    run = subprocess.run(
-        [str(TWIN), 'launch', '--duration', '0.01', '--param-file', str(extra)],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    run = _twin(env, 'launch', '--duration', '0.01', '--param-file', str(extra))
     assert run.returncode == 2
     lines = [ln for ln in run.stderr.splitlines() if not ln.startswith('[setup]')]
     assert len(lines) == 1 and 'controller.control_period_s' in lines[0], run.stderr
