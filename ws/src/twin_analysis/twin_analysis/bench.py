@@ -267,13 +267,21 @@ def _echo_main(count_limit_s: float = 120.0) -> int:
 def bench_roundtrip(count: int = 2000, warmup: int = 100, timeout_s: float = 60.0) -> dict:
     """Ping-pong of a ``sensor_msgs/JointState`` (6 positions, velocities, efforts) with an
     echo in another process (``python -m twin_analysis.bench --echo``), both spinning a
-    ``SingleThreadedExecutor`` as the nodes do; reliable QoS, this process's ROS domain.
+    ``SingleThreadedExecutor`` as the nodes do; reliable QoS, in a ROS domain held for it
+    (a free one, or the pinned ``ROS_DOMAIN_ID``: :mod:`twin_bringup.domains`).
 
     Returns
     -------
     dict
         ``median_us``, ``p90_us``, ``min_us``, ``count``.
     """
+    from twin_bringup.domains import hold_domain, pinned_domain
+
+    with hold_domain(pinned_domain(), 'twin bench round trip') as domain:
+        return _roundtrip(domain, count, warmup, timeout_s)
+
+
+def _roundtrip(domain: int, count: int, warmup: int, timeout_s: float) -> dict:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -283,10 +291,10 @@ def bench_roundtrip(count: int = 2000, warmup: int = 100, timeout_s: float = 60.
     from twin_common.dds import dds_env
 
     echo = subprocess.Popen([sys.executable, '-m', 'twin_analysis.bench', '--echo'],
-                            env=dds_env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            preexec_fn=die_with_parent())
+                            env=dds_env(None, domain), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, preexec_fn=die_with_parent())
     context = Context()
-    rclpy.init(context=context)
+    rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node('twin_bench_ping', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
