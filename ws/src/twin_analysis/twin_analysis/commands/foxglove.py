@@ -29,6 +29,9 @@ def add_parser(subparsers) -> None:
         '--params', default=None, help='--write-layout: structural params file or set name'
     )
     add_robot_arguments(fox)
+    fox.add_argument('--domain', type=int, default=None, metavar='ID',
+                     help="the running graph's ROS domain (default: ROS_DOMAIN_ID if set, else "
+                     'the only graph twin launch runs on this machine)')
     fox.set_defaults(func=_foxglove)
 
 
@@ -63,9 +66,11 @@ def _foxglove(args) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from twin_common.ros.spin import spin_hot
 
+    from twin_analysis.commands.graph import join_graph
     from twin_analysis.foxglove_bridge import FoxgloveBridge
     from twin_analysis.foxglove_node import FoxgloveBridgeNode
 
+    join_graph(args, 'foxglove')
     bridge = FoxgloveBridge(args.host, args.port)
     context = Context()
     rclpy.init(context=context)
