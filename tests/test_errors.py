@@ -196,3 +196,32 @@ def test_bad_input_is_one_line_and_exit_2(case, tmp_path):
     assert run.returncode == 2, run.stderr[-2000:]
     assert len(lines) == 1 and needle in lines[0], run.stderr[-2000:]
     assert 'Traceback' not in run.stderr
+
+
+@pytest.mark.graph
+def test_view_prints_the_url_it_serves_when_its_port_is_taken():
+    import re
+    import socket
+    import urllib.request
+
+    from conftest import domain_env, hold_ros_domain
+
+    with socket.socket() as taken, hold_ros_domain() as domain:
+        taken.bind(('127.0.0.1', 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        view = subprocess.Popen(
+            [str(TWIN), 'view', '--port', str(port)],
+            env=domain_env(domain),
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            line = next(ln for ln in view.stderr if 'serving' in ln)
+            served = int(re.search(r'http://127\.0\.0\.1:(\d+)/', line).group(1))
+            assert served != port and f'port {port} was taken' in line
+            with urllib.request.urlopen(f'http://127.0.0.1:{served}/', timeout=30) as page:
+                assert page.status == 200
+        finally:
+            view.terminate()
+            view.wait(30)
