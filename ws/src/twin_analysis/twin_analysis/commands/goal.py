@@ -22,6 +22,9 @@ def add_parser(subparsers) -> None:
                       help="joint names (default: the graph's /robot_description order)")
     goal.add_argument('--timeout', type=float, default=20.0, metavar='S',
                       help='wall seconds to wait for the reference node [s]')
+    goal.add_argument('--domain', type=int, default=None, metavar='ID',
+                      help="the running graph's ROS domain (default: ROS_DOMAIN_ID if set, "
+                      'else the only graph twin launch runs on this machine)')
     goal.set_defaults(func=_goal)
 
 
@@ -55,6 +58,9 @@ def _goal(args) -> int:
         raise ValueError(f'--time: expected a duration > 0 s, found {args.time}')
     if not all(math.isfinite(q) for q in args.positions):
         raise ValueError(f'positions: expected finite angles, found {args.positions}')
+    from twin_analysis.commands.graph import join_graph
+
+    join_graph(args, 'goal')
     context = Context()
     rclpy.init(context=context)
     node = rclpy.create_node('twin_goal', context=context)
