@@ -53,8 +53,9 @@ from twin_bringup.processes import (
 
 STALL_TIMEOUT_S = 30.0
 # A real-time run with more than this fraction of its periods in the safe mode (or late)
-# failed: the controller did not control the plant.
-DEGRADED_FRACTION = 0.01
+# failed: the controller did not control the plant (issue 17 found 1989 of 2000). A few
+# percent come from load spikes on a shared 2-core machine (2 % measured at load 12).
+DEGRADED_FRACTION = 0.05
 # Signals that stop the graph in order (SIGHUP: the terminal was closed).
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
