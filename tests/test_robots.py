@@ -166,9 +166,15 @@ def test_template_controller_runs_in_place_of_the_built_in_one(env, tmp_path, mo
     completes, no command is rejected, and its bag passes the built-in's checks."""
     bag = tmp_path / 'bag'
     run = launch(env, bag, '--controller-node', 'pd_gravity_node', '--duration',
-                 str(TEMPLATE_S), *(['--realtime'] if mode == 'realtime' else []))
+                 str(TEMPLATE_S), *(['--realtime'] if mode == 'realtime' else []),
+                 check=mode == 'lockstep')
     record = json.loads((tmp_path / 'bag.logs' / 'plant_run.json').read_text())
     assert record['status'] == 'complete' and record['rejected_commands'] == 0, record
+    if mode == 'realtime' and run.returncode != 0:
+        # A loaded machine: more than 5 % safe-mode periods is a failed run and says so
+        # (issue 17: a degraded run never reports success), exit 4.
+        assert run.returncode == 4 and 'real-time run degraded' in run.stderr, run.stderr[-2000:]
+        assert record['safe_periods'] > 0.05 * record['ticks'], record
     log = (tmp_path / 'bag.logs' / 'controller_node.log').read_text()
     assert 'PD + gravity on 6 joints' in log, log  # the template, not the built-in controller
     if mode == 'lockstep':
