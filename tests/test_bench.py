@@ -12,11 +12,13 @@ pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
 KEYS = ('plant_rtf', 'plant_rtf_accurate', 'mujoco_rtf', 'plant_cost_vs_mujoco',
         'inprocess_rtf', 'inprocess_rtf_accurate', 'graph_rtf', 'graph_rtf_recording',
-        'rclpy_roundtrip_us', 'fe_modal_s', 'fe_modal_free_s')
+        'graph_rtf_recording_separate', 'rclpy_roundtrip_us', 'fe_modal_s', 'fe_modal_free_s')
 NOTE_OF = {'plant_rtf': 'plant', 'plant_rtf_accurate': 'plant_accurate', 'mujoco_rtf': 'mujoco',
            'plant_cost_vs_mujoco': 'mujoco', 'inprocess_rtf': 'inprocess',
            'inprocess_rtf_accurate': 'inprocess_accurate', 'graph_rtf': 'graph',
-           'graph_rtf_recording': 'graph_recording', 'rclpy_roundtrip_us': 'rclpy_roundtrip',
+           'graph_rtf_recording': 'graph_recording',
+           'graph_rtf_recording_separate': 'graph_recording_separate',
+           'rclpy_roundtrip_us': 'rclpy_roundtrip',
            'fe_modal_s': 'fe_modal', 'fe_modal_free_s': 'fe_modal'}
 
 

@@ -68,11 +68,13 @@ def node_pid(launcher: subprocess.Popen, name: str) -> int:
 
 @pytest.fixture(scope='module')
 def twin_bags(env, tmp_path_factory):
-    """The same launch twice (no load, regression controller, recorded)."""
+    """The same launch twice (no load, regression controller, recorded): the nodes composed
+    in one process (the default) and one process per node."""
     root = tmp_path_factory.mktemp('graph')
-    bags = [root / 'run_a', root / 'run_b']
-    for bag in bags:
-        launch(env, bag, '--scenario', 'no_load', '--controller', 'regression')
+    bags = [root / 'run_one', root / 'run_separate']
+    for bag, processes in zip(bags, ('one', 'separate'), strict=True):
+        launch(env, bag, '--scenario', 'no_load', '--controller', 'regression',
+               '--processes', processes)
     return bags
 
 
@@ -84,7 +86,7 @@ def _raw(bag: Path, topic: str) -> list[tuple[int, bytes]]:
         return [(ts, bytes(data)) for _c, ts, data in reader.messages(connections=connections)]
 
 
-def test_same_launch_twice_gives_bit_identical_joint_states(twin_bags):
+def test_one_process_and_separate_processes_give_bit_identical_bags(twin_bags):
     a, b = (_raw(bag, '/joint_states') for bag in twin_bags)
     assert len(a) == len(b) == round(RUN_S / 1e-3)
     assert a == b
@@ -207,7 +209,7 @@ def test_replay_reproduces_messages_in_order(env, twin_bags):
 
 def test_killed_controller_fails_the_launch_with_the_bag_closed(env, tmp_path):
     bag = tmp_path / 'killed_controller'
-    launcher = start_launch(env, bag, duration=30.0)
+    launcher = start_launch(env, bag, '--processes', 'separate', duration=30.0)
     try:
         wait_for_sim_time(launcher, 0.1)
         os.kill(node_pid(launcher, 'controller_node'), signal.SIGKILL)
@@ -224,7 +226,7 @@ def test_killed_controller_fails_the_launch_with_the_bag_closed(env, tmp_path):
 
 def test_sigint_stops_every_node_and_closes_the_bag(env, tmp_path):
     bag = tmp_path / 'interrupted'
-    launcher = start_launch(env, bag, duration=30.0)
+    launcher = start_launch(env, bag, '--processes', 'separate', duration=30.0)
     try:
         wait_for_sim_time(launcher, 0.1)
         children = subprocess.run(['pgrep', '-P', str(launcher.pid)], capture_output=True,
@@ -242,7 +244,8 @@ def test_sigint_stops_every_node_and_closes_the_bag(env, tmp_path):
 
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(env, tmp_path):
     bag = tmp_path / 'killed_recorder'
-    launcher = start_launch(env, bag, '--storage', 'sqlite3', duration=30.0)
+    launcher = start_launch(env, bag, '--storage', 'sqlite3', '--processes', 'separate',
+                            duration=30.0)
     try:
         wait_for_sim_time(launcher, 0.5)
         os.kill(node_pid(launcher, 'recorder_node'), signal.SIGKILL)

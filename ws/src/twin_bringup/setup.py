@@ -22,6 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'composed_node = twin_bringup.composed:main',
             'recorder_node = twin_bringup.recorder_node:main',
             'replay_node = twin_bringup.replay_node:main',
         ],

@@ -14,7 +14,9 @@ table that ``twin bench`` prints and writes as JSON:
   controller cores (:func:`twin_bringup.inprocess.run_inprocess`, no DDS), the tick loop
   alone (building the cores is not timed);
 * ``graph_rtf`` / ``graph_rtf_recording``: the lockstep node graph at 1 kHz
-  (:class:`twin_bringup.launcher.GraphLauncher`), without and with the bag recorder;
+  (:class:`twin_bringup.launcher.GraphLauncher`, the default ``--processes one``: the nodes
+  composed in one process), without and with the bag recorder;
+  ``graph_rtf_recording_separate``: recording, one OS process per node;
 * ``rclpy_roundtrip_us``: median and p90 of a ping-pong of a ``sensor_msgs/JointState`` (6
   joints) between two processes (:func:`bench_roundtrip`), the floor of one lockstep hop;
 * ``fe_modal_s``: the FE modal analysis of the parametric arm, mesh to frequencies, by
@@ -216,9 +218,11 @@ def bench_inprocess(seconds: float = 1.0, param_files=None, repeats: int = 3,
 
 
 # -- node graph --------------------------------------------------------------------------
-def bench_graph(seconds: float = 5.0, record: bool = False, param_files=None) -> dict:
-    """The lockstep graph (``twin launch``) for ``seconds`` of sim time; the launcher's
-    real-time factor (first tick to the last tick answered, and recorded when recording)."""
+def bench_graph(seconds: float = 5.0, record: bool = False, param_files=None,
+                processes: str = 'one') -> dict:
+    """The lockstep graph (``twin launch --processes one|separate``) for ``seconds`` of sim
+    time; the launcher's real-time factor (first tick to the last tick answered, and
+    recorded when recording)."""
     from twin_bringup.launcher import GraphLauncher, LaunchOptions
     from twin_bringup.scenarios import param_files as scenario_files
 
@@ -226,13 +230,14 @@ def bench_graph(seconds: float = 5.0, record: bool = False, param_files=None) ->
     with tempfile.TemporaryDirectory(prefix='twin-bench-') as tmp:
         bag = Path(tmp) / 'bag' if record else None
         launcher = GraphLauncher(LaunchOptions(list(files), duration_s=seconds, record=bag,
-                                               log_dir=Path(tmp) / 'logs', quiet=True))
+                                               log_dir=Path(tmp) / 'logs', quiet=True,
+                                               processes=processes))
         result = launcher.run()
         if result.exit_code != 0:
             raise RuntimeError(f'twin bench: the graph failed (code {result.exit_code}): '
                                f'{result.message[-2000:]}')
     return {'rtf': result.rtf, 'ticks': result.ticks, 'sim_s': result.sim_s,
-            'wall_s': result.wall_s, 'recording': record,
+            'wall_s': result.wall_s, 'recording': record, 'processes': processes,
             'us_per_tick': result.wall_s / max(result.ticks, 1) * 1e6}
 
 
@@ -421,6 +426,8 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
         layer='inprocess_accurate'))
     graph = attempt('graph', lambda: bench_graph(p['graph_s'], record=False))
     graph_rec = attempt('graph_recording', lambda: bench_graph(p['graph_s'], record=True))
+    graph_rec_separate = attempt('graph_recording_separate', lambda: bench_graph(
+        p['graph_s'], record=True, processes='separate'))
     roundtrip = attempt('rclpy_roundtrip', lambda: bench_roundtrip(
         p['roundtrips'], warmup=20 if quick else 100))
     study = attempt('integrator_study', lambda: run_study(say=say, **(
@@ -443,6 +450,7 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
         'inprocess_rtf_accurate': get(inprocess_accurate, 'rtf'),
         'graph_rtf': get(graph, 'rtf'),
         'graph_rtf_recording': get(graph_rec, 'rtf'),
+        'graph_rtf_recording_separate': get(graph_rec_separate, 'rtf'),
         'rclpy_roundtrip_us': None if roundtrip is None else {
             'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
         'fe_modal_s': _fe_seconds(fe, 'clamped'),
@@ -452,6 +460,7 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
         'details': {'plant': plant, 'plant_accurate': plant_accurate, 'mujoco': mujoco,
                     'inprocess': inprocess, 'inprocess_accurate': inprocess_accurate,
                     'graph': graph, 'graph_recording': graph_rec,
+                    'graph_recording_separate': graph_rec_separate,
                     'rclpy_roundtrip': roundtrip, 'fe_modal': fe},
         'notes': notes,
         'errors': errors,
@@ -548,9 +557,11 @@ def format_table(result: dict) -> str:
         rows.append((label, num(result[name]), notes.get(key) or
                      f'{ip["us_per_tick"]:.0f} us/tick, CPU RTF {ip["rtf_cpu"]:.2f}, '
                      f'{ip["scenario"]}, {ip["mode"]}{_range(ip)}'))
-    for key, name, label in (('graph', 'graph_rtf', 'lockstep graph, 1 kHz'),
+    for key, name, label in (('graph', 'graph_rtf', 'lockstep graph, 1 kHz, one process'),
                              ('graph_recording', 'graph_rtf_recording',
-                              'lockstep graph, 1 kHz, recording')):
+                              'lockstep graph, 1 kHz, recording, one process'),
+                             ('graph_recording_separate', 'graph_rtf_recording_separate',
+                              'lockstep graph, recording, separate processes')):
         g = d[key]
         rows.append((label, num(result[name]), notes.get(key) or
                      f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick'))

@@ -20,8 +20,9 @@ ways and both reported:
   2.6e-7 rad, which of the methods here only classical RK4 meets.
 
 A method qualifies when its error is within the budget on every held run; the default
-integrator is the cheapest qualifying method (cost = wall time per control period of the
-plant alone, the median of the timed runs).
+integrator is the cheapest qualifying method (cost = CPU time per control period of the
+plant alone, the median of the timed runs). The closed-loop runs last 3 s, so the
+disturbance scenario's 10 N m step (from t = 2 s) is inside them.
 A run whose reference loses the arm (tracking error above :data:`LOST_ARM_RAD`) is chaotic:
 any two integrators part there, so it is listed but not held to the budget.
 
@@ -89,10 +90,11 @@ def _override_file(directory: Path, method: Method) -> Path:
 
 
 def free_motion(
-    method: Method, free_s: float = 0.3, base_files: Sequence[Path] | None = None, repeats: int = 3
+    method: Method, free_s: float = 0.3, base_files: Sequence[Path] | None = None, repeats: int = 5
 ) -> tuple[np.ndarray, float]:
-    """Link angles per tick of the deflected free motion, and the median wall time per
-    period [us] over ``repeats`` runs."""
+    """Link angles per tick of the deflected free motion, and the median CPU time per
+    period [us] of this process over ``repeats`` runs (CPU, not wall: less sensitive to
+    the other load of a shared machine)."""
     from twin_common.params_file import read_node_params
     from twin_plant.bench import default_param_files
     from twin_plant.plant import FlexibleJointPlant, PlantConfig
@@ -113,11 +115,11 @@ def free_motion(
     for _ in range(max(1, repeats)):
         plant.reset(theta=theta0)
         tau = plant.equilibrium_torque
-        start = time.perf_counter()
+        start = time.process_time()
         for k in range(n):
             plant.step(tau)
             q[k] = plant.q
-        times.append(time.perf_counter() - start)
+        times.append(time.process_time() - start)
     return q, statistics.median(times) / n * 1e6
 
 
@@ -136,7 +138,7 @@ def closed_loop(
 def run_study(
     methods: Sequence[tuple[str, int]] = METHODS,
     free_s: float = 0.3,
-    closed_s: float = 2.0,
+    closed_s: float = 3.0,
     runs: Sequence[tuple[str, str]] = RUNS,
     say: Callable[[str], None] = lambda _s: None,
 ) -> dict:

@@ -1,13 +1,19 @@
-"""``twin launch``: the lockstep node graph as separate OS processes, optionally recorded.
+"""``twin launch``: the lockstep node graph, optionally recorded.
 
-Order of start-up, so the first tick is never lost: reference, controller and recorder
-first; once the launcher sees their subscriptions and publishers on the graph, the plant
-(the clock); then the scenario's disturbance is sent through ``/set_disturbance`` and,
-in lockstep, the plant is released with ``/start`` (std_srvs/Trigger). The run ends when
-the plant's last tick was answered (and, when recording, the recorder holds every tick);
-then the nodes get SIGINT in order (plant, reference, controller, recorder last, so the
-bag closes with everything in it). SIGINT/SIGTERM/SIGHUP of the launcher take the same
-path; if the launcher dies without it (SIGKILL), the kernel stops every node. A
+Two layouts with the same nodes, names, topics, parameters and bags (bit for bit, tested):
+``--processes one`` (default in lockstep, the faster): plant, reference, controller and
+recorder composed in one process (:mod:`twin_bringup.composed`), the description node on
+its own; ``--processes separate``: one OS process per node (always in real time).
+
+Order of start-up (separate processes), so the first tick is never lost: reference,
+controller and recorder first; once the launcher sees their subscriptions and publishers on
+the graph, the plant (the clock); then the scenario's disturbance is sent through
+``/set_disturbance`` and, in lockstep, the plant is released with ``/start``
+(std_srvs/Trigger). The run ends when the plant's last tick was answered (and, when
+recording, the recorder holds every tick); then the nodes get SIGINT in order (plant,
+reference, controller, recorder last, so the bag closes with everything in it).
+SIGINT/SIGTERM/SIGHUP of the launcher take the same path; if the launcher dies without it
+(SIGKILL), the kernel stops every node. A
 node that dies makes the launch fail with that node's last log lines.
 
 ``controller_node`` may be any executable that honours the contract (docs/CONTRACTS.md,
@@ -68,6 +74,7 @@ class LaunchOptions:
     record: Path | None = None
     storage: str = 'mcap'
     realtime: bool = False
+    processes: str = 'one'
     log_dir: Path | None = None
     quiet: bool = False
     extra_args: dict[str, object] = field(default_factory=dict)
@@ -153,11 +160,21 @@ class GraphLauncher:
         self._recorder_status: dict | None = None
         self._published_topics: set[str] = set(TICK_TOPICS)
 
+    @property
+    def composed(self) -> bool:
+        """Whether the nodes run composed in one process: ``--processes one`` in lockstep
+        with the shipped controller. The real-time plant keeps its own process (its tick
+        timer needs the executor every period, which the shared hot loop of the composed
+        process gives only every 10 ms), and so does a user's controller executable."""
+        return (self.options.processes == 'one' and not self.options.realtime
+                and self._controller_exe is None)
+
     # -- processes -------------------------------------------------------------------
     def _node(self, package: str, name: str, overrides: Path,
-              pre_args: list[str] = (), path: Path | None = None) -> NodeProcess:
+              pre_args: list[str] = (), path: Path | None = None,
+              before: list[Path] = ()) -> NodeProcess:
         command = [str(path or executable(package, name)), *pre_args,
-                   *_ros_args([*self.options.files, overrides], {})]
+                   *_ros_args([*self.options.files, *before, overrides], {})]
         if path is not None:  # a user's controller: it runs under the contract's node name
             command += ['-r', f'__node:={name}']
         return NodeProcess(name, command, self.log_dir / f'{name}.log')
@@ -198,8 +215,35 @@ class GraphLauncher:
                           header='Written by twin launch: the plant settings of this run.')
         return self._node('twin_plant', 'plant_node', path)
 
+    def _composed_node(self, node) -> NodeProcess:
+        """``--processes one``: plant, reference, controller and recorder in one process
+        (:mod:`twin_bringup.composed`). The plant waits for the subscriptions the launcher
+        sees now plus those of its neighbours in the process (one DDS participant: they
+        match as soon as they exist)."""
+        recording = self.options.record is not None
+        def others(topic):
+            return sum(1 for e in node.get_subscriptions_info_by_topic(topic))
+        # /joint_states: controller (+ recorder); /clock: every sim-time node of the
+        # process (reference, controller, + recorder).
+        plant = {'plant.mode': 'realtime' if self.options.realtime else 'lockstep',
+                 'plant.end_time_s': self.n_ticks * self.period_s,
+                 'plant.wait_for_subscribers': others('/joint_states') + 1 + recording,
+                 'plant.wait_for_clock_subscribers': others('/clock') + 2 + recording,
+                 'plant.wait_for_start': True,
+                 'plant.run_record_file': str(self.plant_record_path),
+                 **self.options.extra_args}
+        path = self.log_dir / 'plant_overrides.yaml'
+        write_params_file(path, {'plant_node': plant},
+                          header='Written by twin launch: the plant settings of this run.')
+        record = ([] if not recording else
+                  ['--record', str(self.options.record), '--storage', self.options.storage])
+        return self._node('twin_bringup', 'composed_node', path, record,
+                          before=[self.log_dir / 'launch_overrides.yaml'])
+
     def _build_nodes(self) -> list[NodeProcess]:
         overrides = self._write_overrides()
+        if self.composed:
+            return [self._node('twin_description', 'description_node', overrides)]
         first = [self._node('twin_description', 'description_node', overrides),
                  self._node('trajectory', 'reference_node', overrides),
                  self._node('twin_controller', 'controller_node', overrides,
@@ -365,6 +409,12 @@ class GraphLauncher:
         for proc in first:
             self.nodes.append(proc)
             proc.start(env)
+        composed = self.composed
+        if composed:
+            self._refuse_second_clock(node)
+            plant = self._composed_node(node)
+            self.nodes.append(plant)
+            plant.start(env)
         recorder = {'recorder_node'} if recording else set()
         self._wait_for(executor, 'reference, controller and recorder endpoints', lambda: (
             _endpoint_nodes(node.get_subscriptions_info_by_topic('/clock'))
@@ -378,14 +428,11 @@ class GraphLauncher:
             and _endpoint_nodes(node.get_publishers_info_by_topic('/effort_command'))
             >= {'controller_node'}
             and (not recording or node.count_publishers(RECORDER_STATUS_TOPIC) >= 1)))
-        clocks = node.get_publishers_info_by_topic('/clock')
-        if clocks:
-            raise self._fail(f'ROS domain {self.domain}: /clock is published already (by '
-                             f'{", ".join(sorted(_endpoint_nodes(clocks)))}): another graph '
-                             'or replay runs in this domain; not starting a second plant')
-        plant = self._plant_node(node)
-        self.nodes.append(plant)
-        plant.start(env)
+        if not composed:
+            self._refuse_second_clock(node)
+            plant = self._plant_node(node)
+            self.nodes.append(plant)
+            plant.start(env)
         if self.plan.disturbance is not None:
             d = self.plan.disturbance
             accepted, reason = call_disturbance(
@@ -458,6 +505,13 @@ class GraphLauncher:
             node.create_subscription(Clock, '/clock', on_clock, qos),
             node.create_subscription(JointState, '/effort_command', on_command, qos)]
 
+    def _refuse_second_clock(self, node) -> None:
+        clocks = node.get_publishers_info_by_topic('/clock')
+        if clocks:
+            raise self._fail(f'ROS domain {self.domain}: /clock is published already (by '
+                             f'{", ".join(sorted(_endpoint_nodes(clocks)))}): another graph '
+                             'or replay runs in this domain; not starting a second plant')
+
     def _start_plant(self, node, executor) -> None:
         """Call ``/start``; repeat it while neither a reply nor ticks came back (a service
         reply can be lost while DDS is still matching the client's response reader)."""
@@ -485,7 +539,8 @@ class GraphLauncher:
                    if t in self._published_topics)
 
     def _shutdown(self) -> dict | None:
-        """Stop the nodes in order; the recorder last. Returns the recorder's counts."""
+        """Stop the nodes in order; the recorder last (in one process: its own shutdown
+        order, :mod:`twin_bringup.composed`). Returns the recorder's counts."""
         recorder_counts = None
         for proc in self.nodes:
             if proc.name != 'recorder_node':
@@ -493,7 +548,7 @@ class GraphLauncher:
         wait_all([p for p in self.nodes if p.name != 'recorder_node'], 10.0)
         for proc in self.nodes:
             proc.stop()
-            if proc.name == 'recorder_node':
+            if proc.name in ('recorder_node', 'composed_node') and self.options.record:
                 for line in reversed(proc.tail(5).splitlines()):
                     if line.startswith('{'):
                         recorder_counts = json.loads(line)

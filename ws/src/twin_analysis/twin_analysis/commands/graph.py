@@ -31,6 +31,10 @@ def add_parser(subparsers) -> None:
     launch.add_argument('--storage', choices=STORAGES, default='mcap')
     launch.add_argument('--realtime', action='store_true',
                         help='free-running real-time plant instead of lockstep')
+    launch.add_argument('--processes', choices=('one', 'separate'), default='one',
+                        help='one: plant, reference, controller and recorder as separate '
+                        'nodes composed in one process on one wait set (default, faster); '
+                        'separate: one OS process per node')
     launch.add_argument('--param-file', dest='extra', action='append', type=Path, default=[],
                         help='an extra params file applied last (repeatable)')
     add_robot_arguments(launch)
@@ -127,7 +131,8 @@ def _launch(args) -> int:
                                            args.storage, args.realtime,
                                            controller_node=args.controller_node,
                                            domain=args.domain,
-                                           on_domain=_foxglove_starter(args, bridges)))
+                                           on_domain=_foxglove_starter(args, bridges),
+                                           processes=args.processes))
     try:
         result = launcher.run()
     finally:

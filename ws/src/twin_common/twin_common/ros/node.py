@@ -10,7 +10,7 @@ a node class may provide, read by duck typing:
 * ``on_shutdown()``: called before the node is destroyed (close a bag, print a summary).
 """
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 import sys
 import traceback
 
@@ -19,6 +19,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.task import Future
 
 from twin_common.ros.spin import spin_hot
 
@@ -47,26 +48,41 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
         ``run(node, executor) -> exit code`` instead of spinning (a player such as
         ``replay_node`` drives the executor itself).
     """
+    run_nodes(name, [make_node], args, run)
+
+
+def run_nodes(name: str, makers: Sequence[Callable[[], Node]], args: list[str] | None = None,
+              run: Callable[[Node, SingleThreadedExecutor], int] | None = None) -> None:
+    """:func:`run_node` for several nodes in one process: one context, one executor, one
+    wait set for all their hot subscriptions (a component container's shape; ``twin launch
+    --processes one``). The spin ends when any node's ``done`` completes (its result is the
+    exit code) or on SIGINT / SIGTERM; then every node's ``on_shutdown`` runs in the order
+    of ``makers``. ``run`` (one node only) as in :func:`run_node`.
+    """
     try:
         rclpy.init(args=args)
     except _rclpy.RCLError as exc:  # e.g. a params file that rcl cannot parse
         print(fail_line(name, exc), file=sys.stderr, flush=True)
         sys.exit(EXIT_PARAMS)
-    node = executor = None
+    nodes: list[Node] = []
+    executor = None
     code = EXIT_OK
     try:
         try:
-            node = make_node()
+            for make_node in makers:
+                nodes.append(make_node())
         except (ValueError, ParameterUninitializedException) as exc:
             print(fail_line(name, exc), file=sys.stderr, flush=True)
             code = EXIT_PARAMS
             return
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        hot = list(getattr(node, 'hot_subscriptions', ()) or ())
-        done = getattr(node, 'done', None)
+        for node in nodes:
+            executor.add_node(node)
+        hot = [sub for node in nodes for sub in (getattr(node, 'hot_subscriptions', ()) or ())]
+        futures = [f for f in (getattr(node, 'done', None) for node in nodes) if f is not None]
+        done = futures[0] if len(futures) == 1 else (_first_of(futures) if futures else None)
         if run is not None:
-            code = int(run(node, executor) or 0)
+            code = int(run(nodes[0], executor) or 0)
         elif hot:
             spin_hot(executor, hot, done=done)
         elif done is not None:
@@ -83,10 +99,23 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
     finally:
         if executor is not None:
             executor.shutdown()
-        if node is not None:
+        for node in nodes:
             closing = getattr(node, 'on_shutdown', None)
             if closing is not None:
                 closing()
             node.destroy_node()
         rclpy.try_shutdown()
         sys.exit(code)
+
+
+def _first_of(futures: Sequence[Future]) -> Future:
+    """A future done with the result of the first of ``futures`` that completes."""
+    first = Future()
+
+    def forward(future):
+        if not first.done():
+            first.set_result(future.result())
+
+    for future in futures:
+        future.add_done_callback(forward)
+    return first
