@@ -53,7 +53,7 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
         assert spread['runs'] >= 3 and spread['min'] <= spread['median'] <= spread['max']
     # The study ran (reduced with --quick) and names the default the budget picks.
     study = result['integrator_study']
-    assert study['default'] == 'rosenbrock_w/2', study
+    assert study['default'] == 'rosenbrock_w/1', study
     # The MJCF is the same arm: both models agree on a short motion.
     mujoco = result['details']['mujoco']
     assert mujoco['max_abs_dq_vs_plant_rad'] < 1e-3 * max(mujoco['motion_rad'], 1e-3)

@@ -1,5 +1,5 @@
 """The integrator study's error bounds (twin_analysis.integrator_study), on a short run:
-the default Rosenbrock-W at 2 sub-steps stays within the accuracy budget of the closed loop
+Rosenbrock-W at 1 and 2 sub-steps stays within the accuracy budget of the closed loop
 against the fine RK4 reference, converges with the sub-step, and is what the budget picks."""
 
 from twin_analysis.integrator_study import BUDGET_ABS_RAD, format_study, run_study

@@ -73,8 +73,8 @@ def _rk4_amplification(z):
 def test_shipped_config(default_config, rk4_config):
     c = default_config
     assert set(PLANT_SCHEMA.names) == set(read_node_params([PLANT_YAML], 'plant_node'))
-    assert c.period_ns == 1_000_000 and c.substeps == 2 and c.integrator == 'rosenbrock_w'
-    assert c.substep_s == pytest.approx(0.5e-3, rel=1e-15)
+    assert c.period_ns == 1_000_000 and c.substeps == 1 and c.integrator == 'rosenbrock_w'
+    assert c.substep_s == pytest.approx(1e-3, rel=1e-15)
     assert c.n_ticks == 0 and c.mode == 'lockstep' and c.safe_mode == 'brake'
     c = rk4_config
     assert c.integrator == 'rk4' and c.substeps == 32
@@ -690,8 +690,8 @@ def test_tip_force_is_the_gravity_of_a_point_mass_at_the_tool(flat):
 # -- Rosenbrock-W (plant.integrator: rosenbrock_w, the default) --------------------------
 @pytest.mark.parametrize('damped', [True, False])
 def test_rosenbrock_w_converges_to_rk4_reference(flat, damped):
-    """Deflected free motion (0.3 s), against 512 RK4 sub-steps: the default 2 sub-steps
-    within 1e-4 rad, 8 within 1e-5 rad (the integrator study's free-motion bounds,
+    """Deflected free motion (0.3 s), against 512 RK4 sub-steps: 2 sub-steps within
+    1e-4 rad, 8 within 1e-5 rad (the integrator study's free-motion bounds,
     docs/performance.md); with D = 0, at the sub-steps the check asks for, the error falls
     at ROS2's order 2."""
     base = {} if damped else {'joint.damping_nms_per_rad': [0.0] * 6}

@@ -4,7 +4,7 @@ Each function times one layer and returns a dict; :func:`run_bench` collects the
 table that ``twin bench`` prints and writes as JSON:
 
 * ``plant_rtf`` / ``plant_rtf_accurate``: the flexible plant alone, shipped default
-  integrator (Rosenbrock-W, 2 sub-steps) / ``config/accurate_plant.yaml`` (RK4, 32
+  integrator (Rosenbrock-W, 1 sub-step) / ``config/accurate_plant.yaml`` (RK4, 32
   sub-steps), simulated seconds per wall second;
 * ``mujoco_rtf``: MuJoCo stepping the equivalent model (:func:`mjcf_from_plant`) with RK4 at
   the accurate plant's step (RK4 needs at least 29 sub-steps for the printed damping), one
@@ -369,7 +369,7 @@ QUICK = {'plant_s': 0.3, 'mujoco_s': 0.1, 'inprocess_s': 0.3, 'graph_s': 0.5,
          'roundtrips': 100, 'fe_targets': (2000, 3000), 'fe_free_targets': (2000,),
          'repeats': 3}
 #: ``--quick``: one method on one short closed-loop run (a smoke run of the study).
-QUICK_STUDY = {'methods': (('rosenbrock_w', 2),), 'free_s': 0.05, 'closed_s': 0.2,
+QUICK_STUDY = {'methods': (('rosenbrock_w', 1),), 'free_s': 0.05, 'closed_s': 0.2,
                'runs': (('no_load', 'regression'),)}
 
 

@@ -7,9 +7,9 @@ plant_node:
     plant:
       # Control period Ts [s]; tau_m and tau_ext are held over it (zero-order hold).
       control_period_s: 0.001
-      # Fixed sub-steps per control period (h = Ts / substeps = 0.5 ms), checked against the
+      # Fixed sub-steps per control period (h = Ts / substeps = 1 ms), checked against the
       # linearised plant's spectrum for the chosen integrator (twin_plant/integration.py).
-      substeps: 2
+      substeps: 1
       # rosenbrock_w (default): two-stage L-stable ROS2 with the spring-damper Jacobian
       # (twin_plant/rosenbrock.py); the stiff real modes of the printed D are no limit, an
       # oscillation needs omega h <= 0.25. Chosen by the accuracy budget of the integrator
