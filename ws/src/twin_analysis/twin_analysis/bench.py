@@ -362,10 +362,12 @@ def bench_fe(n_elements_targets: Sequence[int], free_targets: Sequence[int] = ()
 
 
 # -- the table ---------------------------------------------------------------------------
-FULL = {'plant_s': 2.0, 'mujoco_s': 1.0, 'inprocess_s': 2.0, 'graph_s': 5.0,
+# Simulated seconds per timed run: long enough that a free machine still takes >= 50 ms of
+# wall time (the default plant runs at ~50x real time, the in-process loop at ~20x).
+FULL = {'plant_s': 10.0, 'accurate_s': 1.0, 'mujoco_s': 1.0, 'inprocess_s': 5.0, 'graph_s': 5.0,
         'roundtrips': 2000, 'fe_targets': (12_000, 50_000, 100_000),
         'fe_free_targets': (100_000,), 'repeats': 5}
-QUICK = {'plant_s': 0.3, 'mujoco_s': 0.1, 'inprocess_s': 0.3, 'graph_s': 0.5,
+QUICK = {'plant_s': 5.0, 'accurate_s': 0.3, 'mujoco_s': 0.3, 'inprocess_s': 2.0, 'graph_s': 0.5,
          'roundtrips': 100, 'fe_targets': (2000, 3000), 'fe_free_targets': (2000,),
          'repeats': 3}
 #: ``--quick``: one method on one short closed-loop run (a smoke run of the study).
@@ -415,14 +417,14 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
 
     plant = attempt('plant', lambda: bench_plant_layer(p['plant_s'], repeats=repeats))
     plant_accurate = attempt('plant_accurate', lambda: bench_plant_layer(
-        p['plant_s'], [*default_param_files(), accurate_param_file()], repeats=repeats,
+        p['accurate_s'], [*default_param_files(), accurate_param_file()], repeats=repeats,
         layer='plant_accurate'))
     mujoco = attempt('mujoco', lambda: bench_mujoco(
         p['mujoco_s'], repeats=repeats, check_s=0.02 if quick else 0.2))
     inprocess = attempt('inprocess', lambda: bench_inprocess(p['inprocess_s'],
                                                              repeats=repeats))
     inprocess_accurate = attempt('inprocess_accurate', lambda: bench_inprocess(
-        p['inprocess_s'], _accurate_files(), repeats=1 if quick else 2,
+        p['accurate_s'], _accurate_files(), repeats=1 if quick else 2,
         layer='inprocess_accurate'))
     graph = attempt('graph', lambda: bench_graph(p['graph_s'], record=False))
     graph_rec = attempt('graph_recording', lambda: bench_graph(p['graph_s'], record=True))
