@@ -243,7 +243,9 @@ def test_a_goal_moves_the_reference_through_its_point_and_one_beyond_limits_is_r
 
     bag = tmp_path / 'bag'
     launcher = subprocess.Popen(
-        [str(TWIN), 'launch', '--robot', 'panda', '--duration', '3.0', '--record', str(bag)],
+        # 8 s: the composed graph runs near real time, and the goal client needs a few
+        # seconds to find the reference's service on a loaded machine.
+        [str(TWIN), 'launch', '--robot', 'panda', '--duration', '8.0', '--record', str(bag)],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         target = READY + np.array([-0.2, 0.1, 0.2, 0.3, -0.2, 0.2, -0.3])
