@@ -395,7 +395,8 @@ class GraphLauncher:
         if recording:
             def on_status(msg):
                 status = json.loads(msg.data)
-                recorder = next((p for p in self.nodes if p.name == 'recorder_node'), None)
+                recorder = next((p for p in self.nodes
+                                 if p.name in ('recorder_node', 'composed_node')), None)
                 # Only this launch's recorder: another graph's in the domain is not progress.
                 if recorder is not None and recorder.process is not None \
                         and status.get('pid') == recorder.process.pid:
