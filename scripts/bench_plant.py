@@ -16,8 +16,16 @@ except ImportError:
     if os.environ.get('TWIN_BENCH_REEXEC'):
         raise
     os.environ['TWIN_BENCH_REEXEC'] = '1'
-    os.execvp('bash', ['bash', '-c', f'source "{here}/_env.sh" && exec python "$0" "$@"',
-                       str(Path(__file__).resolve()), *sys.argv[1:]])
+    os.execvp(
+        'bash',
+        [
+            'bash',
+            '-c',
+            f'source "{here}/_env.sh" && exec python "$0" "$@"',
+            str(Path(__file__).resolve()),
+            *sys.argv[1:],
+        ],
+    )
 
 if __name__ == '__main__':
     raise SystemExit(main())

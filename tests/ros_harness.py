@@ -41,16 +41,18 @@ def spin_until(executor, predicate, timeout_s: float, process=None) -> bool:
     return predicate()
 
 
-def start_node(executable: Path, param_files: list[Path], env: dict, tmp_path: Path
-               ) -> subprocess.Popen:
+def start_node(
+    executable: Path, param_files: list[Path], env: dict, tmp_path: Path
+) -> subprocess.Popen:
     """Start an installed node with ``--params-file`` arguments; stdout and stderr go to
     ``tmp_path/stdout`` and ``tmp_path/stderr``."""
     assert executable.exists(), f'{executable} missing: run scripts/setup'
     args = [str(executable), '--ros-args']
     for path in param_files:
         args += ['--params-file', str(path)]
-    return subprocess.Popen(args, env=env, stdout=open(tmp_path / 'stdout', 'w'),
-                            stderr=open(tmp_path / 'stderr', 'w'))
+    return subprocess.Popen(
+        args, env=env, stdout=open(tmp_path / 'stdout', 'w'), stderr=open(tmp_path / 'stderr', 'w')
+    )
 
 
 def stop_node(process: subprocess.Popen) -> int:

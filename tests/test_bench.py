@@ -10,16 +10,34 @@ import pytest
 
 pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
-KEYS = ('plant_rtf', 'plant_rtf_accurate', 'mujoco_rtf', 'plant_cost_vs_mujoco',
-        'inprocess_rtf', 'inprocess_rtf_accurate', 'graph_rtf', 'graph_rtf_recording',
-        'graph_rtf_recording_separate', 'rclpy_roundtrip_us', 'fe_modal_s', 'fe_modal_free_s')
-NOTE_OF = {'plant_rtf': 'plant', 'plant_rtf_accurate': 'plant_accurate', 'mujoco_rtf': 'mujoco',
-           'plant_cost_vs_mujoco': 'mujoco', 'inprocess_rtf': 'inprocess',
-           'inprocess_rtf_accurate': 'inprocess_accurate', 'graph_rtf': 'graph',
-           'graph_rtf_recording': 'graph_recording',
-           'graph_rtf_recording_separate': 'graph_recording_separate',
-           'rclpy_roundtrip_us': 'rclpy_roundtrip',
-           'fe_modal_s': 'fe_modal', 'fe_modal_free_s': 'fe_modal'}
+KEYS = (
+    'plant_rtf',
+    'plant_rtf_accurate',
+    'mujoco_rtf',
+    'plant_cost_vs_mujoco',
+    'inprocess_rtf',
+    'inprocess_rtf_accurate',
+    'graph_rtf',
+    'graph_rtf_recording',
+    'graph_rtf_recording_separate',
+    'rclpy_roundtrip_us',
+    'fe_modal_s',
+    'fe_modal_free_s',
+)
+NOTE_OF = {
+    'plant_rtf': 'plant',
+    'plant_rtf_accurate': 'plant_accurate',
+    'mujoco_rtf': 'mujoco',
+    'plant_cost_vs_mujoco': 'mujoco',
+    'inprocess_rtf': 'inprocess',
+    'inprocess_rtf_accurate': 'inprocess_accurate',
+    'graph_rtf': 'graph',
+    'graph_rtf_recording': 'graph_recording',
+    'graph_rtf_recording_separate': 'graph_recording_separate',
+    'rclpy_roundtrip_us': 'rclpy_roundtrip',
+    'fe_modal_s': 'fe_modal',
+    'fe_modal_free_s': 'fe_modal',
+}
 
 
 def _positive_finite(value) -> bool:
@@ -30,8 +48,13 @@ def _positive_finite(value) -> bool:
 
 def test_quick_bench_writes_every_key(ros_env, tmp_path):
     out = tmp_path / 'bench.json'
-    run = subprocess.run([str(TWIN), 'bench', '--quick', '--json', str(out)], env=ros_env,
-                         capture_output=True, text=True, timeout=600)
+    run = subprocess.run(
+        [str(TWIN), 'bench', '--quick', '--json', str(out)],
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     result = json.loads(out.read_text())
     # A measurement below its resolution is an error with exit 1, never a figure.
     assert run.returncode == (1 if result['errors'] else 0), run.stderr[-3000:]
@@ -43,8 +66,14 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
             assert result['notes'].get(NOTE_OF[key]), f'{key} is null without a reason'
         else:
             assert _positive_finite(value), (key, value)
-    for key in ('plant_rtf', 'mujoco_rtf', 'inprocess_rtf', 'graph_rtf', 'graph_rtf_recording',
-                'rclpy_roundtrip_us'):
+    for key in (
+        'plant_rtf',
+        'mujoco_rtf',
+        'inprocess_rtf',
+        'graph_rtf',
+        'graph_rtf_recording',
+        'rclpy_roundtrip_us',
+    ):
         assert result[key] is not None, (key, result['notes'])
     assert set(result['rclpy_roundtrip_us']) == {'median', 'p90'}
     # Medians with their spread over warm runs.
@@ -67,6 +96,7 @@ def test_measurement_below_resolution_is_an_error():
 
     assert resolved('layer', MIN_TIMED_S) == MIN_TIMED_S
     for seconds in (0.0, 1e-9, MIN_TIMED_S / 2, float('nan')):
-        with pytest.raises(BenchResolutionError, match='layer: timed span .* below the '
-                                                       'resolution'):
+        with pytest.raises(
+            BenchResolutionError, match='layer: timed span .* below the resolution'
+        ):
             resolved('layer', seconds)

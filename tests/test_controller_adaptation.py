@@ -22,8 +22,7 @@ def _hand_step(theta, phi, e, gamma, sigma, delta, ts):
     for i in range(len(e)):
         row = []
         for j in range(N_REGRESSORS):
-            g = (gamma[i][j] if np.ndim(gamma) == 2 else gamma[j] if np.ndim(gamma) == 1
-                 else gamma)
+            g = gamma[i][j] if np.ndim(gamma) == 2 else gamma[j] if np.ndim(gamma) == 1 else gamma
             value = (1.0 - ts * sigma) * theta[i][j]
             if abs(e[i]) > delta:
                 value += ts * g * phi[i][j] * e[i]
@@ -38,24 +37,35 @@ def test_regressor_is_eq_20():
     ed = np.array([0.1, 0.2, -0.3, 0.0, 1.0, -2.0])
     phi = regressor(qdd, e, ed, OMEGA1, OMEGA2, ZETA)
     for i in range(6):
-        expected = [qdd[i], ed[i], e[i], OMEGA1 ** 2 * e[i], OMEGA2 ** 2 * e[i],
-                    2 * ZETA * OMEGA1 * ed[i], 2 * ZETA * OMEGA2 * ed[i]]
+        expected = [
+            qdd[i],
+            ed[i],
+            e[i],
+            OMEGA1**2 * e[i],
+            OMEGA2**2 * e[i],
+            2 * ZETA * OMEGA1 * ed[i],
+            2 * ZETA * OMEGA2 * ed[i],
+        ]
         np.testing.assert_allclose(phi[i], expected, rtol=1e-15, atol=0)
     theta = np.arange(42, dtype=float).reshape(6, 7) / 10
-    np.testing.assert_allclose(regression_torque(phi, theta), (phi * theta).sum(axis=1),
-                               rtol=1e-14)
+    np.testing.assert_allclose(
+        regression_torque(phi, theta), (phi * theta).sum(axis=1), rtol=1e-14
+    )
 
 
-@pytest.mark.parametrize('gamma', [GAMMA, 0.7, np.outer(np.linspace(0.5, 2.0, 6), GAMMA)],
-                         ids=['diagonal', 'scalar', 'per-joint'])
+@pytest.mark.parametrize(
+    'gamma',
+    [GAMMA, 0.7, np.outer(np.linspace(0.5, 2.0, 6), GAMMA)],
+    ids=['diagonal', 'scalar', 'per-joint'],
+)
 def test_hand_computed_steps_to_machine_precision(gamma):
     rng = np.random.default_rng(3)
     theta = rng.normal(size=(6, 7))
     sigma, delta = 2.5, 0.01
     for _ in range(5):
         e = rng.normal(scale=0.02, size=6)
-        e[0] = delta            # exactly on the threshold: not adapting (strict >)
-        e[1] = -0.5 * delta     # inside: leakage only
+        e[0] = delta  # exactly on the threshold: not adapting (strict >)
+        e[1] = -0.5 * delta  # inside: leakage only
         phi = regressor(rng.normal(size=6), e, rng.normal(size=6), OMEGA1, OMEGA2, ZETA)
         expected = _hand_step(theta.tolist(), phi.tolist(), e.tolist(), gamma, sigma, delta, TS)
         adapting = np.zeros(6, dtype=bool)
@@ -105,7 +115,7 @@ def test_constant_error_converges_to_the_bound_with_sigma_and_drifts_without():
     np.testing.assert_allclose(theta, (1 - (1 - TS * sigma) ** n) * bound, rtol=1e-10)
     for _ in range(20000):
         theta = sigma_dead_zone_step(theta, phi, e, GAMMA, sigma, 1e-3, TS)
-    np.testing.assert_allclose(theta, bound, rtol=1e-8)       # at the fixed point
+    np.testing.assert_allclose(theta, bound, rtol=1e-8)  # at the fixed point
     assert np.all(np.abs(theta) <= np.abs(bound) * (1 + 1e-12))
 
     drift = np.zeros((6, 7))

@@ -47,8 +47,13 @@ def shipped_config(structure):
 def _state(seed: int = 0):
     rng = np.random.default_rng(seed)
     q = rng.uniform(-1, 1, 6)
-    return (q, rng.normal(size=6), q + rng.normal(scale=0.02, size=6), rng.normal(size=6),
-            rng.normal(size=6))
+    return (
+        q,
+        rng.normal(size=6),
+        q + rng.normal(scale=0.02, size=6),
+        rng.normal(size=6),
+        rng.normal(size=6),
+    )
 
 
 def test_shipped_config_is_the_documented_design(shipped_config, structure):
@@ -56,7 +61,7 @@ def test_shipped_config_is_the_documented_design(shipped_config, structure):
     assert config.mode == 'regression'
     assert config.control_period_s == TS
     # the designed pole pattern (s + 2)(s^2 + 2 0.7 400 s + 400^2) on every joint
-    expected = np.sort_complex(np.roots(np.polymul([1.0, 2.0], [1.0, 560.0, 400.0 ** 2])))
+    expected = np.sort_complex(np.roots(np.polymul([1.0, 2.0], [1.0, 560.0, 400.0**2])))
     for poles in config.error_dynamics_poles:
         np.testing.assert_allclose(np.sort_complex(poles), expected, rtol=1e-9)
     np.testing.assert_array_equal(config.motor_damping_nms_per_rad, 0.0)  # the paper's law
@@ -67,9 +72,10 @@ def test_shipped_config_is_the_documented_design(shipped_config, structure):
     z = config.modal_damping_ratio
     g = config.gamma
     # the three copies of e and of ed adapt alike (normalised Gamma, controller.yaml)
-    np.testing.assert_allclose([g[3] * w1 ** 4, g[4] * w2 ** 4], g[2], rtol=1e-12)
-    np.testing.assert_allclose([g[5] * (2 * z * w1) ** 2, g[6] * (2 * z * w2) ** 2], g[1],
-                               rtol=1e-12)
+    np.testing.assert_allclose([g[3] * w1**4, g[4] * w2**4], g[2], rtol=1e-12)
+    np.testing.assert_allclose(
+        [g[5] * (2 * z * w1) ** 2, g[6] * (2 * z * w2) ** 2], g[1], rtol=1e-12
+    )
     # Gamma_i scale = nominal inertia relative to joint 2
     model = ComputedTorqueController(config, structure).model
     nominal = np.diag(pin.crba(model, model.createData(), np.zeros(6)))
@@ -80,15 +86,18 @@ def test_shipped_config_is_the_documented_design(shipped_config, structure):
 BAD = {
     'missing': ('controller.kp', None, "'controller.kp': missing"),
     'length': ('controller.kv', [60.0] * 5, "'controller.kv': expected 6 values, found 5"),
-    'negative': ('controller.ki', [8000.0] * 5 + [-1.0], r"'controller.ki'\[5\]: expected a "
-                 'finite value >= 0'),
+    'negative': (
+        'controller.ki',
+        [8000.0] * 5 + [-1.0],
+        r"'controller.ki'\[5\]: expected a "
+        'finite value >= 0',
+    ),
     'zero kp': ('controller.kp', [0.0] * 6, r"'controller.kp'\[0\]: expected a finite value > 0"),
     'nan': ('controller.sigma', float('nan'), "'controller.sigma'"),
     'mode': ('controller.mode', 'adaptive', "'controller.mode': expected one of"),
     'gamma': ('controller.gamma', [1.0, 2.0], "'controller.gamma': expected 7 values, found 2"),
     'leak': ('controller.sigma', 2000.0, r'Ts\*sigma <= 1'),
-    'type': ('controller.dead_zone_rad', 'small', "'controller.dead_zone_rad': expected a "
-             'number'),
+    'type': ('controller.dead_zone_rad', 'small', "'controller.dead_zone_rad': expected a number"),
     'bool': ('controller.rotor_inertia_in_model', 1.0, 'expected a bool'),
 }
 
@@ -128,8 +137,8 @@ def test_baseline_terms_are_eqs_17_to_19(config, structure):
         q, qd, q_des, qd_des, qdd_des = _state(10 + k)
         tau = controller.command(k * TS, q, qd, q_des, qd_des, qdd_des)
         e, ed = q_des - q, qd_des - qd
-        e_int += e * TS                       # eq. (17), e(k) included at tick k
-        a_eq = qdd_des + config.kv * ed + config.kp * e + config.ki * e_int   # eq. (18)
+        e_int += e * TS  # eq. (17), e(k) included at tick k
+        a_eq = qdd_des + config.kv * ed + config.kp * e + config.ki * e_int  # eq. (18)
         M = pin.crba(model, data, q)
         C = pin.computeCoriolisMatrix(model, data, q, qd)
         G = pin.computeGeneralizedGravity(model, data, q)
@@ -155,16 +164,17 @@ def test_torque_uses_theta_hat_before_the_update(config, structure):
         e, ed = q_des - q, qd_des - qd
         phi = regressor(qdd_des, e, ed, w1, w2, config.modal_damping_ratio)
         tau_reg = (phi * theta).sum(axis=1)
-        np.testing.assert_allclose(controller.diagnostics.tau_reg, tau_reg, rtol=1e-12,
-                                   atol=1e-15)
-        np.testing.assert_allclose(tau, tau_conv + config.alpha_reg * tau_reg, rtol=1e-12,
-                                   atol=1e-12)
+        np.testing.assert_allclose(controller.diagnostics.tau_reg, tau_reg, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(
+            tau, tau_conv + config.alpha_reg * tau_reg, rtol=1e-12, atol=1e-12
+        )
         active = np.abs(e) > config.dead_zone_rad
         theta = (1 - TS * config.sigma) * theta + TS * gamma * phi * (e * active)[:, None]
         np.testing.assert_allclose(controller.theta_hat, theta, rtol=1e-12, atol=1e-300)
         np.testing.assert_array_equal(controller.diagnostics.adapting, active)
-        np.testing.assert_allclose(controller.diagnostics.theta_norm,
-                                   np.linalg.norm(theta, axis=1), rtol=1e-12)
+        np.testing.assert_allclose(
+            controller.diagnostics.theta_norm, np.linalg.norm(theta, axis=1), rtol=1e-12
+        )
     assert np.any(theta != 0)
     # conventional: no adaptation, alpha_reg ignored
     np.testing.assert_array_equal(base.theta_hat, 0.0)
@@ -172,8 +182,12 @@ def test_torque_uses_theta_hat_before_the_update(config, structure):
 
 
 def test_saturation_and_anti_windup(config, structure):
-    limited = replace(config, mode='conventional', torque_limit_nm=np.full(6, 1e-3),
-                      integral_limit_rad_s=np.full(6, 0.05))
+    limited = replace(
+        config,
+        mode='conventional',
+        torque_limit_nm=np.full(6, 1e-3),
+        integral_limit_rad_s=np.full(6, 0.05),
+    )
     controller = ComputedTorqueController(limited, structure)
     q = np.zeros(6)
     q_des = np.array([0.5, -0.5, 0.5, -0.5, 0.5, -0.5])
@@ -181,7 +195,7 @@ def test_saturation_and_anti_windup(config, structure):
     first = controller.diagnostics
     assert first.saturated.all()
     np.testing.assert_array_equal(np.abs(first.tau_cmd), 1e-3)
-    np.testing.assert_allclose(first.e_int, q_des * TS)       # first tick integrates
+    np.testing.assert_allclose(first.e_int, q_des * TS)  # first tick integrates
     for k in range(1, 50):
         controller.command(k * TS, q, np.zeros(6), q_des, np.zeros(6), np.zeros(6))
     d = controller.diagnostics
@@ -194,20 +208,22 @@ def test_saturation_and_anti_windup(config, structure):
     np.testing.assert_allclose(d.e_int[pushing], q_des[pushing] * TS)
     assert np.all(np.abs(d.e_int[~pushing]) > 10 * np.abs(q_des[~pushing]) * TS)
     # without saturation the clamp bounds it
-    clamp = ComputedTorqueController(replace(limited, torque_limit_nm=np.full(6, 1e6)),
-                                     structure)
+    clamp = ComputedTorqueController(replace(limited, torque_limit_nm=np.full(6, 1e6)), structure)
     for k in range(500):
         clamp.command(k * TS, q, np.zeros(6), q_des, np.zeros(6), np.zeros(6))
     np.testing.assert_allclose(np.abs(clamp.diagnostics.e_int), 0.05)
     assert not clamp.diagnostics.saturated.any()
 
 
-@pytest.mark.parametrize('bad, match', [
-    ({'q': np.r_[np.zeros(5), np.nan]}, r'q\[5\]: expected a finite value, found nan'),
-    ({'qd_des': np.zeros(5)}, r'qd_des: expected shape \(6,\), found \(5,\)'),
-    ({'qdd_des': np.full(6, np.inf)}, r'qdd_des\[0\]: expected a finite value'),
-    ({'t': float('nan')}, 't: expected a finite time'),
-])
+@pytest.mark.parametrize(
+    'bad, match',
+    [
+        ({'q': np.r_[np.zeros(5), np.nan]}, r'q\[5\]: expected a finite value, found nan'),
+        ({'qd_des': np.zeros(5)}, r'qd_des: expected shape \(6,\), found \(5,\)'),
+        ({'qdd_des': np.full(6, np.inf)}, r'qdd_des\[0\]: expected a finite value'),
+        ({'t': float('nan')}, 't: expected a finite time'),
+    ],
+)
 def test_bad_input_raises_and_changes_nothing(bad, match, config, structure):
     controller = ComputedTorqueController(config, structure)
     q, qd, q_des, qd_des, qdd_des = _state(30)
@@ -230,11 +246,12 @@ def test_stale_tick_is_rejected(config, structure):
         with pytest.raises(StaleInputError, match='expected a time after the last computed'):
             controller.command(t, q, qd, q_des, qd_des, qdd_des)
     controller.reset()
-    controller.command(0.0, q, qd, q_des, qd_des, qdd_des)   # a new run starts over
+    controller.command(0.0, q, qd, q_des, qd_des, qdd_des)  # a new run starts over
 
 
-def _rigid_closed_loop(controller, reference, q0, n_ticks, disturbance=None, substeps=4,
-                       period_s=TS):
+def _rigid_closed_loop(
+    controller, reference, q0, n_ticks, disturbance=None, substeps=4, period_s=TS
+):
     """Rigid plant = the controller's own model (ABA), RK4 sub-steps, zero-order hold.
 
     Returns the errors, ``||theta_hat_i||`` and the drive ``||Gamma_i phi_i e_i||`` of eq. (23)
@@ -277,8 +294,9 @@ def test_perfect_model_tracks_with_vanishing_error(config, structure):
     joint: tracking error O(Ts) while the reference moves (the torque is held over a period
     in which qdd_d changes), then -> 0 once it rests."""
     files = [PAPER_PARAMS, ROOT / 'ws/src/trajectory/config/reference.yaml']
-    generator = ReferenceGenerator(ReferenceConfig.from_params(
-        read_node_params(files, 'reference_node')))
+    generator = ReferenceGenerator(
+        ReferenceConfig.from_params(read_node_params(files, 'reference_node'))
+    )
     controller = ComputedTorqueController(config.with_mode('conventional'), structure)
     q0 = generator.sample(0.0)[0] + 0.05
     n = 3000
@@ -297,9 +315,10 @@ def test_sampled_tracking_residual_is_first_order_in_ts(config, structure):
     for ts in (1e-3, 5e-4):
         cfg = replace(config, mode='conventional', control_period_s=ts)
         controller = ComputedTorqueController(cfg, structure)
-        errors, _, _ = _rigid_closed_loop(controller, _sine_reference, _sine_reference(0)[0],
-                                          int(round(2.0 / ts)), period_s=ts)
-        residual.append(np.abs(errors[len(errors) // 2:]).max())
+        errors, _, _ = _rigid_closed_loop(
+            controller, _sine_reference, _sine_reference(0)[0], int(round(2.0 / ts)), period_s=ts
+        )
+        residual.append(np.abs(errors[len(errors) // 2 :]).max())
     assert residual[0] < 1e-4
     assert residual[1] / residual[0] == pytest.approx(0.5, abs=0.05)
 
@@ -315,11 +334,12 @@ def test_small_error_decays_like_the_designed_triple_pole(config, structure):
 
     errors, _, _ = _rigid_closed_loop(controller, hold, q_ref - e0, 600)
     kp, kv, ki = config.kp[0], config.kv[0], config.ki[0]
-    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-ki, -kp, -kv]])   # z = int e, e, e'
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-ki, -kp, -kv]])  # z = int e, e, e'
     t = np.arange(600) * TS
     expected = np.array([(expm(A * tk) @ [0.0, e0, 0.0])[1] for tk in t])
-    np.testing.assert_allclose(errors, np.repeat(expected[:, None], 6, axis=1), rtol=0,
-                               atol=0.03 * e0)
+    np.testing.assert_allclose(
+        errors, np.repeat(expected[:, None], 6, axis=1), rtol=0, atol=0.03 * e0
+    )
     assert np.abs(errors[-1]).max() < 0.01 * e0
     # (the integral starts at 0, so an initial error undershoots before it settles:
     # e = e0 (1 + lt - l^2 t^2) exp(-lt), minimum -5 exp(-3) e0 at lt = 3; reference tracking
@@ -343,23 +363,26 @@ def test_estimates_stay_bounded_under_a_bounded_disturbance(sigma, config, struc
         return np.array([0.0, 0.5, -0.4, 0.3, 0.0, 0.0]), np.zeros(6), np.zeros(6)
 
     n = 20000
-    errors, norms, drive = _rigid_closed_loop(controller, hold, hold(0)[0], n, disturbance,
-                                              substeps=1)
+    errors, norms, drive = _rigid_closed_loop(
+        controller, hold, hold(0)[0], n, disturbance, substeps=1
+    )
     assert np.isfinite(norms).all()
     active = np.abs(errors[:, 1]) > cfg.dead_zone_rad
-    assert active.mean() > 0.3                       # the disturbance keeps adapting on
+    assert active.mean() > 0.3  # the disturbance keeps adapting on
     quarter = n // 4
-    late, early = norms[3 * quarter:, 1].max(), norms[quarter:2 * quarter, 1].max()
-    print(f'sigma={sigma}: max |theta_2| 2nd quarter {early:.4g}, 4th quarter {late:.4g}, '
-          f'max drive |Gamma_2 phi_2 e_2| {drive[:, 1].max():.4g}')
+    late, early = norms[3 * quarter :, 1].max(), norms[quarter : 2 * quarter, 1].max()
+    print(
+        f'sigma={sigma}: max |theta_2| 2nd quarter {early:.4g}, 4th quarter {late:.4g}, '
+        f'max drive |Gamma_2 phi_2 e_2| {drive[:, 1].max():.4g}'
+    )
     if sigma > 0:
         # theta(k+1) = (1 - Ts sigma) theta(k) + Ts u(k), |u(j)| <= U(k) for j <= k
         #   =>  |theta(k+1)| <= U(k) / sigma  (norms[k] is theta(k+1), drive[k] is |u(k)|)
         running = np.maximum.accumulate(drive, axis=0)
         assert np.all(norms <= running / sigma * (1 + 1e-9))
-        assert late <= 1.02 * early                   # not growing: ultimately bounded
+        assert late <= 1.02 * early  # not growing: ultimately bounded
     else:
-        assert late > 1.2 * early                     # drift without the leakage
+        assert late > 1.2 * early  # drift without the leakage
 
 
 def test_motor_damping_term_is_collocated_and_needs_the_motor_velocity(config, structure):
@@ -371,17 +394,16 @@ def test_motor_damping_term_is_collocated_and_needs_the_motor_velocity(config, s
     q, qd, q_des, qd_des, qdd_des = _state(3)
     q_des = q + 1e-4  # small errors: no saturation
     thetad = qd + np.array([0.5, -0.4, 0.3, -0.2, 0.1, -0.05])
-    plain = ComputedTorqueController(config, structure).command(0.0, q, qd, q_des, qd_des,
-                                                                qdd_des)
+    plain = ComputedTorqueController(config, structure).command(0.0, q, qd, q_des, qd_des, qdd_des)
     law = ComputedTorqueController(damped, structure)
     tau = law.command(0.0, q, qd, q_des, qd_des, qdd_des, thetad=thetad)
     assert np.all(np.abs(plain) < config.torque_limit_nm)
     np.testing.assert_allclose(tau, plain - b_c * (thetad - qd), rtol=1e-12, atol=1e-12)
     with pytest.raises(ControllerInputError, match='thetad: expected the motor velocity'):
-        ComputedTorqueController(damped, structure).command(0.0, q, qd, q_des, qd_des,
-                                                            qdd_des)
+        ComputedTorqueController(damped, structure).command(0.0, q, qd, q_des, qd_des, qdd_des)
     with pytest.raises(ControllerInputError, match=r'thetad\[1\]'):
         bad = thetad.copy()
         bad[1] = np.nan
-        ComputedTorqueController(damped, structure).command(0.0, q, qd, q_des, qd_des,
-                                                            qdd_des, thetad=bad)
+        ComputedTorqueController(damped, structure).command(
+            0.0, q, qd, q_des, qd_des, qdd_des, thetad=bad
+        )

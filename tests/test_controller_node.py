@@ -21,8 +21,9 @@ pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 NODE = ROOT / 'ws/install/twin_controller/lib/twin_controller/controller_node'
 CONTROLLER_YAML = ROOT / 'ws/src/twin_controller/config/controller.yaml'
 NAMES = [f'joint{i}' for i in range(1, 7)]
-QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
-                 reliability=ReliabilityPolicy.RELIABLE)
+QOS = QoSProfile(
+    depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+)
 TICK_NS = 1_000_000
 DISCOVERY_TIMEOUT_S = 30.0
 
@@ -40,8 +41,12 @@ def _stamp(k: int) -> Time:
 
 
 def _state_msg(k: int, q, qd, names=NAMES) -> JointState:
-    msg = JointState(name=list(names), position=list(map(float, q)),
-                     velocity=list(map(float, qd)), effort=[0.0] * len(q))
+    msg = JointState(
+        name=list(names),
+        position=list(map(float, q)),
+        velocity=list(map(float, qd)),
+        effort=[0.0] * len(q),
+    )
     msg.header.stamp = _stamp(k)
     return msg
 
@@ -49,16 +54,20 @@ def _state_msg(k: int, q, qd, names=NAMES) -> JointState:
 def _reference_msg(k: int, q_des, qd_des, qdd_des) -> JointTrajectory:
     msg = JointTrajectory(joint_names=NAMES)
     msg.header.stamp = _stamp(k)
-    msg.points = [JointTrajectoryPoint(positions=list(map(float, q_des)),
-                                       velocities=list(map(float, qd_des)),
-                                       accelerations=list(map(float, qdd_des)))]
+    msg.points = [
+        JointTrajectoryPoint(
+            positions=list(map(float, q_des)),
+            velocities=list(map(float, qd_des)),
+            accelerations=list(map(float, qdd_des)),
+        )
+    ]
     return msg
 
 
 def _tick_values(k: int):
     rng = np.random.default_rng(100 + k)
     q_des = 0.3 * np.sin(0.5 * k + np.arange(6))
-    q = q_des + rng.normal(scale=0.01, size=6)      # |e| mostly above the dead zone
+    q = q_des + rng.normal(scale=0.01, size=6)  # |e| mostly above the dead zone
     return q, rng.normal(scale=0.1, size=6), q_des, rng.normal(size=6), rng.normal(size=6)
 
 
@@ -80,8 +89,20 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
         adaptation[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
 
     # tick -> what is wrong with it (None: valid)
-    plan = {0: None, 1: None, 2: None, 3: None, 4: None, 5: 'nan state', 6: None,
-            7: 'short reference', 8: 'renamed state', 9: None, 10: None, 11: None}
+    plan = {
+        0: None,
+        1: None,
+        2: None,
+        3: None,
+        4: None,
+        5: 'nan state',
+        6: None,
+        7: 'short reference',
+        8: 'renamed state',
+        9: None,
+        10: None,
+        11: None,
+    }
     expected_tau: dict[int, np.ndarray] = {}
     expected_norm: dict[int, np.ndarray] = {}
     safe = np.zeros(6)
@@ -89,15 +110,22 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
         state_pub = node.create_publisher(JointState, '/joint_states', QOS)
         reference_pub = node.create_publisher(JointTrajectory, '/reference', QOS)
         command_sub = node.create_subscription(JointState, '/effort_command', on_command, QOS)
-        adaptation_sub = node.create_subscription(JointState, '/controller/adaptation',
-                                                  on_adaptation, QOS)
+        adaptation_sub = node.create_subscription(
+            JointState, '/controller/adaptation', on_adaptation, QOS
+        )
         process = _start(files, ros_env, tmp_path)
         try:
-            matched = spin_until(executor, lambda: state_pub.get_subscription_count() >= 1
-                                  and reference_pub.get_subscription_count() >= 1
-                                  and command_sub.get_publisher_count() >= 1
-                                  and adaptation_sub.get_publisher_count() >= 1,
-                                  DISCOVERY_TIMEOUT_S, process)
+            matched = spin_until(
+                executor,
+                lambda: (
+                    state_pub.get_subscription_count() >= 1
+                    and reference_pub.get_subscription_count() >= 1
+                    and command_sub.get_publisher_count() >= 1
+                    and adaptation_sub.get_publisher_count() >= 1
+                ),
+                DISCOVERY_TIMEOUT_S,
+                process,
+            )
             assert matched, f'no match; node stderr: {(tmp_path / "stderr").read_text()}'
             for k, fault in plan.items():
                 q, qd, q_des, qd_des, qdd_des = _tick_values(k)
@@ -110,16 +138,21 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
                 elif fault == 'renamed state':
                     state.name = ['j1'] + NAMES[1:]
                 # both arrival orders: the node buffers by stamp
-                first, second = ((state_pub, state), (reference_pub, reference)) if k % 2 else (
-                    (reference_pub, reference), (state_pub, state))
+                first, second = (
+                    ((state_pub, state), (reference_pub, reference))
+                    if k % 2
+                    else ((reference_pub, reference), (state_pub, state))
+                )
                 first[0].publish(first[1])
                 if k == 3:
                     assert not spin_until(executor, lambda k=k: len(commands) > k, 0.3), (
-                        'a command before both halves of the tick were in')
+                        'a command before both halves of the tick were in'
+                    )
                 second[0].publish(second[1])
                 key = k * TICK_NS
                 assert spin_until(executor, lambda key=key: key in commands, 10.0, process), (
-                    f'tick {k}: no command; stderr {(tmp_path / "stderr").read_text()}')
+                    f'tick {k}: no command; stderr {(tmp_path / "stderr").read_text()}'
+                )
                 if fault is None:
                     safe = core.command(key / 1e9, q, qd, q_des, qd_des, qdd_des)
                 expected_tau[k], expected_norm[k] = safe.copy(), core.theta_norms()
@@ -127,7 +160,7 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
                     # stale: tick 4 again (both halves) gets no answer at all
                     state_pub.publish(_state_msg(4, q, qd))
                     reference_pub.publish(_reference_msg(4, q_des, qd_des, qdd_des))
-            spin_until(executor, lambda: False, 0.5)   # anything extra would arrive now
+            spin_until(executor, lambda: False, 0.5)  # anything extra would arrive now
             assert spin_until(executor, lambda: len(adaptation) == len(plan), 5.0)
         finally:
             code = _stop(process)
@@ -137,8 +170,9 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
     for k, fault in plan.items():
         msg = commands[k * TICK_NS]
         assert msg.name == NAMES
-        np.testing.assert_allclose(msg.effort, expected_tau[k], rtol=0, atol=1e-12,
-                                   err_msg=f'tick {k} ({fault})')
+        np.testing.assert_allclose(
+            msg.effort, expected_tau[k], rtol=0, atol=1e-12, err_msg=f'tick {k} ({fault})'
+        )
         info = adaptation[k * TICK_NS]
         assert info.name == NAMES
         np.testing.assert_allclose(info.position, expected_norm[k], rtol=0, atol=1e-12)
@@ -156,13 +190,17 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
 
 
 BAD_FILES = {
-    'short kp': ('kp: [1200.0, 1200.0, 1200.0, 1200.0, 1200.0]',
-                 "'controller.kp': expected 6 values, found 5"),
+    'short kp': (
+        'kp: [1200.0, 1200.0, 1200.0, 1200.0, 1200.0]',
+        "'controller.kp': expected 6 values, found 5",
+    ),
     'negative sigma': ('sigma: -1.0', "'controller.sigma'[0]: expected a finite value >= 0"),
     'mode': ('mode: adaptive', "'controller.mode': expected one of"),
     'unparsable': ('kp: [1200.0, 1]', "Couldn't parse params file: '--params-file "),
-    'misspelt key': ('kpp: [1.0]', "key 'controller.kpp': not a parameter of controller_node "
-                                   "(did you mean 'controller.kp'?)"),
+    'misspelt key': (
+        'kpp: [1.0]',
+        "key 'controller.kpp': not a parameter of controller_node (did you mean 'controller.kp'?)",
+    ),
 }
 
 
@@ -177,11 +215,14 @@ def test_bad_parameters_exit_2_with_one_line(case, ros_env, tmp_path):
     finally:
         _stop(process)
     assert code == 2
-    lines = [x for x in (tmp_path / 'stderr').read_text().splitlines()
-             if x.startswith('controller_node:')]
+    lines = [
+        x
+        for x in (tmp_path / 'stderr').read_text().splitlines()
+        if x.startswith('controller_node:')
+    ]
     assert len(lines) == 1 and expected in lines[0], lines
     if case != 'unparsable':
-        assert str(bad) in lines[0]     # names the file
+        assert str(bad) in lines[0]  # names the file
 
 
 def test_misspelt_namespace_fails_naming_the_closest_parameter(ros_env, tmp_path):
@@ -192,11 +233,16 @@ def test_misspelt_namespace_fails_naming_the_closest_parameter(ros_env, tmp_path
         code = process.wait(timeout=30)
     finally:
         _stop(process)
-    lines = [x for x in (tmp_path / 'stderr').read_text().splitlines()
-             if x.startswith('controller_node:')]
+    lines = [
+        x
+        for x in (tmp_path / 'stderr').read_text().splitlines()
+        if x.startswith('controller_node:')
+    ]
     assert code == 2 and len(lines) == 1, lines
-    assert f"{bad}: key 'controler.kp': not a parameter of controller_node (did you mean " \
-           "'controller.kp'?)" in lines[0]
+    assert (
+        f"{bad}: key 'controler.kp': not a parameter of controller_node (did you mean "
+        "'controller.kp'?)" in lines[0]
+    )
 
 
 def test_flexible_joint_mode_waits_for_the_motor_state(ros_env, tmp_path, structure):
@@ -219,11 +265,17 @@ def test_flexible_joint_mode_waits_for_the_motor_state(ros_env, tmp_path, struct
         command_sub = node.create_subscription(JointState, '/effort_command', on_command, QOS)
         process = _start(files, ros_env, tmp_path)
         try:
-            assert spin_until(executor, lambda: state_pub.get_subscription_count() >= 1
-                              and motor_pub.get_subscription_count() >= 1
-                              and reference_pub.get_subscription_count() >= 1
-                              and command_sub.get_publisher_count() >= 1,
-                              DISCOVERY_TIMEOUT_S, process), (tmp_path / 'stderr').read_text()
+            assert spin_until(
+                executor,
+                lambda: (
+                    state_pub.get_subscription_count() >= 1
+                    and motor_pub.get_subscription_count() >= 1
+                    and reference_pub.get_subscription_count() >= 1
+                    and command_sub.get_publisher_count() >= 1
+                ),
+                DISCOVERY_TIMEOUT_S,
+                process,
+            ), (tmp_path / 'stderr').read_text()
             for k in range(3):
                 q, qd, q_des, qd_des, qdd_des = _tick_values(k)
                 q = q_des + 1e-4  # small errors: no saturation, the term is visible
@@ -232,13 +284,12 @@ def test_flexible_joint_mode_waits_for_the_motor_state(ros_env, tmp_path, struct
                 reference_pub.publish(_reference_msg(k, q_des, qd_des, qdd_des))
                 key = k * TICK_NS
                 assert not spin_until(executor, lambda key=key: key in commands, 0.3), (
-                    'a command before the motor state of the tick was in')
+                    'a command before the motor state of the tick was in'
+                )
                 motor_pub.publish(_state_msg(k, q + 0.01, thetad))
                 assert spin_until(executor, lambda key=key: key in commands, 10.0, process)
-                expected = core.command(key / 1e9, q, qd, q_des, qd_des, qdd_des,
-                                        thetad=thetad)
-                np.testing.assert_allclose(commands[key].effort, expected, rtol=1e-12,
-                                           atol=1e-12)
+                expected = core.command(key / 1e9, q, qd, q_des, qd_des, qdd_des, thetad=thetad)
+                np.testing.assert_allclose(commands[key].effort, expected, rtol=1e-12, atol=1e-12)
         finally:
             code = _stop(process)
     assert code == 0, (tmp_path / 'stderr').read_text()

@@ -19,11 +19,19 @@ from rosbags.typesys import Stores, get_typestore
 pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
 DURATION_S = 2.5
-MOTION_END_S = 1.5      # ws/src/trajectory/config/reference.yaml: one 1.5 s quintic
+MOTION_END_S = 1.5  # ws/src/trajectory/config/reference.yaml: one 1.5 s quintic
 TIMEOUT_S = 400
 RUNS = ('paper_as_printed-no_load-conventional', 'paper_as_printed-no_load-regression')
-EXPERIMENT = ('experiment', 'paper', '--scenarios', 'no_load', '--sets', 'paper_as_printed',
-              '--duration', str(DURATION_S))
+EXPERIMENT = (
+    'experiment',
+    'paper',
+    '--scenarios',
+    'no_load',
+    '--sets',
+    'paper_as_printed',
+    '--duration',
+    str(DURATION_S),
+)
 
 
 @pytest.fixture(scope='module')
@@ -35,8 +43,13 @@ def env():
 @pytest.fixture(scope='module')
 def experiment(env, tmp_path_factory):
     out = tmp_path_factory.mktemp('experiment') / 'out'
-    run = subprocess.run([str(TWIN), *EXPERIMENT, '--out', str(out)], env=env,
-                         capture_output=True, text=True, timeout=TIMEOUT_S)
+    run = subprocess.run(
+        [str(TWIN), *EXPERIMENT, '--out', str(out)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     return out, run
 
@@ -55,9 +68,11 @@ def _raw_bag(bag: Path) -> dict[str, np.ndarray]:
             else:
                 rows['/reference'][stamp] = np.asarray(msg.points[0].positions, dtype=float)
     stamps = sorted(set(rows['/joint_states']) & set(rows['/reference']))
-    return {'t': np.asarray(stamps) / 1e9,
-            'q': np.array([rows['/joint_states'][s] for s in stamps]),
-            'q_des': np.array([rows['/reference'][s] for s in stamps])}
+    return {
+        't': np.asarray(stamps) / 1e9,
+        'q': np.array([rows['/joint_states'][s] for s in stamps]),
+        'q_des': np.array([rows['/reference'][s] for s in stamps]),
+    }
 
 
 def _settling_time(t, q, q_f, q_0, band=0.02) -> np.ndarray:
@@ -94,7 +109,9 @@ def test_metrics_match_the_raw_bags(experiment):
     out, _run = experiment
     metrics = json.loads((out / 'metrics.json').read_text())
     assert metrics['results']['paper_as_printed']['no_load'] == {
-        'conventional': RUNS[0], 'regression': RUNS[1]}
+        'conventional': RUNS[0],
+        'regression': RUNS[1],
+    }
     for name in RUNS:
         raw = _raw_bag(out / 'bags' / name / 'bag')
         t, q, q_des = raw['t'], raw['q'], raw['q_des']
@@ -105,14 +122,21 @@ def test_metrics_match_the_raw_bags(experiment):
         assert summary['disturbance_start_s'] is None
         e = np.abs(q_des - q)
         transient = e[t < MOTION_END_S + 0.5].max(axis=0)
-        np.testing.assert_allclose([got['transient_peak_error_rad'][f'joint{j + 1}']
-                                    for j in range(6)], transient, rtol=1e-12)
+        np.testing.assert_allclose(
+            [got['transient_peak_error_rad'][f'joint{j + 1}'] for j in range(6)],
+            transient,
+            rtol=1e-12,
+        )
         settling = _settling_time(t, q, q_des[-1], q[0])
-        np.testing.assert_allclose([got['settling_time_s'][f'joint{j + 1}']
-                                    for j in range(6)], settling, atol=1e-9)
-        steady = t >= MOTION_END_S + 0.5   # the default window of a 2.5 s run: [2.0, 2.5]
-        np.testing.assert_allclose([got['steady_pp_rad'][f'joint{j + 1}'] for j in range(6)],
-                                   np.ptp(q[steady], axis=0), rtol=1e-12)
+        np.testing.assert_allclose(
+            [got['settling_time_s'][f'joint{j + 1}'] for j in range(6)], settling, atol=1e-9
+        )
+        steady = t >= MOTION_END_S + 0.5  # the default window of a 2.5 s run: [2.0, 2.5]
+        np.testing.assert_allclose(
+            [got['steady_pp_rad'][f'joint{j + 1}'] for j in range(6)],
+            np.ptp(q[steady], axis=0),
+            rtol=1e-12,
+        )
 
 
 def test_no_load_settles_without_overshoot(experiment):
@@ -122,23 +146,33 @@ def test_no_load_settles_without_overshoot(experiment):
         raw = _raw_bag(out / 'bags' / name / 'bag')
         step = raw['q_des'][-1] - raw['q'][0]
         beyond = np.max(np.sign(step) * (raw['q'] - raw['q_des'][-1]), axis=0) / np.abs(step)
-        assert np.all(beyond < 1e-4), beyond         # < 0.01 % of the step
+        assert np.all(beyond < 1e-4), beyond  # < 0.01 % of the step
         settling = np.asarray(list(metrics['runs'][name]['metrics']['settling_time_s'].values()))
         assert np.all(settling <= 2.0) and np.all(settling > 1.0), settling
-    assert '| settle to the target (2 % band), all joints [s] | within 1.5 – 2 |' in \
-        (out / 'report.md').read_text()
+    assert (
+        '| settle to the target (2 % band), all joints [s] | within 1.5 – 2 |'
+        in (out / 'report.md').read_text()
+    )
 
 
 def _own_lines(stderr: str) -> list[str]:
     """stderr without scripts/setup's build lines (it rebuilds when sources changed)."""
-    return [line for line in stderr.splitlines() if line.startswith('twin ') or
-            line.startswith('Traceback')]
+    return [
+        line
+        for line in stderr.splitlines()
+        if line.startswith('twin ') or line.startswith('Traceback')
+    ]
 
 
 def test_refuses_to_overwrite_runs(experiment, env):
     out, _run = experiment
-    run = subprocess.run([str(TWIN), *EXPERIMENT, '--out', str(out)], env=env,
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [str(TWIN), *EXPERIMENT, '--out', str(out)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 2
     lines = _own_lines(run.stderr)
     assert len(lines) == 1 and 'use --force' in lines[0] and RUNS[0] in lines[0], run.stderr
@@ -146,12 +180,22 @@ def test_refuses_to_overwrite_runs(experiment, env):
 
 def test_analyze_a_hand_recorded_bag(env, tmp_path):
     bag = tmp_path / 'by_hand'
-    launch = subprocess.run([str(TWIN), 'launch', '--duration', '1.0', '--record', str(bag)],
-                            env=env, capture_output=True, text=True, timeout=TIMEOUT_S)
+    launch = subprocess.run(
+        [str(TWIN), 'launch', '--duration', '1.0', '--record', str(bag)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
     assert launch.returncode == 0, launch.stderr[-3000:]
     out = tmp_path / 'analysis'
-    run = subprocess.run([str(TWIN), 'analyze', str(bag), '--out', str(out)], env=env,
-                         capture_output=True, text=True, timeout=TIMEOUT_S)
+    run = subprocess.run(
+        [str(TWIN), 'analyze', str(bag), '--out', str(out)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     metrics = json.loads((out / 'metrics.json').read_text())
     summary = metrics['runs']['by_hand']
@@ -159,17 +203,22 @@ def test_analyze_a_hand_recorded_bag(env, tmp_path):
     # the controller mode comes from the launcher's logs next to the bag: the default
     assert summary['controller'] in ('regression', 'unknown')
     raw = _raw_bag(bag)
-    peak = np.abs(raw['q_des'] - raw['q']).max(axis=0)   # a 1 s run is all transient
-    np.testing.assert_allclose(list(summary['metrics']['transient_peak_error_rad'].values()),
-                               peak, rtol=1e-12)
+    peak = np.abs(raw['q_des'] - raw['q']).max(axis=0)  # a 1 s run is all transient
+    np.testing.assert_allclose(
+        list(summary['metrics']['transient_peak_error_rad'].values()), peak, rtol=1e-12
+    )
     assert len(list((out / 'figures').glob('*.png'))) == 3
     assert (out / 'report.md').exists()
 
 
 def test_analyze_bad_bag_path(env, tmp_path):
-    run = subprocess.run([str(TWIN), 'analyze', str(tmp_path / 'missing'), '--out',
-                          str(tmp_path / 'x')], env=env, capture_output=True, text=True,
-                         timeout=120)
+    run = subprocess.run(
+        [str(TWIN), 'analyze', str(tmp_path / 'missing'), '--out', str(tmp_path / 'x')],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 2
     lines = _own_lines(run.stderr)
     assert len(lines) == 1 and 'no such bag' in lines[0], run.stderr
@@ -177,12 +226,13 @@ def test_analyze_bad_bag_path(env, tmp_path):
 
 # -- the pure parts, no graph ------------------------------------------------------------
 
+
 def test_motion_end_and_disturbance_start_from_arrays():
     from twin_analysis.analysis import disturbance_start, motion_end
 
     t = np.arange(0, 3000) * 1e-3
     qd_des = np.zeros((t.size, 6))
-    qd_des[:1500, 2] = np.sin(np.pi * t[:1500] / 1.5)   # moving until t = 1.499 s
+    qd_des[:1500, 2] = np.sin(np.pi * t[:1500] / 1.5)  # moving until t = 1.499 s
     assert motion_end(t, qd_des) == pytest.approx(1.5)
     assert motion_end(t, np.zeros_like(qd_des)) == 0.0
     disturbance = np.zeros((t.size, 6))
@@ -199,18 +249,34 @@ def test_run_metadata_from_run_json_and_logs(tmp_path):
     logs = tmp_path / 'bag.logs'
     logs.mkdir()
     (logs / 'launch_overrides.yaml').write_text(
-        'controller_node:\n  ros__parameters:\n    controller.mode: conventional\n')
-    (logs / 'plant_run.json').write_text(json.dumps({'status': 'diverged', 'divergence': {
-        'time_s': 3.012, 'joint': 'joint6', 'quantity': '|q|', 'value': 1e3,
-        'message': 'plant diverged at t=3.012000 s: |q| of joint6 = 1e3'}}))
+        'controller_node:\n  ros__parameters:\n    controller.mode: conventional\n'
+    )
+    (logs / 'plant_run.json').write_text(
+        json.dumps(
+            {
+                'status': 'diverged',
+                'divergence': {
+                    'time_s': 3.012,
+                    'joint': 'joint6',
+                    'quantity': '|q|',
+                    'value': 1e3,
+                    'message': 'plant diverged at t=3.012000 s: |q| of joint6 = 1e3',
+                },
+            }
+        )
+    )
     meta = run_metadata(bag)
     assert meta['controller'] == 'conventional' and meta['status'] == 'diverged'
     assert meta['diverged_at_s'] == pytest.approx(3.012)
-    (tmp_path / 'run.json').write_text(json.dumps({'bag': 'bag', 'scenario': 'payload',
-                                                   'parameter_set': 'paper_as_printed'}))
+    (tmp_path / 'run.json').write_text(
+        json.dumps({'bag': 'bag', 'scenario': 'payload', 'parameter_set': 'paper_as_printed'})
+    )
     meta = run_metadata(bag)
     assert (meta['scenario'], meta['parameter_set'], meta['status']) == (
-        'payload', 'paper_as_printed', 'diverged')
+        'payload',
+        'paper_as_printed',
+        'diverged',
+    )
     # a run.json naming another bag is not this bag's
     (tmp_path / 'run.json').write_text(json.dumps({'bag': 'other', 'scenario': 'x'}))
     assert run_metadata(bag)['scenario'] == 'unknown'
@@ -221,10 +287,16 @@ def test_plan_runs_and_overwrite_checks(tmp_path):
 
     runs = plan_runs(['no_load', 'payload'], ['paper_as_printed'])
     assert [r.name for r in runs] == [
-        'paper_as_printed-no_load-conventional', 'paper_as_printed-no_load-regression',
-        'paper_as_printed-payload-conventional', 'paper_as_printed-payload-regression']
-    with pytest.raises(ExperimentError, match=r"--scenarios: expected names from .* found "
-                       r"\['nope'\]"):
+        'paper_as_printed-no_load-conventional',
+        'paper_as_printed-no_load-regression',
+        'paper_as_printed-payload-conventional',
+        'paper_as_printed-payload-regression',
+    ]
+    with pytest.raises(
+        ExperimentError,
+        match=r'--scenarios: expected names from .* found '
+        r"\['nope'\]",
+    ):
         plan_runs(['nope'])
     with pytest.raises(ExperimentError, match='--controllers: expected at least one'):
         plan_runs(controllers=[])
@@ -246,10 +318,8 @@ def test_report_verdict_rules():
     assert _range_verdict(np.array([0.2, 0.3]), (0.04, 0.08)) == 'does not hold (all above)'
     # "some joints exceed 0.10 rad": one is enough
     assert _range_verdict(np.array([0.01, 0.2]), (0.10, np.inf)).startswith('holds (1/2')
-    assert _range_verdict(np.array([0.01, 0.02]), (0.10, np.inf)) == \
-        'does not hold (all below)'
+    assert _range_verdict(np.array([0.01, 0.02]), (0.10, np.inf)) == 'does not hold (all below)'
     assert _reduction_verdict(np.array([55.0, 70.0]), (50.0, 65.0)) == 'holds'
     assert _reduction_verdict(np.array([90.0, 95.0]), (50.0, 65.0)).startswith('holds (beyond')
     assert _reduction_verdict(np.array([10.0, 70.0]), (50.0, 65.0)).startswith('partly')
-    assert _reduction_verdict(np.array([-10.0, -70.0]), (50.0, 65.0)).startswith(
-        'does not hold')
+    assert _reduction_verdict(np.array([-10.0, -70.0]), (50.0, 65.0)).startswith('does not hold')

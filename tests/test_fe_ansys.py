@@ -72,7 +72,7 @@ def static_rst(tmp_path):
     pattern = np.array([12, 321, 321, 10000, 3, 40, 40, 2], dtype='<i4').tobytes()
     at = bytes(data).find(pattern)
     assert at > 0
-    data[at + 28:at + 32] = np.array([0], dtype='<i4').tobytes()
+    data[at + 28 : at + 32] = np.array([0], dtype='<i4').tobytes()
     path = tmp_path / 'static.rst'
     path.write_bytes(bytes(data))
     return path
@@ -117,8 +117,9 @@ def test_our_stiffness_equals_the_full_files(model, hexbeam):
 def test_full_file_frequencies_and_our_cantilever_agree_within_1_percent(model, hexbeam):
     ansys = full_modes(examples.fullfile, 10)
     assert ansys.rigid_body_modes == 0 and ansys.n_constrained_dofs == 63
-    np.testing.assert_allclose(ansys.frequencies_hz[:4],
-                               [1283.20037, 1283.20037, 5781.97486, 6919.39888], rtol=1e-7)
+    np.testing.assert_allclose(
+        ansys.frequencies_hz[:4], [1283.20037, 1283.20037, 5781.97486, 6919.39888], rtol=1e-7
+    )
     ours = modal_analysis(model, 10, hexbeam.select_nodes('zmin'))
     np.testing.assert_allclose(ours.frequencies_hz, ansys.frequencies_hz, rtol=0.01)
     # In fact far closer: same K, differently integrated consistent M.
@@ -129,8 +130,9 @@ def test_full_integration_changes_the_coarse_hex_result(hexbeam, rst_material):
     """With 3x3x3 stiffness quadrature the 2x2x10 mesh is stiffer (+0.1..0.5 %): still
     within 1 %, but the reduced quadrature is what ANSYS ran."""
     ansys = full_modes(examples.fullfile, 6)
-    stiff = modal_analysis(assemble(hexbeam, rst_material, integration='full'), 6,
-                           hexbeam.select_nodes('zmin'))
+    stiff = modal_analysis(
+        assemble(hexbeam, rst_material, integration='full'), 6, hexbeam.select_nodes('zmin')
+    )
     ratio = stiff.frequencies_hz / ansys.frequencies_hz - 1
     assert np.all(ratio > 0) and np.all(ratio < 0.01)
 
@@ -158,18 +160,25 @@ def test_tet_archive_solved_by_the_project_solver():
     alu = Material(7e10, 0.35, 2700.0)
     result = modal_analysis(assemble(mesh, alu), 4, mesh.select_nodes('xmin'))
     length, side = 10.0, 1.0
-    eb = 1.8751 ** 2 * np.sqrt(alu.youngs_modulus * side ** 4 / 12 /
-                               (alu.density * side ** 2 * length ** 4)) / (2 * np.pi)
+    eb = (
+        1.8751**2
+        * np.sqrt(alu.youngs_modulus * side**4 / 12 / (alu.density * side**2 * length**4))
+        / (2 * np.pi)
+    )
     np.testing.assert_allclose(result.frequencies_hz[:2], eb, rtol=0.02)
 
 
 # --- bad input ----------------------------------------------------------------------------
 
+
 def test_non_modal_rst_is_rejected(tmp_path):
     path = static_rst(tmp_path)
     assert analysis_type(path) == 'static'
-    with pytest.raises(AnsysImportError, match=r'static.rst: expected a modal analysis '
-                       r'\(ANTYPE 2\), found static \(ANTYPE 0\)'):
+    with pytest.raises(
+        AnsysImportError,
+        match=r'static.rst: expected a modal analysis '
+        r'\(ANTYPE 2\), found static \(ANTYPE 0\)',
+    ):
         read_rst_modes(path)
 
 
@@ -183,8 +192,9 @@ def test_foreign_files_are_rejected(tmp_path):
 
 
 def _twin(*args, cwd):
-    return subprocess.run([str(TWIN), 'fe', *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [str(TWIN), 'fe', *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
@@ -195,8 +205,9 @@ def test_cli_import_of_ansys_results(tmp_path):
     np.testing.assert_allclose(rst['frequencies_hz'], RST_FREQ_HZ, rtol=1e-8)
     # Rayleigh from the first two distinct modes (the first pair is repeated).
     assert rst['rayleigh']['omega_rad_s'][1] == pytest.approx(2 * np.pi * 11504.8952)
-    run = _twin('import', examples.fullfile, '--modes', '6', '--json', tmp_path / 'f.json',
-                cwd=tmp_path)
+    run = _twin(
+        'import', examples.fullfile, '--modes', '6', '--json', tmp_path / 'f.json', cwd=tmp_path
+    )
     assert run.returncode == 0, run.stderr
     full = json.loads((tmp_path / 'f.json').read_text())
     np.testing.assert_allclose(full['frequencies_hz'][:2], 1283.20037, rtol=1e-7)
@@ -206,15 +217,38 @@ def test_cli_import_of_ansys_results(tmp_path):
 def test_cli_modal_on_the_ansys_mesh(tmp_path):
     full = full_modes(examples.fullfile, 6).to_json()
     cdb = shutil.copy(examples.hexarchivefile, tmp_path / 'HexBeam.cdb')
-    run = _twin('modal', cdb, '--fix', 'zmin', '--material', '1.69e7', '0.31', '4.1408e-4',
-                '--modes', '6', '--json', tmp_path / 'm.json', cwd=tmp_path)
+    run = _twin(
+        'modal',
+        cdb,
+        '--fix',
+        'zmin',
+        '--material',
+        '1.69e7',
+        '0.31',
+        '4.1408e-4',
+        '--modes',
+        '6',
+        '--json',
+        tmp_path / 'm.json',
+        cwd=tmp_path,
+    )
     assert run.returncode == 0, run.stderr
     ours = json.loads((tmp_path / 'm.json').read_text())
     assert ours['integration'] == 'reduced' and ours['rigid_body_modes'] == 0
     assert ours['n_elements'] == 40 and ours['solve_s'] > 0
     np.testing.assert_allclose(ours['frequencies_hz'], full['frequencies_hz'], rtol=0.01)
-    run = _twin('modal', cdb, '--free', '--material', '1.69e7', '0.31', '4.1408e-4',
-                '--json', tmp_path / 'free.json', cwd=tmp_path)
+    run = _twin(
+        'modal',
+        cdb,
+        '--free',
+        '--material',
+        '1.69e7',
+        '0.31',
+        '4.1408e-4',
+        '--json',
+        tmp_path / 'free.json',
+        cwd=tmp_path,
+    )
     assert run.returncode == 0, run.stderr
     free = json.loads((tmp_path / 'free.json').read_text())
     assert free['rigid_body_modes'] == 6

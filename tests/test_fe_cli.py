@@ -11,8 +11,9 @@ from twin_description.structure import StructuralParams
 
 
 def _twin(*args, cwd):
-    return subprocess.run([str(TWIN), 'fe', *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [str(TWIN), 'fe', *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
 
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
@@ -28,7 +29,8 @@ def test_report_and_parameter_sets(tmp_path):
     assert run.returncode == 0, run.stderr
     written = StructuralParams.from_files(out)
     shipped = StructuralParams.from_files(
-        ROOT / 'ws/src/twin_description/config/paper_self_consistent.yaml')
+        ROOT / 'ws/src/twin_description/config/paper_self_consistent.yaml'
+    )
     assert written == shipped
     assert written.parameter_set == 'paper_self_consistent'
     assert written.rayleigh_alpha_per_s == pytest.approx(4.3294, rel=1e-4)
@@ -44,8 +46,20 @@ def test_modal_on_a_gmsh_file_reports_rigid_body_modes_apart(tmp_path):
     path = tmp_path / 'beam.msh'
     write_msh(mesh, path)
     out = tmp_path / 'free.json'
-    run = _twin('modal', path, '--free', '--modes', '3', '--material', '7e10', '0.33',
-                '2700', '--json', out, cwd=tmp_path)
+    run = _twin(
+        'modal',
+        path,
+        '--free',
+        '--modes',
+        '3',
+        '--material',
+        '7e10',
+        '0.33',
+        '2700',
+        '--json',
+        out,
+        cwd=tmp_path,
+    )
     assert run.returncode == 0, run.stderr
     data = json.loads(out.read_text())
     assert data['rigid_body_modes'] == 6
@@ -72,17 +86,27 @@ def _inverted_msh(tmp_path):
 
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
-@pytest.mark.parametrize('extra, match', [
-    # (argparse takes '-70000000000' as a number, but not '-7e10')
-    (['--material', '-70000000000', '0.33', '2700'],
-     '--material: material youngs_modulus: expected a finite value > 0, found -70000000000.0'),
-    (['--material', '7e10', '0.33', '0'],
-     '--material: material density: expected a finite value > 0, found 0.0'),
-    (['--fix', 'nowhere'], "selection 'nowhere': expected one of"),
-    (['--solver', 'superlu', '--mpi', '2'],
-     '--mpi/--hostfile: expected --solver slepc, found --solver superlu'),
-    (['--solver', 'slepc', '--mpi', '0'], '--mpi: expected >= 1 ranks, found 0'),
-])
+@pytest.mark.parametrize(
+    'extra, match',
+    [
+        # (argparse takes '-70000000000' as a number, but not '-7e10')
+        (
+            ['--material', '-70000000000', '0.33', '2700'],
+            '--material: material youngs_modulus: expected a finite value > 0, '
+            'found -70000000000.0',
+        ),
+        (
+            ['--material', '7e10', '0.33', '0'],
+            '--material: material density: expected a finite value > 0, found 0.0',
+        ),
+        (['--fix', 'nowhere'], "selection 'nowhere': expected one of"),
+        (
+            ['--solver', 'superlu', '--mpi', '2'],
+            '--mpi/--hostfile: expected --solver slepc, found --solver superlu',
+        ),
+        (['--solver', 'slepc', '--mpi', '0'], '--mpi: expected >= 1 ranks, found 0'),
+    ],
+)
 def test_modal_bad_arguments_fail_cleanly_and_write_nothing(tmp_path, extra, match):
     mesh = beam_mesh(0.2, 0.05, 0.05, target_elements=100)
     path = tmp_path / 'ok.msh'
@@ -109,8 +133,11 @@ def test_inverted_mesh_fails_naming_the_file(tmp_path):
     import meshio
 
     flat = tmp_path / 'flat.msh'
-    meshio.write(str(flat), meshio.Mesh(nodes, [('tetra', [[0, 1, 2, 3], [0, 1, 4, 2]])]),
-                 file_format='gmsh')
+    meshio.write(
+        str(flat),
+        meshio.Mesh(nodes, [('tetra', [[0, 1, 2, 3], [0, 1, 4, 2]])]),
+        file_format='gmsh',
+    )
     run = _twin('modal', flat, '--free', '--json', out, cwd=tmp_path)
     assert run.returncode == 2 and 'degenerate (zero volume)' in run.stderr
     assert not out.exists()
@@ -118,8 +145,7 @@ def test_inverted_mesh_fails_naming_the_file(tmp_path):
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_output_directory_must_exist(tmp_path):
-    run = _twin('params', '--set', 'as_printed', '--out', tmp_path / 'no' / 'x.yaml',
-                cwd=tmp_path)
+    run = _twin('params', '--set', 'as_printed', '--out', tmp_path / 'no' / 'x.yaml', cwd=tmp_path)
     assert run.returncode == 2 and 'does not exist' in run.stderr
 
 

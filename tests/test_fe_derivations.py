@@ -25,6 +25,7 @@ def checks(printed_flat):
 
 # --- Rayleigh (29)-(30) ----------------------------------------------------------------
 
+
 def test_rayleigh_closed_form_on_the_papers_modes():
     r = dv.rayleigh_coefficients(OMEGA, 0.01)
     beta = 2 * 0.01 / (OMEGA[0] + OMEGA[1])
@@ -33,15 +34,17 @@ def test_rayleigh_closed_form_on_the_papers_modes():
     assert r.alpha_per_s == pytest.approx(4.33, abs=0.005)
     assert r.beta_s == pytest.approx(2.30e-5, rel=2e-3)
     assert r.method.startswith('closed form')
-    np.testing.assert_allclose(dv.modal_damping_ratio(OMEGA, r.alpha_per_s, r.beta_s),
-                               [0.01, 0.01], rtol=1e-13)
+    np.testing.assert_allclose(
+        dv.modal_damping_ratio(OMEGA, r.alpha_per_s, r.beta_s), [0.01, 0.01], rtol=1e-13
+    )
     np.testing.assert_allclose(r.fitted_damping_ratio, [0.01, 0.01], rtol=1e-13)
 
 
 def test_rayleigh_unequal_ratios_are_returned_exactly():
     r = dv.rayleigh_coefficients([100.0, 900.0], [0.02, 0.05])
-    np.testing.assert_allclose(dv.modal_damping_ratio([100.0, 900.0], r.alpha_per_s,
-                                                      r.beta_s), [0.02, 0.05], rtol=1e-13)
+    np.testing.assert_allclose(
+        dv.modal_damping_ratio([100.0, 900.0], r.alpha_per_s, r.beta_s), [0.02, 0.05], rtol=1e-13
+    )
 
 
 def test_rayleigh_least_squares_recovers_exact_coefficients_and_matches_closed_form():
@@ -55,18 +58,23 @@ def test_rayleigh_least_squares_recovers_exact_coefficients_and_matches_closed_f
     r3 = dv.rayleigh_coefficients([410.12, 458.44, 900.0], 0.01)
     resid = r3.fitted_damping_ratio - 0.01
     for da, db in ((1e-3, 0), (0, 1e-9), (-1e-3, 0), (0, -1e-9)):
-        other = dv.modal_damping_ratio([410.12, 458.44, 900.0], r3.alpha_per_s + da,
-                                       r3.beta_s + db) - 0.01
-        assert np.sum(resid ** 2) <= np.sum(other ** 2)
+        other = (
+            dv.modal_damping_ratio([410.12, 458.44, 900.0], r3.alpha_per_s + da, r3.beta_s + db)
+            - 0.01
+        )
+        assert np.sum(resid**2) <= np.sum(other**2)
 
 
-@pytest.mark.parametrize('omega, xi, match', [
-    ([410.0], 0.01, 'at least 2 modes'),
-    ([410.0, 410.0], 0.01, 'distinct'),
-    ([-410.0, 458.0], 0.01, r'omega_rad_s\[0\]: expected a finite value > 0'),
-    ([410.0, 458.0], [0.01, -0.01], r'damping_ratio\[1\]: expected a finite value >= 0'),
-    ([410.0, 458.0], [0.01, 0.01, 0.01], 'expected 2 values, found 3'),
-])
+@pytest.mark.parametrize(
+    'omega, xi, match',
+    [
+        ([410.0], 0.01, 'at least 2 modes'),
+        ([410.0, 410.0], 0.01, 'distinct'),
+        ([-410.0, 458.0], 0.01, r'omega_rad_s\[0\]: expected a finite value > 0'),
+        ([410.0, 458.0], [0.01, -0.01], r'damping_ratio\[1\]: expected a finite value >= 0'),
+        ([410.0, 458.0], [0.01, 0.01, 0.01], 'expected 2 values, found 3'),
+    ],
+)
 def test_rayleigh_rejects_bad_input(omega, xi, match):
     with pytest.raises(dv.DerivationError, match=match):
         dv.rayleigh_coefficients(omega, xi)
@@ -82,19 +90,23 @@ def test_joint_damping_and_modal_ratio():
 
 
 def test_distinct_modes_skips_repeated_frequencies():
-    np.testing.assert_allclose(dv.distinct_modes([1283.2, 1283.2 * (1 + 1e-12), 5782.0]),
-                               [1283.2, 5782.0])
+    np.testing.assert_allclose(
+        dv.distinct_modes([1283.2, 1283.2 * (1 + 1e-12), 5782.0]), [1283.2, 5782.0]
+    )
     with pytest.raises(dv.DerivationError, match='expected 2 distinct values, found 1'):
         dv.distinct_modes([5.0, 5.0])
 
 
 # --- (27) stiffness, (28) inertia -------------------------------------------------------
 
+
 def test_stiffness_from_reaction_torque():
-    np.testing.assert_allclose(dv.joint_stiffness([68.684, 44.84], [0.5, 1.0]),
-                               [137.368, 44.84])
-    with pytest.raises(dv.DerivationError, match=r'rotation_rad\[1\]: expected a finite '
-                       r'non-zero value, found 0.0'):
+    np.testing.assert_allclose(dv.joint_stiffness([68.684, 44.84], [0.5, 1.0]), [137.368, 44.84])
+    with pytest.raises(
+        dv.DerivationError,
+        match=r'rotation_rad\[1\]: expected a finite '
+        r'non-zero value, found 0.0',
+    ):
         dv.joint_stiffness([1.0, 2.0], [0.5, 0.0])
     with pytest.raises(dv.DerivationError, match='expected 2 values, found 3'):
         dv.joint_stiffness([1.0, 2.0], [0.5, 0.1, 0.2])
@@ -111,8 +123,9 @@ def test_equation_28_equals_the_mass_matrix_diagonal(structure, q):
     model = build_model(structure)
     mass = pin.crba(model, model.createData(), q)
     np.testing.assert_allclose(terms.inertia_kgm2, np.diag(mass), rtol=1e-12)
-    np.testing.assert_allclose(terms.inertia_kgm2, (terms.own_kgm2 + terms.transfer_kgm2)
-                               .sum(axis=1))
+    np.testing.assert_allclose(
+        terms.inertia_kgm2, (terms.own_kgm2 + terms.transfer_kgm2).sum(axis=1)
+    )
     # Only distal links contribute, and each J_i is at least link i's smallest inertia.
     assert np.all(np.tril(terms.own_kgm2, -1) == 0)
     assert np.all(terms.inertia_kgm2 >= structure.link_principal_inertia_kgm2.min(axis=1))
@@ -123,22 +136,31 @@ def test_equation_28_at_q0_uses_the_joint_axis_component(structure):
     # J6: tool roll about z, link 6's COM on the z axis up to its y offset.
     d6 = np.hypot(structure.link_com_x_m[5], structure.link_com_y_m[5])
     assert terms.inertia_kgm2[5] == pytest.approx(
-        structure.link_inertia_zz_kgm2[5] + structure.link_mass_kg[5] * d6 ** 2)
+        structure.link_inertia_zz_kgm2[5] + structure.link_mass_kg[5] * d6**2
+    )
     np.testing.assert_allclose(terms.axis_world[1], [0, 1, 0])
 
 
 # --- consistency report -----------------------------------------------------------------
 
+
 def test_report_flags_the_known_inconsistencies(checks):
     flags = {f.key: f.flagged for f in checks.findings}
-    for key in ('table3_vs_K', 'rayleigh_alpha', 'rayleigh_beta', 'damping_ratio_implied',
-                'J6_below_link6', 'inertia_eq28', 'load_scale'):
+    for key in (
+        'table3_vs_K',
+        'rayleigh_alpha',
+        'rayleigh_beta',
+        'damping_ratio_implied',
+        'J6_below_link6',
+        'inertia_eq28',
+        'load_scale',
+    ):
         assert flags[key], key
     # The printed D is β_printed K: that part is consistent.
     assert not flags['damping_vs_betaK']
-    np.testing.assert_allclose(checks.k_table3,
-                               [137.368, 44.84, -56.0325, 74.8367, 90.0667, -36.756],
-                               rtol=1e-4)
+    np.testing.assert_allclose(
+        checks.k_table3, [137.368, 44.84, -56.0325, 74.8367, 90.0667, -36.756], rtol=1e-4
+    )
     assert checks.rayleigh.alpha_per_s == pytest.approx(4.3294, rel=1e-4)
     assert checks.rayleigh.beta_s == pytest.approx(2.3027e-5, rel=1e-4)
     np.testing.assert_allclose(checks.xi_implied_by_d_at_omega1, 4.1, rtol=0.01)
@@ -148,8 +170,9 @@ def test_report_flags_the_known_inconsistencies(checks):
 
 
 def test_report_text_marks_mismatches(checks, printed_flat):
-    text = render_report(checks, self_consistent_params(printed_flat),
-                         params_name='paper_as_printed.yaml')
+    text = render_report(
+        checks, self_consistent_params(printed_flat), params_name='paper_as_printed.yaml'
+    )
     assert text.count('**MISMATCH**') >= 7
     for needle in ('4.329', '2.303e-05', '7.03e-06', '0.0109', 'paper_self_consistent'):
         assert needle in text
@@ -158,8 +181,11 @@ def test_report_text_marks_mismatches(checks, printed_flat):
 def test_committed_report_is_current(checks, printed_flat):
     """docs/paper_consistency.md up to its solid-model section is what the code renders
     now (the solid section depends on a mesh and is regenerated with it)."""
-    text = render_report(checks, self_consistent_params(printed_flat),
-                         params_name='ws/src/twin_description/config/paper_as_printed.yaml')
+    text = render_report(
+        checks,
+        self_consistent_params(printed_flat),
+        params_name='ws/src/twin_description/config/paper_as_printed.yaml',
+    )
     committed = REPORT.read_text()
     head = committed.split('\n## 5.')[0]
     assert text.split('\n## Parameter sets')[0].strip() == head.strip()
@@ -167,6 +193,7 @@ def test_committed_report_is_current(checks, printed_flat):
 
 
 # --- parameter sets ---------------------------------------------------------------------
+
 
 def test_self_consistent_set(printed_flat):
     flat = self_consistent_params(printed_flat)
@@ -179,10 +206,16 @@ def test_self_consistent_set(printed_flat):
     r = dv.rayleigh_coefficients(OMEGA, 0.01)
     assert sc.rayleigh_alpha_per_s == pytest.approx(r.alpha_per_s, rel=1e-14)
     assert sc.rayleigh_beta_s == pytest.approx(r.beta_s, rel=1e-14)
-    np.testing.assert_allclose(sc.damping_nms_per_rad, r.alpha_per_s * sc.rotor_inertia_kgm2
-                               + r.beta_s * sc.stiffness_nm_per_rad, rtol=1e-5)
-    np.testing.assert_allclose(dv.modal_damping_ratio(OMEGA, sc.rayleigh_alpha_per_s,
-                                                      sc.rayleigh_beta_s), 0.01, rtol=1e-12)
+    np.testing.assert_allclose(
+        sc.damping_nms_per_rad,
+        r.alpha_per_s * sc.rotor_inertia_kgm2 + r.beta_s * sc.stiffness_nm_per_rad,
+        rtol=1e-5,
+    )
+    np.testing.assert_allclose(
+        dv.modal_damping_ratio(OMEGA, sc.rayleigh_alpha_per_s, sc.rayleigh_beta_s),
+        0.01,
+        rtol=1e-12,
+    )
 
 
 def test_shipped_self_consistent_file_is_current(printed_flat):
@@ -190,8 +223,13 @@ def test_shipped_self_consistent_file_is_current(printed_flat):
     fresh = StructuralParams.from_params(self_consistent_params(printed_flat))
     assert shipped.parameter_set == 'paper_self_consistent'
     assert shipped.source == fresh.source
-    for name in ('stiffness_nm_per_rad', 'damping_nms_per_rad', 'rotor_inertia_kgm2',
-                 'link_mass_kg', 'modal_omega_rad_s'):
+    for name in (
+        'stiffness_nm_per_rad',
+        'damping_nms_per_rad',
+        'rotor_inertia_kgm2',
+        'link_mass_kg',
+        'modal_omega_rad_s',
+    ):
         np.testing.assert_allclose(getattr(shipped, name), getattr(fresh, name), rtol=1e-12)
     assert shipped.rayleigh_alpha_per_s == fresh.rayleigh_alpha_per_s
     assert shipped.rayleigh_beta_s == fresh.rayleigh_beta_s

@@ -30,8 +30,7 @@ import pytest
 from twin_common.params_file import ParamsError, read_node_params
 import yaml
 
-ALUMINIUM = IsotropicMaterial(density_kg_m3=2770.0, youngs_modulus_pa=7.16e10,
-                              poisson_ratio=0.33)
+ALUMINIUM = IsotropicMaterial(density_kg_m3=2770.0, youngs_modulus_pa=7.16e10, poisson_ratio=0.33)
 BETA_L = (1.8751, 4.6941, 7.8548)
 BENT_Q = (0.3, 1.2, -0.5, 0.4, 0.7, 0.2)
 
@@ -51,6 +50,7 @@ def bent_arm(structure):
 
 
 # -- material and section -------------------------------------------------------------------
+
 
 def test_material_and_load_from_the_paper_params(paper_params_path):
     flat = read_node_params([paper_params_path], 'plant_node')
@@ -75,16 +75,20 @@ def test_circular_sections_and_cowper_factor():
 @pytest.mark.parametrize('wall_ratio', [0.0, 0.7])
 def test_link_sections_carry_the_table1_masses(structure, wall_ratio):
     sections = link_sections(structure, ALUMINIUM, wall_ratio)
-    masses = [ALUMINIUM.density_kg_m3 * s.area_m2 * L
-              for s, L in zip(sections, structure.link_length_m, strict=True)]
+    masses = [
+        ALUMINIUM.density_kg_m3 * s.area_m2 * L
+        for s, L in zip(sections, structure.link_length_m, strict=True)
+    ]
     np.testing.assert_allclose(masses, structure.link_mass_kg, rtol=1e-12)
     if wall_ratio == 0.0:  # solid bar: r = sqrt(m / (rho pi L))
         np.testing.assert_allclose(
             [s.outer_radius_m for s in sections],
-            np.sqrt(structure.link_mass_kg / (2770.0 * math.pi * structure.link_length_m)))
+            np.sqrt(structure.link_mass_kg / (2770.0 * math.pi * structure.link_length_m)),
+        )
 
 
 # -- element ---------------------------------------------------------------------------------
+
 
 def test_element_matrices_symmetric_with_six_rigid_body_modes():
     section = BeamSection(2e-4, 3e-9, 5e-9, 6e-9, 0.8)  # I_y != I_z
@@ -117,11 +121,13 @@ def test_beam_rotation_is_orthonormal_and_rejects_parallel_reference():
 
 # -- cantilever statics ----------------------------------------------------------------------
 
+
 @pytest.mark.parametrize('n_elements', [1, 6])
 @pytest.mark.parametrize('plane', ['y', 'z'])
 @pytest.mark.parametrize('length, radius, stubby', [(1.0, 0.01, False), (0.04, 0.015, True)])
-def test_cantilever_tip_deflection_includes_the_shear_term(length, radius, stubby, plane,
-                                                           n_elements):
+def test_cantilever_tip_deflection_includes_the_shear_term(
+    length, radius, stubby, plane, n_elements
+):
     section = BeamSection.circular_tube(radius, 0.0, ALUMINIUM.poisson_ratio)
     beam = build_cantilever(length, section, ALUMINIUM, n_elements)
     P = 100.0
@@ -130,7 +136,7 @@ def test_cantilever_tip_deflection_includes_the_shear_term(length, radius, stubb
     result = beam.static({beam.tip_node: force})
     tip = -result.displacements[beam.tip_node, _axis_index(plane)]
     E, G = ALUMINIUM.youngs_modulus_pa, ALUMINIUM.shear_modulus_pa
-    bending = P * length ** 3 / (3 * E * section.second_moment_z_m4)
+    bending = P * length**3 / (3 * E * section.second_moment_z_m4)
     shear = P * length / (section.shear_factor * G * section.area_m2)
     assert tip == pytest.approx(bending + shear, rel=1e-2)
     assert tip == pytest.approx(bending + shear, rel=1e-9)  # the element is exact
@@ -147,11 +153,13 @@ def test_cantilever_axial_and_torsional_statics():
     beam = build_cantilever(0.5, section, ALUMINIUM, 3)
     u = beam.static({beam.tip_node: [200.0, 0, 0, 3.0, 0, 0]}).displacements[beam.tip_node]
     assert u[0] == pytest.approx(200.0 * 0.5 / (ALUMINIUM.youngs_modulus_pa * section.area_m2))
-    assert u[3] == pytest.approx(3.0 * 0.5 / (ALUMINIUM.shear_modulus_pa
-                                              * section.torsion_constant_m4))
+    assert u[3] == pytest.approx(
+        3.0 * 0.5 / (ALUMINIUM.shear_modulus_pa * section.torsion_constant_m4)
+    )
 
 
 # -- cantilever frequencies ------------------------------------------------------------------
+
 
 def _classify(shape: np.ndarray) -> str:
     """Mode type of a cantilever along global x (the DOF groups decouple exactly)."""
@@ -173,7 +181,7 @@ def test_slender_cantilever_bending_frequencies_match_euler_bernoulli():
     np.testing.assert_allclose(pairs[:, 0], pairs[:, 1], rtol=1e-8)
     EI = ALUMINIUM.youngs_modulus_pa * section.second_moment_z_m4
     rho_A = ALUMINIUM.density_kg_m3 * section.area_m2
-    analytic = np.array(BETA_L) ** 2 * np.sqrt(EI / (rho_A * length ** 4))
+    analytic = np.array(BETA_L) ** 2 * np.sqrt(EI / (rho_A * length**4))
     np.testing.assert_allclose(pairs[:, 0], analytic, rtol=1e-2)
     np.testing.assert_allclose(modes.frequency_hz, modes.omega_rad_s / (2 * np.pi))
 
@@ -190,8 +198,10 @@ def test_cantilever_axial_and_torsional_frequencies():
     wave = (2 * n - 1) * np.pi / (2 * length)
     np.testing.assert_allclose(axial[:2], wave * np.sqrt(E / rho), rtol=1e-2)
     np.testing.assert_allclose(
-        torsion[:2], wave * np.sqrt(G * section.torsion_constant_m4
-                                    / (rho * section.polar_moment_m4)), rtol=1e-2)
+        torsion[:2],
+        wave * np.sqrt(G * section.torsion_constant_m4 / (rho * section.polar_moment_m4)),
+        rtol=1e-2,
+    )
 
 
 def test_rotated_cantilever_has_the_same_frequencies_and_deflection():
@@ -199,10 +209,18 @@ def test_rotated_cantilever_has_the_same_frequencies_and_deflection():
     straight = build_cantilever(0.6, section, ALUMINIUM, 8)
     direction = np.array([0.3, -0.8, 0.52])
     direction /= np.linalg.norm(direction)
-    rotated = build_cantilever(0.6, section, ALUMINIUM, 8, direction=direction,
-                               origin=(1.0, 2.0, -3.0), reference=(0.1, 0.7, 0.2))
-    np.testing.assert_allclose(rotated.modal(12).omega_rad_s, straight.modal(12).omega_rad_s,
-                               rtol=1e-8)
+    rotated = build_cantilever(
+        0.6,
+        section,
+        ALUMINIUM,
+        8,
+        direction=direction,
+        origin=(1.0, 2.0, -3.0),
+        reference=(0.1, 0.7, 0.2),
+    )
+    np.testing.assert_allclose(
+        rotated.modal(12).omega_rad_s, straight.modal(12).omega_rad_s, rtol=1e-8
+    )
     normal = np.cross(direction, [0.0, 0.0, 1.0])
     normal /= np.linalg.norm(normal)
     tip = rotated.static({rotated.tip_node: 40.0 * normal}).displacements[rotated.tip_node]
@@ -225,18 +243,21 @@ def test_free_free_beam_has_six_rigid_body_modes_with_the_right_inertia():
     rho, L = ALUMINIUM.density_kg_m3, 0.8
     assert spin.ravel() @ M @ spin.ravel() == pytest.approx(rho * section.polar_moment_m4 * L)
     assert yaw.ravel() @ M @ yaw.ravel() == pytest.approx(
-        rho * section.area_m2 * L ** 3 / 3 + rho * section.second_moment_z_m4 * L)
+        rho * section.area_m2 * L**3 / 3 + rho * section.second_moment_z_m4 * L
+    )
     with pytest.raises(FrameError, match='rigid-body motion'):
         beam.static({beam.tip_node: [0.0, 1.0, 0.0]})
 
 
 # -- the arm: geometry, mass, identities -----------------------------------------------------
 
+
 def test_arm_geometry_and_mass(structure, arm):
     points, axes = arm_geometry(structure)
     np.testing.assert_allclose(points[:, 2], np.r_[0, np.cumsum(structure.link_length_m)])
-    np.testing.assert_allclose(axes, [[0, 0, 1], [0, 1, 0], [0, 1, 0], [0, 1, 0], [1, 0, 0],
-                                      [0, 0, 1]], atol=1e-15)
+    np.testing.assert_allclose(
+        axes, [[0, 0, 1], [0, 1, 0], [0, 1, 0], [0, 1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-15
+    )
     assert arm.total_mass_kg == pytest.approx(0.604, abs=1e-12)
     np.testing.assert_allclose(arm.node_coordinates[arm.tip_node], points[-1])
     assert len(arm.elements) == 6 * 4 and arm.n_nodes == 1 + 6 * 5
@@ -281,6 +302,7 @@ def test_base_reactions_balance_the_loads(structure, bent_arm):
 
 # -- the arm: eq. 27 by prescribed rotation --------------------------------------------------
 
+
 def test_prescribed_rotation_reaction_is_the_tip_load_moment(structure, bent_arm):
     """The part beyond joint i is free: driving the joint is a rigid-body motion of it, so
     T_i is the moment that holds the tip load, whatever dtheta (eq. 27 is not a stiffness)."""
@@ -297,8 +319,10 @@ def test_prescribed_rotation_reaction_is_the_tip_load_moment(structure, bent_arm
         assert abs(small.elastic_stiffness_nm_per_rad) < 1e-4
         assert math.isfinite(small.stiffness_nm_per_rad)
     # A vertical tip load has no moment about any axis of the upright arm.
-    assert all(abs(build_frame(structure, ALUMINIUM).joint_stiffness(j, 0.5, 50.0).torque_nm)
-               < 1e-6 for j in range(6))
+    assert all(
+        abs(build_frame(structure, ALUMINIUM).joint_stiffness(j, 0.5, 50.0).torque_nm) < 1e-6
+        for j in range(6)
+    )
 
 
 def test_tip_held_stiffness_is_the_links_in_series(structure, arm):
@@ -307,10 +331,14 @@ def test_tip_held_stiffness_is_the_links_in_series(structure, arm):
     1 / K = sum L_i / (E I_i) or sum L_i / (G J_i); exact for the Timoshenko element."""
     sections = link_sections(structure, ALUMINIUM)
     L = structure.link_length_m
-    bend = 1.0 / sum(length / (ALUMINIUM.youngs_modulus_pa * s.second_moment_y_m4)
-                     for length, s in zip(L, sections, strict=True))
-    twist = 1.0 / sum(length / (ALUMINIUM.shear_modulus_pa * s.torsion_constant_m4)
-                      for length, s in zip(L, sections, strict=True))
+    bend = 1.0 / sum(
+        length / (ALUMINIUM.youngs_modulus_pa * s.second_moment_y_m4)
+        for length, s in zip(L, sections, strict=True)
+    )
+    twist = 1.0 / sum(
+        length / (ALUMINIUM.shear_modulus_pa * s.torsion_constant_m4)
+        for length, s in zip(L, sections, strict=True)
+    )
     for j, expected in enumerate((twist, bend, bend, bend, bend, twist)):
         result = arm.joint_stiffness(j, 0.5, 50.0, restrain_tip=True)
         assert result.elastic_stiffness_nm_per_rad > 0
@@ -318,8 +346,9 @@ def test_tip_held_stiffness_is_the_links_in_series(structure, arm):
     springs = build_frame(structure, ALUMINIUM, joints='springs')
     soft = springs.joint_stiffness(1, 0.5, 50.0, restrain_tip=True)
     # Driven joint 2 with springs 3 and 4 (parallel axes) in series with the links.
-    series = 1.0 / (1 / structure.stiffness_nm_per_rad[2] + 1 / structure.stiffness_nm_per_rad[3]
-                    + 1 / bend)
+    series = 1.0 / (
+        1 / structure.stiffness_nm_per_rad[2] + 1 / structure.stiffness_nm_per_rad[3] + 1 / bend
+    )
     assert soft.elastic_stiffness_nm_per_rad == pytest.approx(series, rel=1e-6)
 
 
@@ -340,6 +369,7 @@ def test_large_rotation_reaction_is_the_moment_in_the_rotated_pose(structure):
 
 # -- the arm: modes --------------------------------------------------------------------------
 
+
 def test_arm_modes_positive_sorted_and_mass_normalised(structure, arm):
     locked = arm.modal(6)
     springs = build_frame(structure, ALUMINIUM, joints='springs').modal(6)
@@ -356,13 +386,17 @@ def test_arm_modes_positive_sorted_and_mass_normalised(structure, arm):
 
 # -- input validation ------------------------------------------------------------------------
 
-@pytest.mark.parametrize('field, value, match', [
-    ('youngs_modulus_pa', 0.0, 'youngs_modulus_pa: expected a finite value > 0, found 0.0'),
-    ('youngs_modulus_pa', -7e10, 'youngs_modulus_pa: expected a finite value > 0'),
-    ('density_kg_m3', -1.0, 'density_kg_m3: expected a finite value > 0'),
-    ('density_kg_m3', float('nan'), 'density_kg_m3'),
-    ('poisson_ratio', 0.5, r'poisson_ratio: expected a value in \(-1, 0.5\)'),
-])
+
+@pytest.mark.parametrize(
+    'field, value, match',
+    [
+        ('youngs_modulus_pa', 0.0, 'youngs_modulus_pa: expected a finite value > 0, found 0.0'),
+        ('youngs_modulus_pa', -7e10, 'youngs_modulus_pa: expected a finite value > 0'),
+        ('density_kg_m3', -1.0, 'density_kg_m3: expected a finite value > 0'),
+        ('density_kg_m3', float('nan'), 'density_kg_m3'),
+        ('poisson_ratio', 0.5, r'poisson_ratio: expected a value in \(-1, 0.5\)'),
+    ],
+)
 def test_material_rejects_bad_values(field, value, match):
     values = {'density_kg_m3': 2770.0, 'youngs_modulus_pa': 7.16e10, 'poisson_ratio': 0.33}
     values[field] = value
@@ -376,8 +410,10 @@ def test_material_from_params_names_the_key():
     with pytest.raises(FrameError, match="f.yaml: key 'fe.material.youngs_modulus_pa': missing"):
         IsotropicMaterial.from_params(flat, 'f.yaml')
     flat['fe.material.youngs_modulus_pa'] = -1.0
-    with pytest.raises(FrameError, match="key 'fe.material.youngs_modulus_pa': expected a "
-                       'finite value > 0, found -1.0'):
+    with pytest.raises(
+        FrameError,
+        match="key 'fe.material.youngs_modulus_pa': expected a finite value > 0, found -1.0",
+    ):
         IsotropicMaterial.from_params(flat, 'f.yaml')
 
 
@@ -387,8 +423,11 @@ def test_model_inputs_are_checked(structure, arm):
         build_cantilever(0.0, section, ALUMINIUM, 4)
     with pytest.raises(FrameError, match='n_elements: expected an integer >= 1, found 0'):
         build_cantilever(1.0, section, ALUMINIUM, 0)
-    with pytest.raises(FrameError, match=r'joint_index: expected an integer in 0..5 '
-                       r'\(joint1..joint6\), found 6'):
+    with pytest.raises(
+        FrameError,
+        match=r'joint_index: expected an integer in 0..5 '
+        r'\(joint1..joint6\), found 6',
+    ):
         arm.joint_stiffness(6, 0.5, 50.0)
     with pytest.raises(FrameError, match='joint_index'):
         arm.joint_stiffness(-1, 0.5, 50.0)
@@ -405,8 +444,9 @@ def test_model_inputs_are_checked(structure, arm):
     with pytest.raises(FrameError, match='q: expected 6 finite joint angles'):
         build_frame(structure, ALUMINIUM, q=[0.0] * 5)
     with pytest.raises(FrameError, match='joint_stiffness_nm_per_rad: expected 6 finite'):
-        build_frame(structure, ALUMINIUM, joints='springs',
-                    joint_stiffness_nm_per_rad=[1, 2, 3, 4, 5, 0])
+        build_frame(
+            structure, ALUMINIUM, joints='springs', joint_stiffness_nm_per_rad=[1, 2, 3, 4, 5, 0]
+        )
     with pytest.raises(FrameError, match=r'wall_ratio: expected a value in \[0, 1\)'):
         BeamSection.for_mass(0.1, 0.1, ALUMINIUM, wall_ratio=1.0)
     with pytest.raises(FrameError, match='inner_radius_m: expected a value < outer_radius_m'):
@@ -429,6 +469,7 @@ def test_zero_length_geometry_is_rejected(structure):
 
 
 # -- CLI -------------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope='module')
 def twin_fe():
@@ -474,7 +515,8 @@ def test_cli_stiffness_reports_the_paper_next_to_the_model(twin_fe, tmp_path, ca
     assert rows['joint2']['rotation_rad'] == 1.0  # Table 3
     assert rows['joint2']['tip_rotation_held']['elastic_stiffness_nm_per_rad'] > 0
     assert rows['joint2']['large_rotation']['torque_nm'] == pytest.approx(
-        -50.0 * 0.312 * math.sin(1.0))
+        -50.0 * 0.312 * math.sin(1.0)
+    )
 
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
@@ -489,26 +531,33 @@ def test_cli_modal_matches_the_core(twin_fe, structure, tmp_path):
 
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
-@pytest.mark.parametrize('argv, match', [
-    (('stiffness', '--joint', 7), '--joint: expected a joint number in 1..6, found 7'),
-    (('modal', '--elements-per-link', 0), '--elements-per-link: expected an integer >= 1'),
-    (('stiffness', '--rotation', 0), '--rotation: expected a finite non-zero angle'),
-    (('static', '--wall-ratio', 1.0), r'--wall-ratio: expected a value in \[0, 1\)'),
-    (('modal', '--modes', 0), 'n_modes: expected an integer in 1..'),
-])
+@pytest.mark.parametrize(
+    'argv, match',
+    [
+        (('stiffness', '--joint', 7), '--joint: expected a joint number in 1..6, found 7'),
+        (('modal', '--elements-per-link', 0), '--elements-per-link: expected an integer >= 1'),
+        (('stiffness', '--rotation', 0), '--rotation: expected a finite non-zero angle'),
+        (('static', '--wall-ratio', 1.0), r'--wall-ratio: expected a value in \[0, 1\)'),
+        (('modal', '--modes', 0), 'n_modes: expected an integer in 1..'),
+    ],
+)
 def test_cli_rejects_bad_arguments(twin_fe, argv, match):
     with pytest.raises(ValueError, match=match):
         twin_fe(*argv)
 
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
-@pytest.mark.parametrize('key, value, match', [
-    (('fe', 'material', 'youngs_modulus_pa'), -1.0, "key 'fe.material.youngs_modulus_pa'"),
-    (('fe', 'material', 'density_kg_m3'), 0.0, "key 'fe.material.density_kg_m3'"),
-    (('link', 'length_m'), [0.059, 0.108, 0.0, 0.038, 0.038, 0.02], r"'link.length_m'\[2\]"),
-])
-def test_cli_rejects_bad_params_naming_the_key(twin_fe, paper_params_path, tmp_path, key,
-                                               value, match):
+@pytest.mark.parametrize(
+    'key, value, match',
+    [
+        (('fe', 'material', 'youngs_modulus_pa'), -1.0, "key 'fe.material.youngs_modulus_pa'"),
+        (('fe', 'material', 'density_kg_m3'), 0.0, "key 'fe.material.density_kg_m3'"),
+        (('link', 'length_m'), [0.059, 0.108, 0.0, 0.038, 0.038, 0.02], r"'link.length_m'\[2\]"),
+    ],
+)
+def test_cli_rejects_bad_params_naming_the_key(
+    twin_fe, paper_params_path, tmp_path, key, value, match
+):
     doc = yaml.safe_load(paper_params_path.read_text())
     node = doc['/**']['ros__parameters']
     for part in key[:-1]:

@@ -218,16 +218,21 @@ def test_bag_opened_with_mcap_has_tf_for_every_link_at_every_tick(bag):
     frames, static = {}, []
     with path.open('rb') as handle:
         for schema, channel, message in make_reader(handle).iter_messages(
-                topics=['/tf', '/tf_static']):
+            topics=['/tf', '/tf_static']
+        ):
             assert (schema.name, schema.encoding, channel.message_encoding) == (
-                'tf2_msgs/msg/TFMessage', 'ros2msg', 'cdr')
+                'tf2_msgs/msg/TFMessage',
+                'ros2msg',
+                'cdr',
+            )
             msg = TYPESTORE.deserialize_cdr(message.data, 'tf2_msgs/msg/TFMessage')
             children = [t.child_frame_id for t in msg.transforms]
             if channel.topic == '/tf_static':
                 static.append(children)
                 continue
-            assert {t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
-                    for t in msg.transforms} == {message.log_time}
+            assert {
+                t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec for t in msg.transforms
+            } == {message.log_time}
             frames[message.log_time] = children
     assert static == [['tool0']]
     np.testing.assert_array_equal(sorted(frames), joint_stamps)  # one /tf per tick
@@ -317,10 +322,15 @@ def test_bridge_serves_the_graph_with_tf_and_the_bags_values(env, bag):
 def test_launch_foxglove_serves_the_running_graph(env):
     """``twin launch --foxglove PORT``: the bridge runs beside the graph, which completes."""
     port = _free_port()
-    launcher = subprocess.Popen([str(TWIN), 'launch', '--duration', '1.0', '--foxglove',
-                                 str(port)], env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE, text=True)
+    launcher = subprocess.Popen(
+        [str(TWIN), 'launch', '--duration', '1.0', '--foxglove', str(port)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
+
         def enough(channels, received):
             counts = {channels[s]['topic']: len(m) for s, m in received.items()}
             return counts.get('/tf', 0) >= 100 and counts.get('/joint_states', 0) >= 100

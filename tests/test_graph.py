@@ -32,18 +32,26 @@ def env():
 
 
 def launch(env, bag: Path, *args: str, duration: float = RUN_S, check: bool = True):
-    run = subprocess.run([str(TWIN), 'launch', '--duration', str(duration), '--record',
-                          str(bag), *args], env=env, capture_output=True, text=True,
-                         timeout=LAUNCH_TIMEOUT_S)
+    run = subprocess.run(
+        [str(TWIN), 'launch', '--duration', str(duration), '--record', str(bag), *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=LAUNCH_TIMEOUT_S,
+    )
     if check:
         assert run.returncode == 0, run.stderr[-3000:]
     return run
 
 
 def start_launch(env, bag: Path, *args: str, duration: float) -> subprocess.Popen:
-    return subprocess.Popen([str(TWIN), 'launch', '--duration', str(duration), '--record',
-                             str(bag), *args], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [str(TWIN), 'launch', '--duration', str(duration), '--record', str(bag), *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_for_sim_time(process: subprocess.Popen, t_min: float, timeout_s: float = 120) -> str:
@@ -60,8 +68,9 @@ def wait_for_sim_time(process: subprocess.Popen, t_min: float, timeout_s: float 
 
 
 def node_pid(launcher: subprocess.Popen, name: str) -> int:
-    out = subprocess.run(['pgrep', '-P', str(launcher.pid), '-f', name], capture_output=True,
-                         text=True).stdout.split()
+    out = subprocess.run(
+        ['pgrep', '-P', str(launcher.pid), '-f', name], capture_output=True, text=True
+    ).stdout.split()
     assert out, f'no {name} child of the launcher'
     return int(out[0])
 
@@ -73,8 +82,16 @@ def twin_bags(env, tmp_path_factory):
     root = tmp_path_factory.mktemp('graph')
     bags = [root / 'run_one', root / 'run_separate']
     for bag, processes in zip(bags, ('one', 'separate'), strict=True):
-        launch(env, bag, '--scenario', 'no_load', '--controller', 'regression',
-               '--processes', processes)
+        launch(
+            env,
+            bag,
+            '--scenario',
+            'no_load',
+            '--controller',
+            'regression',
+            '--processes',
+            processes,
+        )
     return bags
 
 
@@ -98,15 +115,30 @@ def test_one_process_and_separate_processes_give_bit_identical_bags(twin_bags):
 def test_lockstep_graph_equals_inprocess_runner(twin_bags):
     files = param_files(None, 'no_load')
     ref = run_inprocess(files, RUN_S, 'regression')
-    series = read_topics(twin_bags[0], ['/joint_states', '/motor_states', '/reference',
-                                        '/effort_command', '/controller/adaptation'])
+    series = read_topics(
+        twin_bags[0],
+        [
+            '/joint_states',
+            '/motor_states',
+            '/reference',
+            '/effort_command',
+            '/controller/adaptation',
+        ],
+    )
     js, ms, rf = series['/joint_states'], series['/motor_states'], series['/reference']
     np.testing.assert_allclose(js.t, ref.t, rtol=0, atol=1e-12)
-    pairs = [(js.position, ref.q), (js.velocity, ref.qd), (js.effort, ref.joint_torque),
-             (ms.position, ref.theta), (ms.velocity, ref.thetad),
-             (rf.position, ref.q_des), (rf.velocity, ref.qd_des), (rf.effort, ref.qdd_des),
-             (series['/effort_command'].effort, ref.tau_cmd),
-             (series['/controller/adaptation'].position, ref.theta_norm)]
+    pairs = [
+        (js.position, ref.q),
+        (js.velocity, ref.qd),
+        (js.effort, ref.joint_torque),
+        (ms.position, ref.theta),
+        (ms.velocity, ref.thetad),
+        (rf.position, ref.q_des),
+        (rf.velocity, ref.qd_des),
+        (rf.effort, ref.qdd_des),
+        (series['/effort_command'].effort, ref.tau_cmd),
+        (series['/controller/adaptation'].position, ref.theta_norm),
+    ]
     for graph, inprocess in pairs:
         np.testing.assert_allclose(graph, inprocess, rtol=0, atol=1e-12)
     assert np.ptp(ref.q[:, 1]) > 0.1  # the arm really moved
@@ -130,12 +162,22 @@ def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags
     # The clients start first and wait for the plant's service, so the requests reach the
     # plant before it runs (the plant serves /set_disturbance before /start): t = 1.0 s is
     # then still ahead and the effect time is exactly the requested one.
-    clients = [subprocess.Popen([str(TWIN), 'disturb', *args, '--timeout', '120'], env=env,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-               for args in (['--joint', '7', '--torque', '1'],
-                            ['--joint', '2', '--torque', '2', '--at', '1.0'])]
-    launcher = start_launch(env, bag, '--scenario', 'no_load', '--controller', 'regression',
-                            duration=RUN_S)
+    clients = [
+        subprocess.Popen(
+            [str(TWIN), 'disturb', *args, '--timeout', '120'],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for args in (
+            ['--joint', '7', '--torque', '1'],
+            ['--joint', '2', '--torque', '2', '--at', '1.0'],
+        )
+    ]
+    launcher = start_launch(
+        env, bag, '--scenario', 'no_load', '--controller', 'regression', duration=RUN_S
+    )
     try:
         (rej_out, rej_err), (acc_out, acc_err) = (c.communicate(timeout=180) for c in clients)
         _out, err = launcher.communicate(timeout=LAUNCH_TIMEOUT_S)
@@ -180,13 +222,18 @@ def test_replay_reproduces_messages_in_order(env, twin_bags):
     received = {'/joint_states': [], '/reference': []}
     qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
     for topic, msgtype in (('/joint_states', JointState), ('/reference', JointTrajectory)):
-        node.create_subscription(msgtype, topic, lambda d, t=topic: received[t].append(d), qos,
-                                 raw=True)
+        node.create_subscription(
+            msgtype, topic, lambda d, t=topic: received[t].append(d), qos, raw=True
+        )
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    replay = subprocess.Popen([str(TWIN), 'replay', str(bag), '--rate', '4',
-                               '--wait-subscribers', '2'], env=env,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    replay = subprocess.Popen(
+        [str(TWIN), 'replay', str(bag), '--rate', '4', '--wait-subscribers', '2'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while replay.poll() is None and time.monotonic() < deadline:
@@ -202,8 +249,10 @@ def test_replay_reproduces_messages_in_order(env, twin_bags):
     for topic, got in received.items():
         recorded = [data for _ts, data in _raw(bag, topic)]
         assert [bytes(x) for x in got] == recorded, topic
-    stamps = [msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
-              for _t, _ts, msg in read_messages(bag, ['/joint_states'])]
+    stamps = [
+        msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+        for _t, _ts, msg in read_messages(bag, ['/joint_states'])
+    ]
     assert stamps == sorted(stamps) and stamps[1] - stamps[0] == 1_000_000
 
 
@@ -229,23 +278,29 @@ def test_sigint_stops_every_node_and_closes_the_bag(env, tmp_path):
     launcher = start_launch(env, bag, '--processes', 'separate', duration=30.0)
     try:
         wait_for_sim_time(launcher, 0.1)
-        children = subprocess.run(['pgrep', '-P', str(launcher.pid)], capture_output=True,
-                                  text=True).stdout.split()
+        children = subprocess.run(
+            ['pgrep', '-P', str(launcher.pid)], capture_output=True, text=True
+        ).stdout.split()
         launcher.send_signal(signal.SIGINT)
         launcher.communicate(timeout=120)
     finally:
         launcher.kill()
     assert launcher.returncode == 128 + signal.SIGINT
     assert len(children) >= 5
-    assert not [pid for pid in children if Path(f'/proc/{pid}').exists()
-                and 'zombie' not in Path(f'/proc/{pid}/status').read_text().lower()]
+    assert not [
+        pid
+        for pid in children
+        if Path(f'/proc/{pid}').exists()
+        and 'zombie' not in Path(f'/proc/{pid}/status').read_text().lower()
+    ]
     assert bag_info(bag).closed
 
 
 def test_sigkill_of_the_recorder_leaves_a_readable_bag(env, tmp_path):
     bag = tmp_path / 'killed_recorder'
-    launcher = start_launch(env, bag, '--storage', 'sqlite3', '--processes', 'separate',
-                            duration=30.0)
+    launcher = start_launch(
+        env, bag, '--storage', 'sqlite3', '--processes', 'separate', duration=30.0
+    )
     try:
         wait_for_sim_time(launcher, 0.5)
         os.kill(node_pid(launcher, 'recorder_node'), signal.SIGKILL)
@@ -254,8 +309,13 @@ def test_sigkill_of_the_recorder_leaves_a_readable_bag(env, tmp_path):
         launcher.kill()
     assert launcher.returncode != 0 and 'recorder_node' in err
     assert not (bag / 'metadata.yaml').exists()
-    info = subprocess.run([str(TWIN), 'info', str(bag), '--json'], env=env,
-                          capture_output=True, text=True, timeout=120)
+    info = subprocess.run(
+        [str(TWIN), 'info', str(bag), '--json'],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert info.returncode == 0, info.stderr
     import json
 

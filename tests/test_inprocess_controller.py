@@ -9,15 +9,19 @@ from twin_bringup.inprocess import build_cores, run_inprocess
 from twin_bringup.scenarios import Disturbance, param_files
 from twin_common.params_file import ParamsError
 
-HOLD_FROM_S = 3.0      # 1.5 s after the 1.5 s motion ends: the "steady state" of a 5 s run
+HOLD_FROM_S = 3.0  # 1.5 s after the 1.5 s motion ends: the "steady state" of a 5 s run
 TRIPLE_POLE_20 = ROOT / 'ws/src/twin_controller/config/controller_triple_pole_20.yaml'
 
 
 def _settling_time(t, q, q_final, step, band=0.02):
     """First time after which |q - q_final| <= band |step| for good, per joint."""
     outside = np.abs(q - q_final) > band * np.abs(step)
-    last = np.array([np.flatnonzero(outside[:, j])[-1] if outside[:, j].any() else -1
-                     for j in range(q.shape[1])])
+    last = np.array(
+        [
+            np.flatnonzero(outside[:, j])[-1] if outside[:, j].any() else -1
+            for j in range(q.shape[1])
+        ]
+    )
     return t[np.minimum(last + 1, len(t) - 1)]
 
 
@@ -30,8 +34,10 @@ def test_no_load_settles_within_2_s_without_overshoot():
     assert np.all(np.abs(step) > 0.2)
     settling = _settling_time(result.t, result.q, q_final, step)
     overshoot = np.max(np.sign(step) * (result.q - q_final), axis=0) / np.abs(step)
-    print(f'settling (2 % of the step) {settling} s, overshoot {overshoot} of the step, '
-          f'max |e| {np.abs(result.e).max(axis=0)} rad')
+    print(
+        f'settling (2 % of the step) {settling} s, overshoot {overshoot} of the step, '
+        f'max |e| {np.abs(result.e).max(axis=0)} rad'
+    )
     # paper Sec. 4: all joints at their targets within 1.5-2 s, no noticeable overshoot; the
     # reference itself enters the 2 % band at 1.298 s and rests from 1.5 s
     assert np.all(settling <= 2.0)
@@ -60,18 +66,25 @@ def _linear_error_poles(cores, q):
     m_model = pin.crba(model, data, q)
     m_true = plant.mass_matrix(q) + np.diag(plant.config.structure.rotor_inertia_kgm2)
     h, eye = 1e-6, np.eye(6)
-    gradient = np.column_stack([
-        (plant.gravity_torque(q + h * eye[i]) - plant.gravity_torque(q - h * eye[i])
-         - pin.computeGeneralizedGravity(model, data, q + h * eye[i])
-         + pin.computeGeneralizedGravity(model, data, q - h * eye[i])) / (2 * h)
-        for i in range(6)])
+    gradient = np.column_stack(
+        [
+            (
+                plant.gravity_torque(q + h * eye[i])
+                - plant.gravity_torque(q - h * eye[i])
+                - pin.computeGeneralizedGravity(model, data, q + h * eye[i])
+                + pin.computeGeneralizedGravity(model, data, q - h * eye[i])
+            )
+            / (2 * h)
+            for i in range(6)
+        ]
+    )
     n = 6
     A = np.zeros((3 * n, 3 * n))
-    A[:n, n:2 * n] = np.eye(n)
-    A[n:2 * n, 2 * n:] = np.eye(n)
-    A[2 * n:, :n] = -np.linalg.solve(m_true, m_model * cfg.ki)
-    A[2 * n:, n:2 * n] = -np.linalg.solve(m_true, m_model * cfg.kp + gradient)
-    A[2 * n:, 2 * n:] = -np.linalg.solve(m_true, m_model * cfg.kv)
+    A[:n, n : 2 * n] = np.eye(n)
+    A[n : 2 * n, 2 * n :] = np.eye(n)
+    A[2 * n :, :n] = -np.linalg.solve(m_true, m_model * cfg.ki)
+    A[2 * n :, n : 2 * n] = -np.linalg.solve(m_true, m_model * cfg.kp + gradient)
+    A[2 * n :, 2 * n :] = -np.linalg.solve(m_true, m_model * cfg.kv)
     return np.linalg.eigvals(A)
 
 
@@ -106,14 +119,16 @@ def test_unknown_payload_regression_vs_conventional_with_the_previous_gains(tmp_
         assert result.mode == mode
         hold = result.t >= HOLD_FROM_S
         steady[mode] = np.abs(result.e[hold]).max(axis=0)
-        print(f'{mode}: max |e| over t >= {HOLD_FROM_S} s per joint {steady[mode]} rad, '
-              f'peak-to-peak {np.ptp(result.e[hold], axis=0)} rad')
+        print(
+            f'{mode}: max |e| over t >= {HOLD_FROM_S} s per joint {steady[mode]} rad, '
+            f'peak-to-peak {np.ptp(result.e[hold], axis=0)} rad'
+        )
         if mode == 'conventional':
             np.testing.assert_array_equal(result.theta_norm, 0.0)
         else:
             assert result.adapting.any() and np.isfinite(result.theta_norm).all()
     conventional, regression = steady['conventional'].max(), steady['regression'].max()
-    assert conventional > 0.3            # the conventional loop is far off (unstable)
+    assert conventional > 0.3  # the conventional loop is far off (unstable)
     assert regression < 0.15 * conventional
     assert np.all(steady['regression'] < steady['conventional'])
 
@@ -128,8 +143,10 @@ def test_designed_gains_hold_the_unknown_5_kg_payload():
     assert _linear_error_poles(cores, q_final).real.max() < -1.0
     result = run_inprocess(files, 3.5)
     hold = result.t >= HOLD_FROM_S
-    print(f'5 kg, regression: max |e| {np.abs(result.e).max(axis=0)} rad, over t >= 3 s '
-          f'{np.abs(result.e[hold]).max(axis=0)} rad')
+    print(
+        f'5 kg, regression: max |e| {np.abs(result.e).max(axis=0)} rad, over t >= 3 s '
+        f'{np.abs(result.e[hold]).max(axis=0)} rad'
+    )
     assert np.abs(result.e).max() < 0.05
     assert np.abs(result.e[hold]).max() < 1e-3
 
@@ -149,10 +166,19 @@ def test_estimates_bounded_under_the_10_nm_disturbance():
     from twin_controller.adaptation import regressor
 
     w1, w2 = cfg.modal_omega_rad_s
-    drive = np.array([np.linalg.norm(
-        cfg.gamma_matrix * regressor(result.qdd_des[k], result.e[k], result.ed[k], w1, w2,
-                                     cfg.modal_damping_ratio) *
-        (result.e[k] * result.adapting[k])[:, None], axis=1) for k in range(len(result.t))])
+    drive = np.array(
+        [
+            np.linalg.norm(
+                cfg.gamma_matrix
+                * regressor(
+                    result.qdd_des[k], result.e[k], result.ed[k], w1, w2, cfg.modal_damping_ratio
+                )
+                * (result.e[k] * result.adapting[k])[:, None],
+                axis=1,
+            )
+            for k in range(len(result.t))
+        ]
+    )
     running = np.maximum.accumulate(drive, axis=0)
     assert np.all(result.theta_norm <= running / cfg.sigma * (1 + 1e-9))
     assert np.isfinite(result.q).all() and result.adapting[:, 1].any()
@@ -161,8 +187,10 @@ def test_estimates_bounded_under_the_10_nm_disturbance():
     # the joint-2 estimate peaks after the step and then does not grow (UUB)
     assert result.theta_norm[late, 1].max() <= result.theta_norm[middle, 1].max() * 1.02
     peak = np.abs(result.e[result.t >= 2.0]).max(axis=0)
-    print(f'disturbance, regression: peak |e| after t = 2 s {peak} rad, max |theta_hat| '
-          f'{result.theta_norm.max(axis=0)}')
+    print(
+        f'disturbance, regression: peak |e| after t = 2 s {peak} rad, max |theta_hat| '
+        f'{result.theta_norm.max(axis=0)}'
+    )
     assert peak[1] < 0.5
 
 
@@ -171,13 +199,17 @@ def test_runner_rejects_a_duration_off_the_tick_grid_and_a_period_mismatch(tmp_p
     with pytest.raises(ParamsError, match='duration_s: expected a positive whole number'):
         run_inprocess(files, 0.0105)
     other = tmp_path / 'period.yaml'
-    other.write_text('controller_node:\n  ros__parameters:\n    controller.control_period_s: '
-                     '0.002\n')
+    other.write_text(
+        'controller_node:\n  ros__parameters:\n    controller.control_period_s: 0.002\n'
+    )
     with pytest.raises(ParamsError, match="expected the plant's period"):
         build_cores([*files, other])
     # an explicit disturbance replaces the files' one; False removes it
-    short = run_inprocess(param_files(scenario='disturbance'), 0.01,
-                          disturbance=Disturbance(joint=3, torque_nm=-1.0, start_s=0.005))
+    short = run_inprocess(
+        param_files(scenario='disturbance'),
+        0.01,
+        disturbance=Disturbance(joint=3, torque_nm=-1.0, start_s=0.005),
+    )
     assert short.disturbance[-1, 2] == -1.0 and short.disturbance[:5].max() == 0.0
     none = run_inprocess(param_files(scenario='disturbance'), 0.01, disturbance=False)
     assert not none.disturbance.any()

@@ -17,9 +17,19 @@ pytestmark = pytest.mark.graph  # builds the workspace and starts the node graph
 def _clean_env(domain: int) -> dict[str, str]:
     """No trace of the source tree's install space: only the venv's interpreter."""
     venv_bin = str(Path(sys.executable).parent)
-    keep = {k: v for k, v in domain_env(domain).items()
-            if k in ('HOME', 'ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'LANG',
-                     'RMW_IMPLEMENTATION', 'TMPDIR')}
+    keep = {
+        k: v
+        for k, v in domain_env(domain).items()
+        if k
+        in (
+            'HOME',
+            'ROS_DOMAIN_ID',
+            'ROS_AUTOMATIC_DISCOVERY_RANGE',
+            'LANG',
+            'RMW_IMPLEMENTATION',
+            'TMPDIR',
+        )
+    }
     return {**keep, 'PATH': f'{venv_bin}:/usr/bin:/bin', 'MPLBACKEND': 'Agg'}
 
 
@@ -27,14 +37,32 @@ def _clean_env(domain: int) -> dict[str, str]:
 def plain_install(tmp_path_factory):
     base = tmp_path_factory.mktemp('plain')
     build = subprocess.run(
-        [sys.executable, '-m', 'colcon', '--log-base', str(base / 'log'), 'build',
-         '--base-paths', str(ROOT / 'ws/src'), '--build-base', str(base / 'build'),
-         '--install-base', str(base / 'install'), '--event-handlers', 'console_cohesion-'],
-        cwd=base, capture_output=True, text=True, timeout=600,
-        env={**os.environ, 'COLCON_HOME': str(base / 'colcon_home')})
+        [
+            sys.executable,
+            '-m',
+            'colcon',
+            '--log-base',
+            str(base / 'log'),
+            'build',
+            '--base-paths',
+            str(ROOT / 'ws/src'),
+            '--build-base',
+            str(base / 'build'),
+            '--install-base',
+            str(base / 'install'),
+            '--event-handlers',
+            'console_cohesion-',
+        ],
+        cwd=base,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, 'COLCON_HOME': str(base / 'colcon_home')},
+    )
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
-    assert not (base / 'install/twin_bringup/share/twin_bringup/config/scenarios/'
-                'no_load.yaml').is_symlink()
+    assert not (
+        base / 'install/twin_bringup/share/twin_bringup/config/scenarios/no_load.yaml'
+    ).is_symlink()
     return base
 
 
@@ -42,16 +70,26 @@ def _run(base: Path, command: str, domain: int) -> subprocess.CompletedProcess:
     elsewhere = base / 'cwd'
     elsewhere.mkdir(exist_ok=True)
     script = f'set -e; source "{base}/install/setup.bash"; {command}'
-    return subprocess.run(['bash', '-c', script], cwd=elsewhere, capture_output=True, text=True,
-                          timeout=300, env=_clean_env(domain))
+    return subprocess.run(
+        ['bash', '-c', script],
+        cwd=elsewhere,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=_clean_env(domain),
+    )
 
 
 def test_plain_install_finds_installed_configs_not_the_source_tree(plain_install):
     with hold_ros_domain() as domain:
-        run = _run(plain_install, 'python -c "import json, twin_bringup.scenarios as s, '
-                   'twin_description.structure as d; print(json.dumps([str(s.param_files()[i]) '
-                   "for i in range(5)] + [s.__file__, d.package_config('paper_as_printed')"
-                   '.as_posix()]))"', domain)
+        run = _run(
+            plain_install,
+            'python -c "import json, twin_bringup.scenarios as s, '
+            'twin_description.structure as d; print(json.dumps([str(s.param_files()[i]) '
+            "for i in range(5)] + [s.__file__, d.package_config('paper_as_printed')"
+            '.as_posix()]))"',
+            domain,
+        )
     assert run.returncode == 0, run.stderr
     paths = json.loads(run.stdout)
     assert all(p.startswith(str(plain_install / 'install')) for p in paths), paths
@@ -62,8 +100,11 @@ def test_installed_twin_launches_and_records(plain_install):
     twin = plain_install / 'install/twin_analysis/lib/twin_analysis/twin'
     bag = plain_install / 'bag'
     with hold_ros_domain() as domain:
-        run = _run(plain_install, f'"{twin}" launch --scenario no_load --duration 1 '
-                   f'--record "{bag}"', domain)
+        run = _run(
+            plain_install,
+            f'"{twin}" launch --scenario no_load --duration 1 --record "{bag}"',
+            domain,
+        )
         assert run.returncode == 0, run.stderr[-3000:]
         info = _run(plain_install, f'"{twin}" info "{bag}" --json', domain)
     assert info.returncode == 0, info.stderr
@@ -75,9 +116,12 @@ def test_installed_twin_experiment_finds_its_scenarios(plain_install):
     twin = plain_install / 'install/twin_analysis/lib/twin_analysis/twin'
     out = plain_install / 'experiment'
     with hold_ros_domain() as domain:
-        run = _run(plain_install, f'"{twin}" experiment paper --out "{out}" --duration 0.5 '
-                   '--scenarios no_load --sets paper_as_printed --controllers regression',
-                   domain)
+        run = _run(
+            plain_install,
+            f'"{twin}" experiment paper --out "{out}" --duration 0.5 '
+            '--scenarios no_load --sets paper_as_printed --controllers regression',
+            domain,
+        )
     assert run.returncode == 0, run.stderr[-3000:]
     metrics = json.loads((out / 'metrics.json').read_text())
     assert metrics, 'no metrics written'

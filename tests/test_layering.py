@@ -27,14 +27,32 @@ ALLOWED = {
     'trajectory': {'twin_common', 'twin_description'},
     'twin_plant': {'twin_common', 'twin_description'},
     'twin_controller': {'twin_common', 'twin_description'},
-    'twin_bringup': {'twin_common', 'twin_description', 'trajectory', 'twin_plant',
-                     'twin_controller'},
-    'twin_analysis': {'twin_common', 'twin_description', 'fe_params', 'trajectory',
-                      'twin_plant', 'twin_controller', 'twin_bringup'},
+    'twin_bringup': {
+        'twin_common',
+        'twin_description',
+        'trajectory',
+        'twin_plant',
+        'twin_controller',
+    },
+    'twin_analysis': {
+        'twin_common',
+        'twin_description',
+        'fe_params',
+        'trajectory',
+        'twin_plant',
+        'twin_controller',
+        'twin_bringup',
+    },
     'twin_examples': {'twin_common', 'twin_description'},
 }
-CORE_PACKAGES = ('twin_common', 'twin_description', 'fe_params', 'trajectory', 'twin_plant',
-                 'twin_controller')
+CORE_PACKAGES = (
+    'twin_common',
+    'twin_description',
+    'fe_params',
+    'trajectory',
+    'twin_plant',
+    'twin_controller',
+)
 # Packages that use FE results and so may import fe_params.
 FE_USERS = {'twin_analysis'}
 
@@ -53,8 +71,7 @@ def _modules(package: str) -> dict[str, Path]:
 
 def _is_ros_side(module: str) -> bool:
     last = module.rsplit('.', 1)[-1]
-    return last.endswith('_node') or last == 'ros_params' or module.startswith(
-        'twin_common.ros')
+    return last.endswith('_node') or last == 'ros_params' or module.startswith('twin_common.ros')
 
 
 def _imported_packages(path: Path) -> set[str]:
@@ -97,9 +114,13 @@ def test_package_xml_lists_what_the_package_imports(package):
     used = set()
     for path in _modules(package).values():
         used |= _imported_packages(path)
-    ros_like = {name for name in used if name in ALLOWED or name.endswith(('_msgs', '_srvs'))
-                or name in ('rclpy', 'rcl_interfaces', 'builtin_interfaces',
-                            'ament_index_python')}
+    ros_like = {
+        name
+        for name in used
+        if name in ALLOWED
+        or name.endswith(('_msgs', '_srvs'))
+        or name in ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'ament_index_python')
+    }
     ros_like.discard(package)
     assert ros_like <= depends, f'{package}/package.xml misses {sorted(ros_like - depends)}'
 
@@ -107,15 +128,25 @@ def test_package_xml_lists_what_the_package_imports(package):
 def test_cores_import_without_rclpy(tmp_path):
     blocker = tmp_path / 'block'
     blocker.mkdir()
-    for name in ('rclpy', 'sensor_msgs', 'std_msgs', 'trajectory_msgs', 'rosgraph_msgs',
-                 'std_srvs', 'rcl_interfaces', 'builtin_interfaces'):
+    for name in (
+        'rclpy',
+        'sensor_msgs',
+        'std_msgs',
+        'trajectory_msgs',
+        'rosgraph_msgs',
+        'std_srvs',
+        'rcl_interfaces',
+        'builtin_interfaces',
+    ):
         (blocker / f'{name}.py').write_text(f"raise ImportError('{name} blocked')\n")
-    modules = [m for package in CORE_PACKAGES for m in _modules(package)
-               if not _is_ros_side(m)]
+    modules = [m for package in CORE_PACKAGES for m in _modules(package) if not _is_ros_side(m)]
     assert len(modules) >= 20
     code = 'import importlib, sys\nfor m in sys.argv[1:]:\n    importlib.import_module(m)\n'
-    env = {**os.environ,
-           'PYTHONPATH': f'{blocker}:{Path(sys.path[0])}:' + os.environ.get('PYTHONPATH', '')}
-    run = subprocess.run([sys.executable, '-c', code, *modules], capture_output=True,
-                         text=True, env=env)
+    env = {
+        **os.environ,
+        'PYTHONPATH': f'{blocker}:{Path(sys.path[0])}:' + os.environ.get('PYTHONPATH', ''),
+    }
+    run = subprocess.run(
+        [sys.executable, '-c', code, *modules], capture_output=True, text=True, env=env
+    )
     assert run.returncode == 0, run.stderr

@@ -45,8 +45,14 @@ def test_run_completes_after_n_ticks_and_records_it():
         p.run_complete()
     assert p.finished
     record = p.record()
-    assert record == {'status': 'complete', 'mode': 'lockstep', 'ticks': 2,
-                      'last_tick_s': 0.001, 'rejected_commands': 0, 'safe_periods': 0}
+    assert record == {
+        'status': 'complete',
+        'mode': 'lockstep',
+        'ticks': 2,
+        'last_tick_s': 0.001,
+        'rejected_commands': 0,
+        'safe_periods': 0,
+    }
 
 
 def test_unbounded_run_never_completes():
@@ -62,9 +68,9 @@ def test_realtime_takes_the_newest_command_up_to_the_tick_and_counts_safe_period
     p.start()
     for _ in range(5):
         p.tick_published()
-    assert p.command_problem(3 * MS) is None      # older than the tick: held, not refused
+    assert p.command_problem(3 * MS) is None  # older than the tick: held, not refused
     assert 'expected <= 0.004000 s' in p.command_problem(5 * MS)
-    assert p.period_is_safe(4 * MS, 2 * MS) == (False, None)   # 2 ms old: within bound
+    assert p.period_is_safe(4 * MS, 2 * MS) == (False, None)  # 2 ms old: within bound
     assert p.period_is_safe(5 * MS, 2 * MS) == (True, 'enter')
     assert p.period_is_safe(6 * MS, 2 * MS) == (True, None)
     assert p.period_is_safe(7 * MS, 6 * MS) == (False, 'leave')

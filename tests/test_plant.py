@@ -89,35 +89,45 @@ def test_config_round_trips_through_its_schema(default_config):
     """The config's schema attributes give back the flat dictionary it was built from."""
     flat = PLANT_SCHEMA.to_params(default_config)
     payload = default_config.payload
-    flat.update({'plant.payload.mass_kg': payload.mass_kg,
-                 'plant.payload.com_m': list(payload.com_m),
-                 'plant.payload.inertia_diag_kgm2': list(payload.inertia_diag_kgm2)})
+    flat.update(
+        {
+            'plant.payload.mass_kg': payload.mass_kg,
+            'plant.payload.com_m': list(payload.com_m),
+            'plant.payload.inertia_diag_kgm2': list(payload.inertia_diag_kgm2),
+        }
+    )
     again = PlantConfig.from_params({**default_config.structure.to_params(), **flat})
     for f in dataclasses.fields(PlantConfig):
         if f.name != 'origin':
-            np.testing.assert_array_equal(getattr(again, f.name),
-                                          getattr(default_config, f.name), err_msg=f.name)
+            np.testing.assert_array_equal(
+                getattr(again, f.name), getattr(default_config, f.name), err_msg=f.name
+            )
 
 
-@pytest.mark.parametrize('overrides, match', [
-    ({'plant.substeps': 16}, r'plant.substeps.*use at least 29'),
-    ({'plant.substeps': 0}, r'plant.substeps.*integer >= 1'),
-    ({'plant.substeps': 32.0}, r'plant.substeps.*integer'),
-    ({'plant.control_period_s': -1e-3}, r'control_period_s.*> 0'),
-    ({'plant.end_time_s': 0.0105}, r'end_time_s.*whole number of control periods'),
-    ({'plant.staleness_s': 1e-4}, r'staleness_s.*>= the control period'),
-    ({'plant.mode': 'fast'}, r'plant.mode.*lockstep\|realtime.*fast'),
-    ({'plant.safe_mode': 'coast'}, r'plant.safe_mode.*brake\|hold'),
-    ({'plant.initial_q_rad': [0.0] * 5}, r'initial_q_rad.*expected 6 values, found 5'),
-    ({'plant.friction.coulomb_nm': [0.0] * 5 + [-1.0]}, r'coulomb_nm.\[5\].*>= 0'),
-    ({'plant.payload.mass_kg': math.nan}, r'payload.mass_kg.*>= 0'),
-    ({'plant.divergence.max_position_rad': 0.1, 'plant.initial_q_rad': [0.2] * 6},
-     r'initial_q_rad.*below'),
-    ({'plant.substep': 32}, r"'plant.substep'.*unknown"),
-    ({'plant.wait_for_start': 1}, r'wait_for_start.*bool'),
-    ({'plant.disturbance_side': 'rotor'}, r'plant.disturbance_side.*link\|motor.*rotor'),
-    ({'plant.tip_force_n': [0.0, 50.0]}, r'tip_force_n.*expected 3 values, found 2'),
-])
+@pytest.mark.parametrize(
+    'overrides, match',
+    [
+        ({'plant.substeps': 16}, r'plant.substeps.*use at least 29'),
+        ({'plant.substeps': 0}, r'plant.substeps.*integer >= 1'),
+        ({'plant.substeps': 32.0}, r'plant.substeps.*integer'),
+        ({'plant.control_period_s': -1e-3}, r'control_period_s.*> 0'),
+        ({'plant.end_time_s': 0.0105}, r'end_time_s.*whole number of control periods'),
+        ({'plant.staleness_s': 1e-4}, r'staleness_s.*>= the control period'),
+        ({'plant.mode': 'fast'}, r'plant.mode.*lockstep\|realtime.*fast'),
+        ({'plant.safe_mode': 'coast'}, r'plant.safe_mode.*brake\|hold'),
+        ({'plant.initial_q_rad': [0.0] * 5}, r'initial_q_rad.*expected 6 values, found 5'),
+        ({'plant.friction.coulomb_nm': [0.0] * 5 + [-1.0]}, r'coulomb_nm.\[5\].*>= 0'),
+        ({'plant.payload.mass_kg': math.nan}, r'payload.mass_kg.*>= 0'),
+        (
+            {'plant.divergence.max_position_rad': 0.1, 'plant.initial_q_rad': [0.2] * 6},
+            r'initial_q_rad.*below',
+        ),
+        ({'plant.substep': 32}, r"'plant.substep'.*unknown"),
+        ({'plant.wait_for_start': 1}, r'wait_for_start.*bool'),
+        ({'plant.disturbance_side': 'rotor'}, r'plant.disturbance_side.*link\|motor.*rotor'),
+        ({'plant.tip_force_n': [0.0, 50.0]}, r'tip_force_n.*expected 3 values, found 2'),
+    ],
+)
 def test_config_rejects(flat, overrides, match):
     with pytest.raises(PlantConfigError, match=match):
         _config(flat, overrides)
@@ -168,8 +178,12 @@ def test_starts_at_rest_in_equilibrium(flat):
     config = _config(flat, {'plant.initial_q_rad': POSE.tolist(), 'plant.payload.mass_kg': 0.3})
     plant = FlexibleJointPlant(config)
     gravity = plant.gravity_torque(POSE)
-    np.testing.assert_allclose(plant.theta - plant.q, gravity / config.structure.
-                               stiffness_nm_per_rad, rtol=1e-13, atol=1e-17)
+    np.testing.assert_allclose(
+        plant.theta - plant.q,
+        gravity / config.structure.stiffness_nm_per_rad,
+        rtol=1e-13,
+        atol=1e-17,
+    )
     np.testing.assert_allclose(plant.tau_motor, gravity, rtol=1e-14)
     for _ in range(50):
         plant.step(plant.equilibrium_torque)
@@ -211,8 +225,10 @@ def _rigid_run(structure, q0, torques, period_s, substeps):
     q, v = np.array(q0, dtype=float), np.zeros(6)
     out = []
     for tau in torques:
+
         def f(q, v, tau=tau):
             return v, pin.aba(model, data, q, v, tau).copy()
+
         for _ in range(substeps):
             k1 = f(q, v)
             k2 = f(q + h / 2 * k1[0], v + h / 2 * k1[1])
@@ -235,16 +251,21 @@ def test_rigid_limit(flat, structure):
     t = np.arange(n_ticks) * period
     # Open-loop feed-forward of qdd = 0.1 w^2 sin(w t) (0.6 rad per joint if the arm were
     # linear); gravity and M(q) make some joints move (fall) up to ~3 rad.
-    torques = plant.equilibrium_torque + 0.1 * omega**2 * np.sin(omega * t)[:, None] \
-        * np.ones(6) @ inertia
+    torques = (
+        plant.equilibrium_torque
+        + 0.1 * omega**2 * np.sin(omega * t)[:, None] * np.ones(6) @ inertia
+    )
     rigid = _rigid_run(structure, q0, torques, period, 8)
     zeta = 0.2
     errors = []
     for scale in (10, 100, 1000):
         K = structure.stiffness_nm_per_rad * scale
         mu = 1 / structure.rotor_inertia_kgm2 + 1 / np.diag(plant.mass_matrix(q0))
-        params = {**base, 'joint.stiffness_nm_per_rad': K.tolist(),
-                  'joint.damping_nms_per_rad': (2 * zeta * np.sqrt(K / mu)).tolist()}
+        params = {
+            **base,
+            'joint.stiffness_nm_per_rad': K.tolist(),
+            'joint.damping_nms_per_rad': (2 * zeta * np.sqrt(K / mu)).tolist(),
+        }
         probe = _config(params, {'plant.substeps': 1000})
         config = _config(params, {'plant.substeps': min_substeps(period, probe.spectrum)})
         flexible = FlexibleJointPlant(config)
@@ -279,11 +300,16 @@ def single_joint_config(flat):
     K, J = np.array(s.stiffness_nm_per_rad), np.array(s.rotor_inertia_kgm2)
     K[1:] *= 1e4
     J[1:] *= 1e4
-    params = {**flat, 'joint.stiffness_nm_per_rad': K.tolist(),
-              'joint.rotor_inertia_kgm2': J.tolist(), 'joint.damping_nms_per_rad': [0.0] * 6,
-              'plant.initial_q_rad': [0.0, 0.5, -0.3, 0.2, 0.1, 0.0],
-              'plant.control_period_s': 1e-4, 'plant.safe_mode': 'hold',
-              'plant.brake_damping_nms_per_rad': [0.0] * 6}
+    params = {
+        **flat,
+        'joint.stiffness_nm_per_rad': K.tolist(),
+        'joint.rotor_inertia_kgm2': J.tolist(),
+        'joint.damping_nms_per_rad': [0.0] * 6,
+        'plant.initial_q_rad': [0.0, 0.5, -0.3, 0.2, 0.1, 0.0],
+        'plant.control_period_s': 1e-4,
+        'plant.safe_mode': 'hold',
+        'plant.brake_damping_nms_per_rad': [0.0] * 6,
+    }
     probe = _config(params, {'plant.substeps': 1000})
     return _config(params, {'plant.substeps': min_substeps(1e-4, probe.spectrum)})
 
@@ -295,8 +321,11 @@ def test_single_joint_natural_frequency(single_joint_config, motor):
     q0 = config.initial_q_rad
     M = plant.mass_matrix(q0)
     assert abs(M[0, 1]) > 0.1 * M[0, 0]  # the coupling is there; the held joints remove it
-    K1, J1, J_link = config.structure.stiffness_nm_per_rad[0], \
-        config.structure.rotor_inertia_kgm2[0], M[0, 0]
+    K1, J1, J_link = (
+        config.structure.stiffness_nm_per_rad[0],
+        config.structure.rotor_inertia_kgm2[0],
+        M[0, 0],
+    )
     theta = plant.theta
     if motor == 'free':
         theta[0] += 0.01
@@ -328,8 +357,9 @@ def _undamped(flat, overrides=None):
 def _free_run_energy_error(flat, substeps, duration_s=0.1):
     """|E(T) - E(0) - W| / E_spring(0) of a free motion from a deflected start, D = 0,
     constant tau_m = G(q0): its work is exactly tau_m . (theta(T) - theta(0))."""
-    plant = FlexibleJointPlant(_undamped(flat, {'plant.initial_q_rad': POSE.tolist(),
-                                                'plant.substeps': substeps}))
+    plant = FlexibleJointPlant(
+        _undamped(flat, {'plant.initial_q_rad': POSE.tolist(), 'plant.substeps': substeps})
+    )
     plant.reset(theta=plant.theta + 0.02)
     e0, spring0, theta0 = plant.energy(), plant.energy_terms()['spring'], plant.theta
     tau = plant.equilibrium_torque
@@ -356,8 +386,9 @@ def test_energy_error_converges_at_rk4_order(flat):
 
 def _quintic(t, q0, delta, duration):
     s = np.clip(t / duration, 0.0, 1.0)
-    return q0 + delta * (10 * s**3 - 15 * s**4 + 6 * s**5), \
-        delta * (30 * s**2 - 60 * s**3 + 30 * s**4) / duration * (t < duration)
+    return q0 + delta * (10 * s**3 - 15 * s**4 + 6 * s**5), delta * (
+        30 * s**2 - 60 * s**3 + 30 * s**4
+    ) / duration * (t < duration)
 
 
 def test_energy_balance_over_5_s_at_default_substep(flat, rk4_config):
@@ -394,11 +425,16 @@ def test_energy_balance_over_5_s_at_default_substep(flat, rk4_config):
 
 @pytest.mark.parametrize('how', ['zero torque', 'brake', 'hold'])
 def test_damped_energy_never_increases(flat, how):
-    config = _config(flat, {'plant.initial_q_rad': POSE.tolist(),
-                            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
-                            'plant.friction.coulomb_nm': [2e-3] * 6,
-                            'plant.safe_mode': 'brake' if how != 'hold' else 'hold',
-                            'plant.brake_damping_nms_per_rad': [0.05] * 6})
+    config = _config(
+        flat,
+        {
+            'plant.initial_q_rad': POSE.tolist(),
+            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
+            'plant.friction.coulomb_nm': [2e-3] * 6,
+            'plant.safe_mode': 'brake' if how != 'hold' else 'hold',
+            'plant.brake_damping_nms_per_rad': [0.05] * 6,
+        },
+    )
     plant = FlexibleJointPlant(config)
     plant.reset(theta=plant.theta + 0.01, thetad=np.full(6, 0.5))
     energies = [plant.energy()]
@@ -435,8 +471,11 @@ def test_coulomb_path_matches_linear_path(flat):
     """The Coulomb branch of the hot loop with c -> 0 gives the plain loop's result."""
     runs = []
     for c in (0.0, 1e-300):
-        plant = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist(),
-                                                  'plant.friction.coulomb_nm': [c] * 6}))
+        plant = FlexibleJointPlant(
+            _config(
+                flat, {'plant.initial_q_rad': POSE.tolist(), 'plant.friction.coulomb_nm': [c] * 6}
+            )
+        )
         plant.reset(theta=plant.theta + 0.01)
         for _ in range(20):
             plant.step(np.full(6, 0.01))
@@ -449,10 +488,16 @@ def test_payload_changes_gravity_by_com_jacobian(flat, structure):
     """G_payload(q) - G(q) = J_com(q)' m g z, with J_com the translational Jacobian of the
     payload's COM (from the tool frame's Jacobian on the model without payload)."""
     mass, com = 0.7, np.array([0.01, -0.02, 0.03])
-    loaded = FlexibleJointPlant(_config(flat, {'plant.payload.mass_kg': mass,
-                                               'plant.payload.com_m': com.tolist(),
-                                               'plant.payload.inertia_diag_kgm2':
-                                                   [1e-4, 2e-4, 3e-4]}))
+    loaded = FlexibleJointPlant(
+        _config(
+            flat,
+            {
+                'plant.payload.mass_kg': mass,
+                'plant.payload.com_m': com.tolist(),
+                'plant.payload.inertia_diag_kgm2': [1e-4, 2e-4, 3e-4],
+            },
+        )
+    )
     bare = build_model(structure)
     data = bare.createData()
     tool = bare.getFrameId(TOOL_FRAME)
@@ -491,37 +536,49 @@ def test_disturbance_schedule_windows():
         schedule.set(0, 1.0, 0.0, duration_s=0.0)
 
 
-@pytest.mark.parametrize('values, expected', [
-    ({'joint': 2, 'torque_nm': 10.0, 'start_s': 2.0},
-     'accepted: 10 N m on joint2 from t=2.000 s for inf s'),
-    ({'joint': 6, 'torque_nm': -1, 'duration_s': 0.5},
-     'accepted: -1 N m on joint6 from t=0.250 s for 0.5 s'),
-    ({'joint': 1, 'torque_nm': 1.0, 'start_s': 0.1},  # in the past: takes effect now
-     'accepted: 1 N m on joint1 from t=0.250 s for inf s'),
-    ({'clear': True}, 'accepted: cleared the disturbance on all joints from t=0.250 s'),
-])
+@pytest.mark.parametrize(
+    'values, expected',
+    [
+        (
+            {'joint': 2, 'torque_nm': 10.0, 'start_s': 2.0},
+            'accepted: 10 N m on joint2 from t=2.000 s for inf s',
+        ),
+        (
+            {'joint': 6, 'torque_nm': -1, 'duration_s': 0.5},
+            'accepted: -1 N m on joint6 from t=0.250 s for 0.5 s',
+        ),
+        (
+            {'joint': 1, 'torque_nm': 1.0, 'start_s': 0.1},  # in the past: takes effect now
+            'accepted: 1 N m on joint1 from t=0.250 s for inf s',
+        ),
+        ({'clear': True}, 'accepted: cleared the disturbance on all joints from t=0.250 s'),
+    ],
+)
 def test_parse_disturbance_request_accepts(values, expected):
     request = parse_disturbance_request(values, now_s=0.25)
     assert request.describe([f'joint{i}' for i in range(1, 7)]) == expected
 
 
-@pytest.mark.parametrize('values, match', [
-    ({'joint': 0, 'torque_nm': 1.0}, r'joint 0 not in 1\.\.6'),
-    ({'joint': 7, 'torque_nm': 1.0}, r'joint 7 not in 1\.\.6'),
-    ({'joint': 2, 'torque_nm': math.nan}, 'torque_nm: expected a finite value'),
-    ({'joint': 2, 'torque_nm': math.inf}, 'torque_nm: expected a finite value'),
-    ({'joint': 2, 'torque_nm': 1.0, 'duration_s': -1.0}, r'duration_s: expected a value > 0'),
-    ({'joint': 2, 'torque_nm': 1.0, 'duration_s': 0.0}, r'duration_s: expected a value > 0'),
-    ({'joint': 2, 'torque_nm': 1.0, 'duration_s': math.nan}, r'duration_s'),
-    ({'joint': 2.0, 'torque_nm': 1.0}, 'joint: expected an integer, found float'),
-    ({'joint': True, 'torque_nm': 1.0}, 'joint: expected an integer, found bool'),
-    ({'joint': 2, 'torque_nm': '1'}, 'torque_nm: expected a double, found str'),
-    ({'joint': 2, 'torque_nm': 1.0, 'clear': 1}, 'clear: expected a bool'),
-    ({'joint': 2, 'torque': 1.0}, "unknown parameter 'torque'"),
-    ({'torque_nm': 1.0}, 'joint: missing'),
-    ({'joint': 2}, 'torque_nm: missing'),
-    ({'clear': True, 'torque_nm': 1.0}, 'torque_nm: not allowed with clear'),
-])
+@pytest.mark.parametrize(
+    'values, match',
+    [
+        ({'joint': 0, 'torque_nm': 1.0}, r'joint 0 not in 1\.\.6'),
+        ({'joint': 7, 'torque_nm': 1.0}, r'joint 7 not in 1\.\.6'),
+        ({'joint': 2, 'torque_nm': math.nan}, 'torque_nm: expected a finite value'),
+        ({'joint': 2, 'torque_nm': math.inf}, 'torque_nm: expected a finite value'),
+        ({'joint': 2, 'torque_nm': 1.0, 'duration_s': -1.0}, r'duration_s: expected a value > 0'),
+        ({'joint': 2, 'torque_nm': 1.0, 'duration_s': 0.0}, r'duration_s: expected a value > 0'),
+        ({'joint': 2, 'torque_nm': 1.0, 'duration_s': math.nan}, r'duration_s'),
+        ({'joint': 2.0, 'torque_nm': 1.0}, 'joint: expected an integer, found float'),
+        ({'joint': True, 'torque_nm': 1.0}, 'joint: expected an integer, found bool'),
+        ({'joint': 2, 'torque_nm': '1'}, 'torque_nm: expected a double, found str'),
+        ({'joint': 2, 'torque_nm': 1.0, 'clear': 1}, 'clear: expected a bool'),
+        ({'joint': 2, 'torque': 1.0}, "unknown parameter 'torque'"),
+        ({'torque_nm': 1.0}, 'joint: missing'),
+        ({'joint': 2}, 'torque_nm: missing'),
+        ({'clear': True, 'torque_nm': 1.0}, 'torque_nm: not allowed with clear'),
+    ],
+)
 def test_parse_disturbance_request_rejects(values, match):
     with pytest.raises(DisturbanceRequestError, match=match):
         parse_disturbance_request(values, now_s=0.25)
@@ -532,14 +589,16 @@ def test_command_parser():
     names = [f'joint{i}' for i in range(1, 7)]
     parser = CommandParser(names)
     np.testing.assert_array_equal(parser.parse([], [1, 2, 3, 4, 5, 6]), [1, 2, 3, 4, 5, 6])
-    np.testing.assert_array_equal(parser.parse(names[::-1], [6, 5, 4, 3, 2, 1]),
-                                  [1, 2, 3, 4, 5, 6])
+    np.testing.assert_array_equal(
+        parser.parse(names[::-1], [6, 5, 4, 3, 2, 1]), [1, 2, 3, 4, 5, 6]
+    )
     for bad_names, efforts, match in [
-            ([], [1.0] * 5, 'effort: expected 6 values, found 5'),
-            (names, [1.0] * 5 + [math.nan], 'effort: expected finite .*nan.* for joint6'),
-            (names[:5] + ['joint7'], [1.0] * 6, "unknown joint 'joint7'"),
-            (names[:5] + ['joint1'], [1.0] * 6, 'distinct'),
-            (names[:5], [1.0] * 6, 'expected 6 joint names or none, found 5')]:
+        ([], [1.0] * 5, 'effort: expected 6 values, found 5'),
+        (names, [1.0] * 5 + [math.nan], 'effort: expected finite .*nan.* for joint6'),
+        (names[:5] + ['joint7'], [1.0] * 6, "unknown joint 'joint7'"),
+        (names[:5] + ['joint1'], [1.0] * 6, 'distinct'),
+        (names[:5], [1.0] * 6, 'expected 6 joint names or none, found 5'),
+    ]:
         with pytest.raises(CommandError, match=match):
             parser.parse(bad_names, efforts)
 
@@ -555,8 +614,7 @@ def test_expm_matches_scipy():
     for scale in (1e-3, 1.0, 30.0):
         a = rng.standard_normal((25, 25)) * scale
         expected = scipy.linalg.expm(a)
-        np.testing.assert_allclose(expm(a), expected, rtol=0,
-                                   atol=1e-12 * np.abs(expected).max())
+        np.testing.assert_allclose(expm(a), expected, rtol=0, atol=1e-12 * np.abs(expected).max())
 
 
 def test_fast_plant_file_is_valid_and_exponential(flat):
@@ -568,18 +626,19 @@ def test_fast_plant_file_is_valid_and_exponential(flat):
 
 def test_exponential_rejects_coulomb_and_too_few_substeps(flat):
     with pytest.raises(PlantConfigError, match='exponential_rk4.*coulomb'):
-        _config(flat, {'plant.integrator': 'exponential_rk4',
-                       'plant.friction.coulomb_nm': [1e-3] * 6})
+        _config(
+            flat, {'plant.integrator': 'exponential_rk4', 'plant.friction.coulomb_nm': [1e-3] * 6}
+        )
     with pytest.raises(PlantConfigError, match='exponential RK4 accuracy.*use at least 3'):
         _undamped(flat, {'plant.integrator': 'exponential_rk4', 'plant.substeps': 2})
-    with pytest.raises(PlantConfigError, match='plant.integrator.*rk4\\|exponential_rk4\\|'
-                                              'rosenbrock_w'):
+    with pytest.raises(
+        PlantConfigError, match='plant.integrator.*rk4\\|exponential_rk4\\|rosenbrock_w'
+    ):
         _config(flat, {'plant.integrator': 'euler'})
 
 
 def _deflected_run(flat, overrides, n_ticks=300):
-    plant = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist(),
-                                              **overrides}))
+    plant = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist(), **overrides}))
     plant.reset(theta=plant.theta + 0.02)
     for _ in range(n_ticks):
         plant.step(plant.equilibrium_torque)
@@ -595,8 +654,9 @@ def test_exponential_rk4_converges_to_rk4_reference(flat, damped):
     reference = _deflected_run(flat, {**base, 'plant.substeps': 512})
     fast = {**base, 'plant.integrator': 'exponential_rk4'}
     counts = (2, 4) if damped else (4, 8)
-    errors = [np.abs(_deflected_run(flat, {**fast, 'plant.substeps': n}) - reference)
-              for n in counts]
+    errors = [
+        np.abs(_deflected_run(flat, {**fast, 'plant.substeps': n}) - reference) for n in counts
+    ]
     assert errors[0][:12].max() < 1e-5  # positions (q, theta) [rad]
     assert errors[1].max() < errors[0].max()
     if not damped:
@@ -633,10 +693,17 @@ def test_energy_balance_over_5_s_exponential(flat):
 
 @pytest.mark.parametrize('how', ['brake', 'hold'])
 def test_exponential_safe_modes_dissipate(flat, how):
-    config = _config(flat, {'plant.initial_q_rad': POSE.tolist(),
-                            'plant.integrator': 'exponential_rk4', 'plant.substeps': 2,
-                            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
-                            'plant.safe_mode': how, 'plant.brake_damping_nms_per_rad': [0.05] * 6})
+    config = _config(
+        flat,
+        {
+            'plant.initial_q_rad': POSE.tolist(),
+            'plant.integrator': 'exponential_rk4',
+            'plant.substeps': 2,
+            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
+            'plant.safe_mode': how,
+            'plant.brake_damping_nms_per_rad': [0.05] * 6,
+        },
+    )
     plant = FlexibleJointPlant(config)
     plant.reset(theta=plant.theta + 0.01, thetad=np.full(6, 0.5))
     energies = [plant.energy()]
@@ -650,8 +717,9 @@ def test_exponential_safe_modes_dissipate(flat, how):
 # -- load variants: motor-side disturbance, tip force --------------------------------------
 def test_motor_side_disturbance_acts_like_motor_torque(flat):
     """A torque d on the motor side equals commanding tau_m + d (eq. of the motor side)."""
-    motor = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist(),
-                                              'plant.disturbance_side': 'motor'}))
+    motor = FlexibleJointPlant(
+        _config(flat, {'plant.initial_q_rad': POSE.tolist(), 'plant.disturbance_side': 'motor'})
+    )
     command = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist()}))
     link = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist()}))
     d = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
@@ -671,16 +739,17 @@ def test_tip_force_is_the_gravity_of_a_point_mass_at_the_tool(flat):
     """J_tool^T F with F = (0, 0, -m g) equals the gravity torque of a point mass m at tool0,
     and the plant starts at rest in equilibrium under it."""
     m, g = 5.0, 9.81
-    force = _config(flat, {'plant.initial_q_rad': POSE.tolist(),
-                           'plant.tip_force_n': [0.0, 0.0, -m * g]})
+    force = _config(
+        flat, {'plant.initial_q_rad': POSE.tolist(), 'plant.tip_force_n': [0.0, 0.0, -m * g]}
+    )
     mass = _config(flat, {'plant.initial_q_rad': POSE.tolist(), 'plant.payload.mass_kg': m})
     bare = FlexibleJointPlant(_config(flat, {'plant.initial_q_rad': POSE.tolist()}))
     with_force, with_mass = FlexibleJointPlant(force), FlexibleJointPlant(mass)
     expected = with_mass.gravity_torque(POSE) - bare.gravity_torque(POSE)
-    np.testing.assert_allclose(-with_force.tip_force_torque(POSE), expected, rtol=1e-9,
-                               atol=1e-12)
-    np.testing.assert_allclose(with_force.equilibrium_torque, with_mass.equilibrium_torque,
-                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(-with_force.tip_force_torque(POSE), expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        with_force.equilibrium_torque, with_mass.equilibrium_torque, rtol=1e-9, atol=1e-12
+    )
     q0 = with_force.q
     for _ in range(20):
         with_force.step(with_force.equilibrium_torque)
@@ -700,8 +769,10 @@ def test_rosenbrock_w_converges_to_rk4_reference(flat, damped):
     # D = 0: the joints oscillate (up to ~1700 rad/s); the check asks for omega h <= 0.02.
     n = min_rosenbrock_substeps(1e-3, _undamped(flat).spectrum)
     counts = (2, 8) if damped else (n, 2 * n)
-    errors = [np.abs(_deflected_run(flat, {**rosenbrock, 'plant.substeps': n}) - reference)
-              for n in counts]
+    errors = [
+        np.abs(_deflected_run(flat, {**rosenbrock, 'plant.substeps': n}) - reference)
+        for n in counts
+    ]
     if damped:
         assert errors[0][:12].max() < 1e-4 and errors[1][:12].max() < 1e-5
     else:
@@ -713,16 +784,24 @@ def test_rosenbrock_w_substep_limit(flat):
     with pytest.raises(PlantConfigError, match='Rosenbrock-W accuracy.*use at least'):
         _undamped(flat, {'plant.integrator': 'rosenbrock_w', 'plant.substeps': 2})
     with pytest.raises(PlantConfigError, match='rosenbrock_w.*coulomb'):
-        _config(flat, {'plant.integrator': 'rosenbrock_w',
-                       'plant.friction.coulomb_nm': [1e-3] * 6})
+        _config(
+            flat, {'plant.integrator': 'rosenbrock_w', 'plant.friction.coulomb_nm': [1e-3] * 6}
+        )
 
 
 @pytest.mark.parametrize('how', ['brake', 'hold'])
 def test_rosenbrock_w_safe_modes_dissipate(flat, how):
-    config = _config(flat, {'plant.initial_q_rad': POSE.tolist(),
-                            'plant.integrator': 'rosenbrock_w', 'plant.substeps': 2,
-                            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
-                            'plant.safe_mode': how, 'plant.brake_damping_nms_per_rad': [0.05] * 6})
+    config = _config(
+        flat,
+        {
+            'plant.initial_q_rad': POSE.tolist(),
+            'plant.integrator': 'rosenbrock_w',
+            'plant.substeps': 2,
+            'plant.friction.viscous_nms_per_rad': [1e-3] * 6,
+            'plant.safe_mode': how,
+            'plant.brake_damping_nms_per_rad': [0.05] * 6,
+        },
+    )
     plant = FlexibleJointPlant(config)
     plant.reset(theta=plant.theta + 0.01, thetad=np.full(6, 0.5))
     energies = [plant.energy()]

@@ -36,9 +36,15 @@ def _rcl_safe_structure(tmp_path: Path) -> Path:
     """The shipped structural set with the joint axes quoted: rcl's YAML parser reads a bare
     ``y`` as a bool (YAML 1.1), so ``[z, y, y, y, x, z]`` fails ``--params-file`` (an
     fe_params issue, reported; this copy is identical once it is fixed)."""
-    text = re.sub(r'joint_axes: \[([^\]]*)\]', lambda m: 'joint_axes: [' + ', '.join(
-        "'" + a.strip().strip("'\"") + "'" for a in m.group(1).split(',')) + ']',
-        PAPER_PARAMS.read_text())
+    text = re.sub(
+        r'joint_axes: \[([^\]]*)\]',
+        lambda m: (
+            'joint_axes: ['
+            + ', '.join("'" + a.strip().strip('\'"') + "'" for a in m.group(1).split(','))
+            + ']'
+        ),
+        PAPER_PARAMS.read_text(),
+    )
     path = tmp_path / 'structure.yaml'
     path.write_text(text)
     return path
@@ -102,8 +108,9 @@ def _spin_until(executor, done, timeout: float, plant: Plant | None = None) -> N
     deadline = time.monotonic() + timeout
     while not done():
         if plant is not None and plant.proc.poll() is not None:
-            pytest.fail(f'plant_node exited with {plant.proc.returncode}: '
-                        f'{plant.log_path.read_text()}')
+            pytest.fail(
+                f'plant_node exited with {plant.proc.returncode}: {plant.log_path.read_text()}'
+            )
         assert time.monotonic() < deadline, 'timed out'
         executor.spin_once(timeout_sec=0.02)
 
@@ -124,8 +131,9 @@ def _call_disturbance(node, executor, plant, **values) -> tuple[bool, str]:
     client = node.create_client(SetParameters, '/set_disturbance')
     try:
         _spin_until(executor, client.service_is_ready, 20.0, plant)
-        future = client.call_async(SetParameters.Request(
-            parameters=[_param(k, v) for k, v in values.items()]))
+        future = client.call_async(
+            SetParameters.Request(parameters=[_param(k, v) for k, v in values.items()])
+        )
         _spin_until(executor, future.done, 10.0, plant)
         (result,) = future.result().results
         return result.successful, result.reason
@@ -141,25 +149,44 @@ def test_disturbance_service_accepts_and_rejects(tmp_path, ros_env, ros):
     node, executor = ros
     plant = Plant(tmp_path, ros_env, {})  # lockstep, no controller: waits before tick 0
     cases = [
-        ({'joint': 2, 'torque_nm': 10.0, 'start_s': 2.0},
-         (True, 'accepted: 10 N m on joint2 from t=2.000 s for inf s')),
-        ({'joint': 6, 'torque_nm': -0.5, 'duration_s': 0.25},
-         (True, 'accepted: -0.5 N m on joint6 from t=0.000 s for 0.25 s')),
-        ({'clear': True}, (True, 'accepted: cleared the disturbance on all joints from '
-                                 't=0.000 s')),
+        (
+            {'joint': 2, 'torque_nm': 10.0, 'start_s': 2.0},
+            (True, 'accepted: 10 N m on joint2 from t=2.000 s for inf s'),
+        ),
+        (
+            {'joint': 6, 'torque_nm': -0.5, 'duration_s': 0.25},
+            (True, 'accepted: -0.5 N m on joint6 from t=0.000 s for 0.25 s'),
+        ),
+        (
+            {'clear': True},
+            (True, 'accepted: cleared the disturbance on all joints from t=0.000 s'),
+        ),
         ({'joint': 0, 'torque_nm': 1.0}, (False, 'rejected: joint 0 not in 1..6')),
         ({'joint': 7, 'torque_nm': 1.0}, (False, 'rejected: joint 7 not in 1..6')),
-        ({'joint': 2, 'torque_nm': math.nan},
-         (False, 'rejected: torque_nm: expected a finite value, found nan')),
-        ({'joint': 2, 'torque_nm': 1.0, 'duration_s': -1.0},
-         (False, 'rejected: duration_s: expected a value > 0 (or inf), found -1.0')),
-        ({'joint': 2, 'torque_nm': 1.0, 'duration_s': 0.0},
-         (False, 'rejected: duration_s: expected a value > 0 (or inf), found 0.0')),
-        ({'joint': 2, 'torque_nm': 1.0, 'when': 1.0},
-         (False, "rejected: unknown parameter 'when', expected one of joint, torque_nm, "
-                 'start_s, duration_s, clear')),
-        ({'joint': '2', 'torque_nm': 1.0},
-         (False, "rejected: joint: expected an integer, found str '2'")),
+        (
+            {'joint': 2, 'torque_nm': math.nan},
+            (False, 'rejected: torque_nm: expected a finite value, found nan'),
+        ),
+        (
+            {'joint': 2, 'torque_nm': 1.0, 'duration_s': -1.0},
+            (False, 'rejected: duration_s: expected a value > 0 (or inf), found -1.0'),
+        ),
+        (
+            {'joint': 2, 'torque_nm': 1.0, 'duration_s': 0.0},
+            (False, 'rejected: duration_s: expected a value > 0 (or inf), found 0.0'),
+        ),
+        (
+            {'joint': 2, 'torque_nm': 1.0, 'when': 1.0},
+            (
+                False,
+                "rejected: unknown parameter 'when', expected one of joint, torque_nm, "
+                'start_s, duration_s, clear',
+            ),
+        ),
+        (
+            {'joint': '2', 'torque_nm': 1.0},
+            (False, "rejected: joint: expected an integer, found str '2'"),
+        ),
     ]
     try:
         for values, expected in cases:
@@ -179,18 +206,20 @@ def test_lockstep_ticks_and_final_state(tmp_path, ros_env, ros):
 
     node, executor = ros
     n_ticks, period_ns = 40, 1_000_000
-    plant = Plant(tmp_path, ros_env, {'plant.end_time_s': n_ticks * 1e-3,
-                                      'plant.wait_for_start': True})
+    plant = Plant(
+        tmp_path, ros_env, {'plant.end_time_s': n_ticks * 1e-3, 'plant.wait_for_start': True}
+    )
     config = PlantConfig.from_files(plant.files)
     assert config.n_ticks == n_ticks and config.period_ns == period_ns
     tau = np.array(FlexibleJointPlant(config).equilibrium_torque) + 0.002 * np.arange(1, 7)
-    received = {topic: [] for topic in ('/clock', '/joint_states', '/motor_states',
-                                        '/disturbance')}
+    received = {
+        topic: [] for topic in ('/clock', '/joint_states', '/motor_states', '/disturbance')
+    }
     # The disturbance first: the plant starts ticking once the controller below exists.
-    accepted, reason = _call_disturbance(node, executor, plant, joint=2, torque_nm=0.05,
-                                         start_s=0.010, duration_s=0.010)
-    assert (accepted, reason) == (True, 'accepted: 0.05 N m on joint2 from t=0.010 s for '
-                                        '0.01 s')
+    accepted, reason = _call_disturbance(
+        node, executor, plant, joint=2, torque_nm=0.05, start_s=0.010, duration_s=0.010
+    )
+    assert (accepted, reason) == (True, 'accepted: 0.05 N m on joint2 from t=0.010 s for 0.01 s')
     publisher = node.create_publisher(JointState, '/effort_command', QOS)
 
     def command(stamp, names, effort):
@@ -209,14 +238,23 @@ def test_lockstep_ticks_and_final_state(tmp_path, ros_env, ros):
         command(msg.header.stamp, NAMES[::-1], tau[::-1])
 
     subscriptions = [node.create_subscription(JointState, '/joint_states', on_state, QOS)]
-    for topic, mtype in (('/clock', Clock), ('/motor_states', JointState),
-                         ('/disturbance', JointState)):
-        subscriptions.append(node.create_subscription(mtype, topic, received[topic].append,
-                                                      QOS))
+    for topic, mtype in (
+        ('/clock', Clock),
+        ('/motor_states', JointState),
+        ('/disturbance', JointState),
+    ):
+        subscriptions.append(node.create_subscription(mtype, topic, received[topic].append, QOS))
     try:
         # Like the launcher: release the plant (/start) once every topic is matched here.
-        _spin_until(executor, lambda: publisher.get_subscription_count() >= 1 and all(
-            s.get_publisher_count() >= 1 for s in subscriptions), 20.0, plant)
+        _spin_until(
+            executor,
+            lambda: (
+                publisher.get_subscription_count() >= 1
+                and all(s.get_publisher_count() >= 1 for s in subscriptions)
+            ),
+            20.0,
+            plant,
+        )
         start = node.create_client(Trigger, '/start')
         _spin_until(executor, start.service_is_ready, 20.0, plant)
         future = start.call_async(Trigger.Request())
@@ -234,8 +272,7 @@ def test_lockstep_ticks_and_final_state(tmp_path, ros_env, ros):
     assert [_stamp_ns(m.clock) for m in received['/clock']] == expected_stamps
     for topic in ('/joint_states', '/motor_states', '/disturbance'):
         assert [_stamp_ns(m.header.stamp) for m in received[topic]] == expected_stamps, topic
-    assert [m.effort[1] for m in received['/disturbance']] == \
-        [0.0] * 10 + [0.05] * 10 + [0.0] * 20
+    assert [m.effort[1] for m in received['/disturbance']] == [0.0] * 10 + [0.05] * 10 + [0.0] * 20
     core = FlexibleJointPlant(config)
     core.set_disturbance(1, 0.05, 0.010, 0.010)
     for _ in range(n_ticks - 1):
@@ -261,8 +298,15 @@ def test_realtime_stale_command_brakes_and_divergence_exits_3(tmp_path, ros_env,
     arm is reported as divergence, exit code 3."""
     node, executor = ros
     n_ticks = 100
-    plant = Plant(tmp_path, ros_env, {'plant.mode': 'realtime', 'plant.wait_for_publishers': 0,
-                                      'plant.end_time_s': n_ticks * 1e-3})
+    plant = Plant(
+        tmp_path,
+        ros_env,
+        {
+            'plant.mode': 'realtime',
+            'plant.wait_for_publishers': 0,
+            'plant.end_time_s': n_ticks * 1e-3,
+        },
+    )
     states = []
     node.create_subscription(JointState, '/joint_states', states.append, QOS)
     try:
@@ -272,31 +316,47 @@ def test_realtime_stale_command_brakes_and_divergence_exits_3(tmp_path, ros_env,
         code, log = plant.stop()
     assert code == 0, log
     assert len(states) == n_ticks
-    assert all(np.all(np.isfinite(m.position)) and np.all(np.isfinite(m.velocity))
-               for m in states)
+    assert all(np.all(np.isfinite(m.position)) and np.all(np.isfinite(m.velocity)) for m in states)
     assert log.count('no command newer than 0.01 s at t=0.011 s: safe mode brake') == 1
     # Start-up command stamped 0, staleness 10 ms: periods k = 11..99 brake.
     assert '89 safe-mode periods' in log
 
-    diverging = Plant(tmp_path, ros_env, {'plant.mode': 'realtime',
-                                          'plant.wait_for_publishers': 0,
-                                          'plant.wait_for_subscribers': 0,
-                                          'plant.divergence.max_velocity_rad_s': 0.05})
+    diverging = Plant(
+        tmp_path,
+        ros_env,
+        {
+            'plant.mode': 'realtime',
+            'plant.wait_for_publishers': 0,
+            'plant.wait_for_subscribers': 0,
+            'plant.divergence.max_velocity_rad_s': 0.05,
+        },
+    )
     code, log = diverging.wait(30.0)
     assert code == 3, log
     assert 'plant diverged at t=' in log and ' of joint' in log
 
 
-@pytest.mark.parametrize('overrides, message', [
-    ({'plant.integrator': 'rk4', 'plant.substeps': 8},
-     'plant.substeps: expected |lambda| h <= 2.0'),
-    ({'plant.mode': 3}, "parameter 'plant.mode'"),
-    ({'plant.safe_mode': 'coast'}, "key 'plant.safe_mode': expected one of brake|hold"),
-    ('plant_node: {ros__parameters: {plant: [1, true]}}', "Couldn't parse params file"),
-    ({'plant.controll_period_s': 0.002}, "key 'plant.controll_period_s': not a parameter of "
-     "plant_node (did you mean 'plant.control_period_s'?)"),
-    ({'plant.control_period_s': 0.0}, "'plant.control_period_s'[0]: expected a finite value > 0"),
-])
+@pytest.mark.parametrize(
+    'overrides, message',
+    [
+        (
+            {'plant.integrator': 'rk4', 'plant.substeps': 8},
+            'plant.substeps: expected |lambda| h <= 2.0',
+        ),
+        ({'plant.mode': 3}, "parameter 'plant.mode'"),
+        ({'plant.safe_mode': 'coast'}, "key 'plant.safe_mode': expected one of brake|hold"),
+        ('plant_node: {ros__parameters: {plant: [1, true]}}', "Couldn't parse params file"),
+        (
+            {'plant.controll_period_s': 0.002},
+            "key 'plant.controll_period_s': not a parameter of "
+            "plant_node (did you mean 'plant.control_period_s'?)",
+        ),
+        (
+            {'plant.control_period_s': 0.0},
+            "'plant.control_period_s'[0]: expected a finite value > 0",
+        ),
+    ],
+)
 def test_bad_parameters_exit_2_with_one_line(tmp_path, ros_env, overrides, message):
     plant = Plant(tmp_path, ros_env, overrides)
     code, log = plant.wait(30.0)

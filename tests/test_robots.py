@@ -38,8 +38,9 @@ def launch(env, bag: Path | None, *args: str, check: bool = True):
     return run
 
 
-def check_run_bag(bag: Path, duration_s: float, joint_names: tuple[str, ...],
-                  max_error_rad: float) -> dict:
+def check_run_bag(
+    bag: Path, duration_s: float, joint_names: tuple[str, ...], max_error_rad: float
+) -> dict:
     """What every run's bag must hold: every tick topic once per tick k, stamped k Ts, in
     the arm's joint order; /tf at every tick with every movable link; finite, bounded
     tracking. Returns the arrays of the run."""
@@ -51,8 +52,7 @@ def check_run_bag(bag: Path, duration_s: float, joint_names: tuple[str, ...],
     counts = {t.name: t.count for t in info.topics}
     for topic in ('/joint_states', '/motor_states', '/reference', '/effort_command', '/tf'):
         assert counts[topic] == n_ticks, (topic, counts)
-    series = read_topics(bag, ['/joint_states', '/motor_states', '/reference',
-                               '/effort_command'])
+    series = read_topics(bag, ['/joint_states', '/motor_states', '/reference', '/effort_command'])
     for topic, s in series.items():
         assert s.names == joint_names, topic
         np.testing.assert_array_equal(s.stamp_ns, np.arange(n_ticks) * 1_000_000)
@@ -73,8 +73,9 @@ def _mcap_tf(bag: Path) -> dict[int, set[str]]:
         for _schema, channel, message in make_reader(handle).iter_messages(topics=['/tf']):
             assert channel.message_encoding == 'cdr'
             msg = TYPESTORE.deserialize_cdr(message.data, 'tf2_msgs/msg/TFMessage')
-            stamps = {t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
-                      for t in msg.transforms}
+            stamps = {
+                t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec for t in msg.transforms
+            }
             assert stamps == {message.log_time}
             out[message.log_time] = {t.child_frame_id for t in msg.transforms}
     return out
@@ -85,12 +86,24 @@ def panda_bag(env, tmp_path_factory) -> Path:
     """The Panda's quintic move, then a 2 ms torque pulse on joint 4 at t = 1.9 s."""
     root = tmp_path_factory.mktemp('panda')
     pulse = root / 'pulse.yaml'
-    pulse.write_text('twin_launch:\n  ros__parameters:\n    launch:\n      disturbance:\n'
-                     f'        joint: 4\n        torque_nm: 20.0\n'
-                     f'        start_s: {PULSE_AT_S}\n        duration_s: {PULSE_S}\n')
+    pulse.write_text(
+        'twin_launch:\n  ros__parameters:\n    launch:\n      disturbance:\n'
+        f'        joint: 4\n        torque_nm: 20.0\n'
+        f'        start_s: {PULSE_AT_S}\n        duration_s: {PULSE_S}\n'
+    )
     bag = root / 'bag'
-    launch(env, bag, '--robot', 'panda', '--scenario', 'disturbance', '--param-file',
-           str(pulse), '--duration', str(RUN_S))
+    launch(
+        env,
+        bag,
+        '--robot',
+        'panda',
+        '--scenario',
+        'disturbance',
+        '--param-file',
+        str(pulse),
+        '--duration',
+        str(RUN_S),
+    )
     return bag
 
 
@@ -108,8 +121,10 @@ def _modes(signals: np.ndarray, period_s: float, order: int) -> np.ndarray:
     """Continuous-time poles ``s = ln(z) / Ts`` of a multichannel free response by the
     matrix pencil method: ``signals`` (n, c), ``order`` singular values kept."""
     window = signals.shape[0] // 2
-    hankels = [np.lib.stride_tricks.sliding_window_view(signals[:, c], window + 1)
-               for c in range(signals.shape[1])]
+    hankels = [
+        np.lib.stride_tricks.sliding_window_view(signals[:, c], window + 1)
+        for c in range(signals.shape[1])
+    ]
     Y0 = np.hstack([h[:, :-1] for h in hankels]).T
     Y1 = np.hstack([h[:, 1:] for h in hankels]).T
     U, S, Vt = np.linalg.svd(Y0, full_matrices=False)
@@ -134,11 +149,17 @@ def test_panda_ringing_has_the_linearised_closed_loop_frequencies(panda_bag):
     files = robot_files('panda')
     arm = ElasticArm.from_files(files.urdf, files.joints)
     config = ControllerConfig.from_params(
-        read_node_params(param_files(None, 'no_load', (), (files, arm)), 'controller_node'), arm)
+        read_node_params(param_files(None, 'no_load', (), (files, arm)), 'controller_node'), arm
+    )
     series = read_topics(panda_bag, ['/joint_states', '/motor_states', '/reference'])
     q0 = series['/reference'].position[-1]
-    loop = linearise(arm, q0, LoopGains.from_config(config), 1e-3,
-                     friction_viscous_nms_per_rad=arm.friction_viscous_nms_per_rad)
+    loop = linearise(
+        arm,
+        q0,
+        LoopGains.from_config(config),
+        1e-3,
+        friction_viscous_nms_per_rad=arm.friction_viscous_nms_per_rad,
+    )
     s = np.log(np.linalg.eigvals(loop.A).astype(complex)) / 1e-3
     predicted = np.sort(np.abs(s[(s.imag > 0) & (np.abs(s) > 100)]))
     assert predicted.size == 7, predicted  # one elastic mode per joint
@@ -165,9 +186,16 @@ def test_template_controller_runs_in_place_of_the_built_in_one(env, tmp_path, mo
     """twin_examples' pd_gravity_node as --controller-node, lockstep and real time: the run
     completes, no command is rejected, and its bag passes the built-in's checks."""
     bag = tmp_path / 'bag'
-    run = launch(env, bag, '--controller-node', 'pd_gravity_node', '--duration',
-                 str(TEMPLATE_S), *(['--realtime'] if mode == 'realtime' else []),
-                 check=mode == 'lockstep')
+    run = launch(
+        env,
+        bag,
+        '--controller-node',
+        'pd_gravity_node',
+        '--duration',
+        str(TEMPLATE_S),
+        *(['--realtime'] if mode == 'realtime' else []),
+        check=mode == 'lockstep',
+    )
     record = json.loads((tmp_path / 'bag.logs' / 'plant_run.json').read_text())
     assert record['status'] == 'complete' and record['rejected_commands'] == 0, record
     if mode == 'realtime' and run.returncode != 0:
@@ -213,16 +241,20 @@ except Exception:
     bad.chmod(0o755)
     run = launch(env, None, '--controller-node', str(bad), '--duration', '0.5', check=False)
     assert run.returncode == 1, run.stderr[-2000:]
-    assert "the controller breaks the contract: /effort_command names ['a', 'b'], expected " \
-        "each of ['joint1'" in run.stderr, run.stderr[-2000:]
+    assert (
+        "the controller breaks the contract: /effort_command names ['a', 'b'], expected "
+        "each of ['joint1'" in run.stderr
+    ), run.stderr[-2000:]
 
 
 def test_bad_robot_files_name_the_joint(env, tmp_path):
     joints = tmp_path / 'joints.yaml'
-    joints.write_text((PANDA / 'panda_joints.yaml').read_text().replace('panda_joint7:',
-                                                                        'panda_joint9:'))
-    run = launch(env, None, '--robot', str(PANDA / 'panda.urdf'), '--joints', str(joints),
-                 check=False)
+    joints.write_text(
+        (PANDA / 'panda_joints.yaml').read_text().replace('panda_joint7:', 'panda_joint9:')
+    )
+    run = launch(
+        env, None, '--robot', str(PANDA / 'panda.urdf'), '--joints', str(joints), check=False
+    )
     assert run.returncode == 2
     assert "joint 'panda_joint9': not in the URDF" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
@@ -233,7 +265,8 @@ READY = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398])
 
 
 def test_a_goal_moves_the_reference_through_its_point_and_one_beyond_limits_is_rejected(
-        env, tmp_path):
+    env, tmp_path
+):
     """``twin goal`` on a running Panda graph: the reference node plans a quintic from its
     current state to the goal (accepted, with its start time); the bag's /reference passes
     the goal at start + T, continuously and within the limits. A goal beyond a joint limit
@@ -246,15 +279,24 @@ def test_a_goal_moves_the_reference_through_its_point_and_one_beyond_limits_is_r
         # 8 s: the composed graph runs near real time, and the goal client needs a few
         # seconds to find the reference's service on a loaded machine.
         [str(TWIN), 'launch', '--robot', 'panda', '--duration', '8.0', '--record', str(bag)],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         target = READY + np.array([-0.2, 0.1, 0.2, 0.3, -0.2, 0.2, -0.3])
         goal = [str(TWIN), 'goal', *map(str, target), '--time', '0.8', '--timeout', '120']
         accepted = subprocess.run(goal, env=env, capture_output=True, text=True, timeout=180)
         beyond = target.copy()
         beyond[3] = 0.5  # panda_joint4's upper limit is -0.0698 rad
-        rejected = subprocess.run([*goal[:2], *map(str, beyond), '--time', '0.8'], env=env,
-                                  capture_output=True, text=True, timeout=180)
+        rejected = subprocess.run(
+            [*goal[:2], *map(str, beyond), '--time', '0.8'],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
         _out, err = launcher.communicate(timeout=600)
     finally:
         if launcher.poll() is None:
@@ -264,13 +306,18 @@ def test_a_goal_moves_the_reference_through_its_point_and_one_beyond_limits_is_r
     answer = json.loads(accepted.stdout)
     assert answer['accepted'] and answer['end_s'] == pytest.approx(answer['start_s'] + 0.8)
     assert rejected.returncode == 1
-    assert 'panda_joint4 = 0.5 rad is outside its limits [-3.0718, -0.0698] rad' in \
-        json.loads(rejected.stdout)['reason']
+    assert (
+        'panda_joint4 = 0.5 rad is outside its limits [-3.0718, -0.0698] rad'
+        in json.loads(rejected.stdout)['reason']
+    )
     reference = read_topics(bag, ['/reference'])['/reference']
     t, q_des = reference.t, reference.position
     assert answer['end_s'] < t[-1], (answer, t[-1])  # the goal was reached within the run
-    np.testing.assert_allclose(q_des[t >= answer['end_s']], np.tile(target, (
-        int(np.sum(t >= answer['end_s'])), 1)), atol=1e-12)  # reached and held, not undone
+    np.testing.assert_allclose(
+        q_des[t >= answer['end_s']],
+        np.tile(target, (int(np.sum(t >= answer['end_s'])), 1)),
+        atol=1e-12,
+    )  # reached and held, not undone
     arm = ElasticArm.from_files(PANDA / 'panda.urdf', PANDA / 'panda_joints.yaml')
     assert np.all(q_des >= arm.position_lower_rad) and np.all(q_des <= arm.position_upper_rad)
     assert np.max(np.abs(np.diff(q_des, axis=0))) < 2.175e-3  # continuous, below v_max Ts

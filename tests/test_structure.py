@@ -53,10 +53,13 @@ def test_gravity_is_gradient_of_potential_energy(model):
         grad = np.empty(6)
         for j in range(6):
             dq = np.eye(6)[j] * h
-            grad[j] = (pin.computePotentialEnergy(model, data, q + dq)
-                       - pin.computePotentialEnergy(model, data, q - dq)) / (2 * h)
-        np.testing.assert_allclose(pin.computeGeneralizedGravity(model, data, q), grad,
-                                   rtol=1e-6, atol=1e-10)
+            grad[j] = (
+                pin.computePotentialEnergy(model, data, q + dq)
+                - pin.computePotentialEnergy(model, data, q - dq)
+            ) / (2 * h)
+        np.testing.assert_allclose(
+            pin.computeGeneralizedGravity(model, data, q), grad, rtol=1e-6, atol=1e-10
+        )
 
 
 def test_payload_adds_its_mass_at_the_tool(structure):
@@ -87,13 +90,23 @@ def _with(paper_params_path, tmp_path, old: str, new: str):
     return bad
 
 
-@pytest.mark.parametrize(('old', 'new', 'match'), [
-    ('mass_kg: [0.117', 'mass_kg: [-0.117', r"'link.mass_kg'\[0\]: expected a finite value > 0"),
-    ('inertia_yy_kgm2: [9.108e-5', 'inertia_yy_kgm2: [0.0',
-     r"'link.inertia_yy_kgm2'\[0\]: expected a finite value > 0"),
-    ('length_m: [0.059, ', 'length_m: [', r"'link.length_m': expected 6 values, found 5"),
-    ('    gravity_m_s2: 9.81\n', '', r"'gravity_m_s2': missing"),
-])
+@pytest.mark.parametrize(
+    ('old', 'new', 'match'),
+    [
+        (
+            'mass_kg: [0.117',
+            'mass_kg: [-0.117',
+            r"'link.mass_kg'\[0\]: expected a finite value > 0",
+        ),
+        (
+            'inertia_yy_kgm2: [9.108e-5',
+            'inertia_yy_kgm2: [0.0',
+            r"'link.inertia_yy_kgm2'\[0\]: expected a finite value > 0",
+        ),
+        ('length_m: [0.059, ', 'length_m: [', r"'link.length_m': expected 6 values, found 5"),
+        ('    gravity_m_s2: 9.81\n', '', r"'gravity_m_s2': missing"),
+    ],
+)
 def test_bad_values_name_file_and_key(paper_params_path, tmp_path, old, new, match):
     bad = _with(paper_params_path, tmp_path, old, new)
     with pytest.raises(ParamsError, match=match) as info:
@@ -114,8 +127,12 @@ def test_cli_reports_missing_or_malformed_file_in_one_line(tmp_path, content):
     if content is not None:
         path.write_text(content)
     out = tmp_path / 'arm.urdf'
-    run = subprocess.run([str(TWIN), 'urdf', '--params', str(path), '--out', str(out)],
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [str(TWIN), 'urdf', '--params', str(path), '--out', str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 2
     lines = [line for line in run.stderr.splitlines() if not line.startswith('[setup]')]
     assert len(lines) == 1, run.stderr
@@ -125,10 +142,12 @@ def test_cli_reports_missing_or_malformed_file_in_one_line(tmp_path, content):
 
 @pytest.mark.graph  # runs the twin CLI in a subprocess
 def test_cli_names_the_bad_key(paper_params_path, tmp_path):
-    bad = _with(paper_params_path, tmp_path, 'inertia_zz_kgm2: [3.826e-5',
-                'inertia_zz_kgm2: [-3.826e-5')
-    run = subprocess.run([str(TWIN), 'params', '--params', str(bad)],
-                         capture_output=True, text=True, timeout=120)
+    bad = _with(
+        paper_params_path, tmp_path, 'inertia_zz_kgm2: [3.826e-5', 'inertia_zz_kgm2: [-3.826e-5'
+    )
+    run = subprocess.run(
+        [str(TWIN), 'params', '--params', str(bad)], capture_output=True, text=True, timeout=120
+    )
     assert run.returncode == 2
     assert "'link.inertia_zz_kgm2'[0]" in run.stderr and str(bad) in run.stderr
     assert 'Traceback' not in run.stderr
@@ -137,8 +156,11 @@ def test_cli_names_the_bad_key(paper_params_path, tmp_path):
 def _shipped_params_files() -> list:
     from conftest import ROOT
 
-    return sorted(p for p in (ROOT / 'ws/src').glob('*/config/**/*.yaml')
-                  if 'ros__parameters' in p.read_text() and 'sweeps' not in p.parts)
+    return sorted(
+        p
+        for p in (ROOT / 'ws/src').glob('*/config/**/*.yaml')
+        if 'ros__parameters' in p.read_text() and 'sweeps' not in p.parts
+    )
 
 
 @pytest.mark.parametrize('path', _shipped_params_files(), ids=lambda p: p.name)

@@ -16,7 +16,8 @@ from twin_analysis.sweep.runner import (
 )
 
 SPEC = Path(__file__).resolve().parents[1] / (
-    'ws/src/twin_analysis/config/sweeps/payload_stiffness.yaml')
+    'ws/src/twin_analysis/config/sweeps/payload_stiffness.yaml'
+)
 
 
 @pytest.fixture(scope='module')
@@ -50,6 +51,7 @@ def _identity_without_client_certificate(address: str) -> dict:
         comm = await connect(address, timeout='3s', ssl_context=context)
         await comm.write({'op': 'identity', 'reply': True})
         return await comm.read()
+
     return asyncio.run(call())
 
 
@@ -66,8 +68,13 @@ def test_no_dashboard_and_no_http_api(cluster):
     ports = {s.getsockname()[1] for s in cluster.scheduler.http_server._sockets.values()}
     assert ports
     for port in ports:
-        for path in ('/status', '/info/main/workers.html', '/json/identity.json', '/health',
-                     '/metrics'):
+        for path in (
+            '/status',
+            '/info/main/workers.html',
+            '/json/identity.json',
+            '/health',
+            '/metrics',
+        ):
             with pytest.raises(urllib.error.HTTPError) as error:
                 urllib.request.urlopen(f'http://127.0.0.1:{port}{path}', timeout=10)
             assert error.value.code == 404, path
@@ -80,9 +87,20 @@ def test_a_remote_scheduler_needs_tls_credentials(tmp_path):
         scheduler_security('tls://127.0.0.1:8786')
     with pytest.raises(SweepClusterError, match='--tls-cert .*no such file'):
         scheduler_security('tls://127.0.0.1:8786', TlsFiles(SPEC, tmp_path / 'missing.pem'))
-    run = subprocess.run([str(TWIN), 'sweep', str(SPEC), '--out', str(tmp_path / 'out'),
-                          '--scheduler', 'tcp://127.0.0.1:8786'], capture_output=True,
-                         text=True, timeout=120)
+    run = subprocess.run(
+        [
+            str(TWIN),
+            'sweep',
+            str(SPEC),
+            '--out',
+            str(tmp_path / 'out'),
+            '--scheduler',
+            'tcp://127.0.0.1:8786',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 2
     lines = [ln for ln in run.stderr.splitlines() if not ln.startswith('[setup]')]
     assert len(lines) == 1 and 'tls://' in lines[0], run.stderr

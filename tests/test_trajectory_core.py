@@ -44,18 +44,30 @@ def _generators() -> dict[str, ReferenceGenerator]:
     qd, qdd = _given_states(5)
     times = np.array([0.7, 1.3, 0.4, 1.0])
     return {
-        'paper_point_to_point': ReferenceGenerator(ReferenceConfig(
-            np.vstack([np.zeros(6), TARGET]), segment_times_s=[1.5])),
-        'spline': ReferenceGenerator(ReferenceConfig(q, segment_times_s=times,
-                                                     start_time_s=0.25)),
-        'given': ReferenceGenerator(ReferenceConfig(
-            q, segment_times_s=times, waypoint_velocities_rad_s=qd,
-            waypoint_accelerations_rad_s2=qdd)),
-        'spline_time_scaled': ReferenceGenerator(ReferenceConfig(
-            q, max_velocity_rad_s=V_MAX, max_acceleration_rad_s2=A_MAX)),
-        'given_time_scaled': ReferenceGenerator(ReferenceConfig(
-            q, max_velocity_rad_s=V_MAX, max_acceleration_rad_s2=A_MAX,
-            waypoint_velocities_rad_s=0.3 * qd, waypoint_accelerations_rad_s2=0.3 * qdd)),
+        'paper_point_to_point': ReferenceGenerator(
+            ReferenceConfig(np.vstack([np.zeros(6), TARGET]), segment_times_s=[1.5])
+        ),
+        'spline': ReferenceGenerator(ReferenceConfig(q, segment_times_s=times, start_time_s=0.25)),
+        'given': ReferenceGenerator(
+            ReferenceConfig(
+                q,
+                segment_times_s=times,
+                waypoint_velocities_rad_s=qd,
+                waypoint_accelerations_rad_s2=qdd,
+            )
+        ),
+        'spline_time_scaled': ReferenceGenerator(
+            ReferenceConfig(q, max_velocity_rad_s=V_MAX, max_acceleration_rad_s2=A_MAX)
+        ),
+        'given_time_scaled': ReferenceGenerator(
+            ReferenceConfig(
+                q,
+                max_velocity_rad_s=V_MAX,
+                max_acceleration_rad_s2=A_MAX,
+                waypoint_velocities_rad_s=0.3 * qd,
+                waypoint_accelerations_rad_s2=0.3 * qdd,
+            )
+        ),
     }
 
 
@@ -63,6 +75,7 @@ GENERATORS = _generators()
 
 
 # -- quintic polynomials --------------------------------------------------------------------
+
 
 @pytest.mark.parametrize('seed', range(5))
 def test_quintic_meets_arbitrary_boundary_conditions_exactly(seed):
@@ -79,8 +92,9 @@ def test_rest_to_rest_quintic_is_the_papers_point_to_point_polynomial():
     # Eqs. (4)-(6): q = q0 + h (10 s^3 - 15 s^4 + 6 s^5), s = t / tf.
     h, T = TARGET, 1.5
     c = quintic_coefficients(0.1, 0, 0, 0.1 + h, 0, 0, T)
-    expected = np.column_stack([np.full(6, 0.1), np.zeros(6), np.zeros(6), 10 * h / T**3,
-                                -15 * h / T**4, 6 * h / T**5])
+    expected = np.column_stack(
+        [np.full(6, 0.1), np.zeros(6), np.zeros(6), 10 * h / T**3, -15 * h / T**4, 6 * h / T**5]
+    )
     np.testing.assert_allclose(c, expected, rtol=1e-14, atol=1e-15)
     peak_v, peak_a = peak_magnitudes(c, T)
     np.testing.assert_allclose(peak_v, 15 / 8 * np.abs(h) / T, rtol=1e-12)
@@ -116,8 +130,9 @@ def test_search_agrees_with_the_rest_to_rest_closed_form():
         return bool(np.all(peak_v <= V_MAX) and np.all(peak_a <= A_MAX))
 
     closed = rest_to_rest_duration(h, V_MAX, A_MAX)
-    expected = np.max(np.maximum(15 * np.abs(h) / (8 * V_MAX),
-                                 np.sqrt(10 * np.abs(h) / (np.sqrt(3) * A_MAX))))
+    expected = np.max(
+        np.maximum(15 * np.abs(h) / (8 * V_MAX), np.sqrt(10 * np.abs(h) / (np.sqrt(3) * A_MAX)))
+    )
     assert closed == pytest.approx(expected, rel=1e-15)
     assert shortest_duration(feasible, 1e-3, 1e3) == pytest.approx(closed, rel=1e-8)
 
@@ -141,16 +156,20 @@ def test_spline_is_c4_and_has_less_jerk_than_rest_at_every_waypoint():
     scale = np.abs(start).max(axis=(1, 2), keepdims=True)
     np.testing.assert_allclose(end / scale, start / scale, rtol=0, atol=1e-11)
     # Minimum integrated squared jerk: stopping at every waypoint costs more.
-    stop = ReferenceGenerator(ReferenceConfig(
-        gen.config.waypoints_rad, segment_times_s=gen.segment_times_s,
-        waypoint_velocities_rad_s=np.zeros_like(gen.config.waypoints_rad)))
+    stop = ReferenceGenerator(
+        ReferenceConfig(
+            gen.config.waypoints_rad,
+            segment_times_s=gen.segment_times_s,
+            waypoint_velocities_rad_s=np.zeros_like(gen.config.waypoints_rad),
+        )
+    )
     t = np.linspace(gen.start_time_s, gen.end_time_s, 40001)
     t_stop = t - gen.start_time_s
-    assert (np.sum(gen.jerk(t) ** 2, axis=0)
-            < np.sum(stop.jerk(t_stop) ** 2, axis=0)).all()
+    assert (np.sum(gen.jerk(t) ** 2, axis=0) < np.sum(stop.jerk(t_stop) ** 2, axis=0)).all()
 
 
 # -- the reference generator ----------------------------------------------------------------
+
 
 @pytest.mark.parametrize('name', GENERATORS)
 def test_waypoints_are_met_exactly_and_joined_c2(name):
@@ -159,18 +178,22 @@ def test_waypoints_are_met_exactly_and_joined_c2(name):
     np.testing.assert_allclose(q, gen.config.waypoints_rad, rtol=0, atol=1e-12)
     inner = slice(0, -1)  # the last knot starts the hold at rest
     np.testing.assert_allclose(qd[inner], gen.knot_velocities_rad_s[inner], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(qdd[inner], gen.knot_accelerations_rad_s2[inner], rtol=0,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        qdd[inner], gen.knot_accelerations_rad_s2[inner], rtol=0, atol=1e-12
+    )
     if gen.config.waypoint_velocities_rad_s is not None:
-        np.testing.assert_array_equal(gen.knot_velocities_rad_s,
-                                      gen.config.waypoint_velocities_rad_s)
+        np.testing.assert_array_equal(
+            gen.knot_velocities_rad_s, gen.config.waypoint_velocities_rad_s
+        )
     # Left limits at every knot: each segment at its end equals the next state exactly.
     left = polynomial_derivatives(gen.coefficients, gen.segment_times_s[:, None], 2)
-    right = np.stack([gen.config.waypoints_rad, gen.knot_velocities_rad_s,
-                      gen.knot_accelerations_rad_s2])[:, 1:]
+    right = np.stack(
+        [gen.config.waypoints_rad, gen.knot_velocities_rad_s, gen.knot_accelerations_rad_s2]
+    )[:, 1:]
     np.testing.assert_allclose(left, right, rtol=0, atol=1e-12)
     if np.all(gen.knot_velocities_rad_s[[0, -1]] == 0) and np.all(
-            gen.knot_accelerations_rad_s2[[0, -1]] == 0):
+        gen.knot_accelerations_rad_s2[[0, -1]] == 0
+    ):
         # At rest at both ends: the hold joins continuously as well.
         before = gen.derivatives(gen.start_time_s - 1e-3, 2)
         after = gen.derivatives(gen.end_time_s + 1e-3, 2)
@@ -222,8 +245,9 @@ def test_all_joints_share_the_segment_times():
     t = np.linspace(0, 1.5, 3001)
     q, _, _ = gen.sample(t)
     # Rest-to-rest: every joint follows the same normalised profile (synchronised).
-    np.testing.assert_allclose(q / TARGET, np.broadcast_to((q / TARGET)[:, :1], q.shape),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        q / TARGET, np.broadcast_to((q / TARGET)[:, :1], q.shape), rtol=0, atol=1e-12
+    )
 
 
 def test_seconds_from_stamp_is_correctly_rounded():
@@ -236,6 +260,7 @@ def test_seconds_from_stamp_is_correctly_rounded():
 
 # -- time scaling ---------------------------------------------------------------------------
 
+
 def _dense_peaks(gen: ReferenceGenerator) -> tuple[np.ndarray, np.ndarray]:
     t = np.linspace(gen.start_time_s, gen.end_time_s, 200001)
     _, qd, qdd = gen.sample(t)
@@ -244,17 +269,24 @@ def _dense_peaks(gen: ReferenceGenerator) -> tuple[np.ndarray, np.ndarray]:
 
 def _violates(gen: ReferenceGenerator, times: np.ndarray) -> bool:
     config = gen.config
-    shrunk = ReferenceConfig(config.waypoints_rad, segment_times_s=times,
-                             waypoint_velocities_rad_s=config.waypoint_velocities_rad_s,
-                             waypoint_accelerations_rad_s2=config.waypoint_accelerations_rad_s2)
+    shrunk = ReferenceConfig(
+        config.waypoints_rad,
+        segment_times_s=times,
+        waypoint_velocities_rad_s=config.waypoint_velocities_rad_s,
+        waypoint_accelerations_rad_s2=config.waypoint_accelerations_rad_s2,
+    )
     peak_v, peak_a = peak_magnitudes(ReferenceGenerator(shrunk).coefficients, times[:, None])
     return bool(np.any(peak_v > V_MAX) or np.any(peak_a > A_MAX))
 
 
 def test_point_to_point_time_scaling_is_the_closed_form_and_minimal():
-    gen = ReferenceGenerator(ReferenceConfig(np.vstack([np.zeros(6), TARGET]),
-                                             max_velocity_rad_s=V_MAX,
-                                             max_acceleration_rad_s2=A_MAX))
+    gen = ReferenceGenerator(
+        ReferenceConfig(
+            np.vstack([np.zeros(6), TARGET]),
+            max_velocity_rad_s=V_MAX,
+            max_acceleration_rad_s2=A_MAX,
+        )
+    )
     T = gen.segment_times_s[0]
     assert T == pytest.approx(rest_to_rest_duration(TARGET, V_MAX, A_MAX), rel=1e-12)
     peak_v, peak_a = _dense_peaks(gen)
@@ -287,25 +319,35 @@ def test_given_state_time_scaling_is_minimal_per_segment():
         assert _violates(gen, times), f'segment {i} could be 1 % shorter'
 
 
-@pytest.mark.parametrize('limits', [{'max_velocity_rad_s': V_MAX},
-                                    {'max_acceleration_rad_s2': A_MAX}])
+@pytest.mark.parametrize(
+    'limits', [{'max_velocity_rad_s': V_MAX}, {'max_acceleration_rad_s2': A_MAX}]
+)
 def test_time_scaling_with_one_kind_of_limit(limits):
     gen = ReferenceGenerator(ReferenceConfig(_path(4), **limits))
-    peak = gen.peak_velocity_rad_s if 'max_velocity_rad_s' in limits else (
-        gen.peak_acceleration_rad_s2)
+    peak = (
+        gen.peak_velocity_rad_s
+        if 'max_velocity_rad_s' in limits
+        else (gen.peak_acceleration_rad_s2)
+    )
     limit = next(iter(limits.values()))
     assert np.max(peak / limit) == pytest.approx(1.0, rel=1e-9)
 
 
 def test_explicit_times_that_meet_the_limits_are_kept():
     scaled = GENERATORS['spline_time_scaled']
-    kept = ReferenceGenerator(ReferenceConfig(
-        scaled.config.waypoints_rad, segment_times_s=1.01 * scaled.segment_times_s,
-        max_velocity_rad_s=V_MAX, max_acceleration_rad_s2=A_MAX))
+    kept = ReferenceGenerator(
+        ReferenceConfig(
+            scaled.config.waypoints_rad,
+            segment_times_s=1.01 * scaled.segment_times_s,
+            max_velocity_rad_s=V_MAX,
+            max_acceleration_rad_s2=A_MAX,
+        )
+    )
     np.testing.assert_array_equal(kept.segment_times_s, 1.01 * scaled.segment_times_s)
 
 
 # -- parameters -----------------------------------------------------------------------------
+
 
 def test_default_reference_file_is_the_paper_like_point_to_point_motion():
     flat = read_node_params([PAPER_PARAMS, REFERENCE_YAML], 'reference_node')
@@ -321,16 +363,24 @@ def test_default_reference_file_is_the_paper_like_point_to_point_motion():
 
 
 def _flat(**overrides) -> dict:
-    flat = {'reference.waypoints_rad': [0.0] * 6 + TARGET.tolist(),
-            'reference.segment_times_s': [1.5]}
+    flat = {
+        'reference.waypoints_rad': [0.0] * 6 + TARGET.tolist(),
+        'reference.segment_times_s': [1.5],
+    }
     flat.update({f'reference.{k}': v for k, v in overrides.items()})
     return {k: v for k, v in flat.items() if v is not None}
 
 
 def test_from_params_reads_flat_rows_limits_and_start_time():
-    config = ReferenceConfig.from_params(_flat(
-        waypoints_rad=[0.0] * 6 + TARGET.tolist() + [0.0] * 6, segment_times_s=None,
-        max_velocity_rad_s=[2.0], max_acceleration_rad_s2=A_MAX.tolist(), start_time_s=0.5))
+    config = ReferenceConfig.from_params(
+        _flat(
+            waypoints_rad=[0.0] * 6 + TARGET.tolist() + [0.0] * 6,
+            segment_times_s=None,
+            max_velocity_rad_s=[2.0],
+            max_acceleration_rad_s2=A_MAX.tolist(),
+            start_time_s=0.5,
+        )
+    )
     assert config.waypoints_rad.shape == (3, 6)
     np.testing.assert_array_equal(config.max_velocity_rad_s, np.full(6, 2.0))
     assert config.start_time_s == 0.5 and config.time_scaled
@@ -338,45 +388,81 @@ def test_from_params_reads_flat_rows_limits_and_start_time():
 
 
 BAD = {
-    'one waypoint': (_flat(waypoints_rad=[0.0] * 6, segment_times_s=[]),
-                     r"'reference.waypoints_rad': expected at least 2 waypoints"),
-    'joint count': (_flat(waypoints_rad=[0.0] * 13),
-                    r"'reference.waypoints_rad': expected rows of 6 .* found 13"),
-    'nan waypoint': (_flat(waypoints_rad=[0.0] * 6 + [0.1, np.nan, 0, 0, 0, 0]),
-                     r"'reference.waypoints_rad'\[7\]: expected a finite value, found nan"),
-    'time count': (_flat(segment_times_s=[1.0, 1.0]),
-                   r"'reference.segment_times_s': expected 1 durations for 2 waypoints"),
-    'zero time': (_flat(waypoints_rad=[0.0] * 18, segment_times_s=[1.0, 0.0]),
-                  r"'reference.segment_times_s'\[1\]: expected a duration > 0 s, found 0.0"),
-    'negative time': (_flat(segment_times_s=[-1.5]),
-                      r"'reference.segment_times_s'\[0\]: expected a duration > 0"),
-    'nan time': (_flat(segment_times_s=[np.nan]),
-                 r"'reference.segment_times_s'\[0\]: expected a finite value"),
+    'one waypoint': (
+        _flat(waypoints_rad=[0.0] * 6, segment_times_s=[]),
+        r"'reference.waypoints_rad': expected at least 2 waypoints",
+    ),
+    'joint count': (
+        _flat(waypoints_rad=[0.0] * 13),
+        r"'reference.waypoints_rad': expected rows of 6 .* found 13",
+    ),
+    'nan waypoint': (
+        _flat(waypoints_rad=[0.0] * 6 + [0.1, np.nan, 0, 0, 0, 0]),
+        r"'reference.waypoints_rad'\[7\]: expected a finite value, found nan",
+    ),
+    'time count': (
+        _flat(segment_times_s=[1.0, 1.0]),
+        r"'reference.segment_times_s': expected 1 durations for 2 waypoints",
+    ),
+    'zero time': (
+        _flat(waypoints_rad=[0.0] * 18, segment_times_s=[1.0, 0.0]),
+        r"'reference.segment_times_s'\[1\]: expected a duration > 0 s, found 0.0",
+    ),
+    'negative time': (
+        _flat(segment_times_s=[-1.5]),
+        r"'reference.segment_times_s'\[0\]: expected a duration > 0",
+    ),
+    'nan time': (
+        _flat(segment_times_s=[np.nan]),
+        r"'reference.segment_times_s'\[0\]: expected a finite value",
+    ),
     'no timing': (_flat(segment_times_s=None), r"'reference.segment_times_s': missing"),
-    'zero limit': (_flat(segment_times_s=None, max_velocity_rad_s=[0.0]),
-                   r"'reference.max_velocity_rad_s'\[0\]: expected a limit > 0, found 0.0"),
-    'negative limit': (_flat(max_acceleration_rad_s2=[1.0] * 5 + [-2.0]),
-                       r"'reference.max_acceleration_rad_s2'\[5\]: expected a limit > 0"),
-    'limit count': (_flat(max_velocity_rad_s=[1.0] * 5),
-                    r"'reference.max_velocity_rad_s': expected 6 values"),
-    'times beat limits': (_flat(max_velocity_rad_s=[0.5]),
-                          r"'reference.segment_times_s': segment 0, joint1: peak velocity "
-                          r'0.75 rad/s exceeds reference.max_velocity_rad_s = 0.5'),
-    'state beyond limit': (_flat(segment_times_s=None, max_velocity_rad_s=[1.0],
-                                 waypoint_velocities_rad_s=[0.0] * 11 + [1.5]),
-                           r"'reference.waypoint_velocities_rad_s': waypoint 1, joint6: "
-                           r'expected \|value\| <= 1 rad/s'),
-    'state shape': (_flat(waypoint_velocities_rad_s=[0.0] * 6),
-                    r"'reference.waypoint_velocities_rad_s': expected shape \(2, 6\)"),
-    'dwell scaled': (_flat(waypoints_rad=[0.0] * 12, segment_times_s=None,
-                           max_velocity_rad_s=[1.0]),
-                     r"'reference.waypoints_rad': waypoints 0 and 1 are equal"),
-    'negative start': (_flat(start_time_s=-1.0),
-                       r"'reference.start_time_s': expected a finite time >= 0 s"),
-    'not numbers': (_flat(segment_times_s=['soon']),
-                    r"'reference.segment_times_s': expected numbers"),
-    'duplicate names': ({**_flat(), 'joint_names': ['j'] * 6},
-                        r"'joint_names': expected distinct names"),
+    'zero limit': (
+        _flat(segment_times_s=None, max_velocity_rad_s=[0.0]),
+        r"'reference.max_velocity_rad_s'\[0\]: expected a limit > 0, found 0.0",
+    ),
+    'negative limit': (
+        _flat(max_acceleration_rad_s2=[1.0] * 5 + [-2.0]),
+        r"'reference.max_acceleration_rad_s2'\[5\]: expected a limit > 0",
+    ),
+    'limit count': (
+        _flat(max_velocity_rad_s=[1.0] * 5),
+        r"'reference.max_velocity_rad_s': expected 6 values",
+    ),
+    'times beat limits': (
+        _flat(max_velocity_rad_s=[0.5]),
+        r"'reference.segment_times_s': segment 0, joint1: peak velocity "
+        r'0.75 rad/s exceeds reference.max_velocity_rad_s = 0.5',
+    ),
+    'state beyond limit': (
+        _flat(
+            segment_times_s=None,
+            max_velocity_rad_s=[1.0],
+            waypoint_velocities_rad_s=[0.0] * 11 + [1.5],
+        ),
+        r"'reference.waypoint_velocities_rad_s': waypoint 1, joint6: "
+        r'expected \|value\| <= 1 rad/s',
+    ),
+    'state shape': (
+        _flat(waypoint_velocities_rad_s=[0.0] * 6),
+        r"'reference.waypoint_velocities_rad_s': expected shape \(2, 6\)",
+    ),
+    'dwell scaled': (
+        _flat(waypoints_rad=[0.0] * 12, segment_times_s=None, max_velocity_rad_s=[1.0]),
+        r"'reference.waypoints_rad': waypoints 0 and 1 are equal",
+    ),
+    'negative start': (
+        _flat(start_time_s=-1.0),
+        r"'reference.start_time_s': expected a finite time >= 0 s",
+    ),
+    'not numbers': (
+        _flat(segment_times_s=['soon']),
+        r"'reference.segment_times_s': expected numbers",
+    ),
+    'duplicate names': (
+        {**_flat(), 'joint_names': ['j'] * 6},
+        r"'joint_names': expected distinct names",
+    ),
 }
 
 

@@ -19,16 +19,18 @@ pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
 NODE = ROOT / 'ws/install/trajectory/lib/trajectory/reference_node'
 REFERENCE_YAML = ROOT / 'ws/src/trajectory/config/reference.yaml'
-QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST,
-                 reliability=ReliabilityPolicy.RELIABLE)
-TICK_NS = 3_000_000          # 3 ms apart: ticks 0..999 span the motion and the hold after it
-N_LOCKSTEP = 300             # one tick at a time, each answered before the next
-N_BURST = 700                # then the rest at once (the queues are 1000 deep)
+QOS = QoSProfile(
+    depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE
+)
+TICK_NS = 3_000_000  # 3 ms apart: ticks 0..999 span the motion and the hold after it
+N_LOCKSTEP = 300  # one tick at a time, each answered before the next
+N_BURST = 700  # then the rest at once (the queues are 1000 deep)
 DISCOVERY_TIMEOUT_S = 30.0
 
 
-def _start(param_files: list[Path], env: dict, tmp_path: Path, executable: Path = NODE
-           ) -> subprocess.Popen:
+def _start(
+    param_files: list[Path], env: dict, tmp_path: Path, executable: Path = NODE
+) -> subprocess.Popen:
     return start_node(executable, param_files, env, tmp_path)
 
 
@@ -44,28 +46,33 @@ def _tick(k: int) -> Clock:
 
 def test_every_clock_tick_gets_exactly_its_reference(ros_env, tmp_path):
     files = [PAPER_PARAMS, REFERENCE_YAML]
-    generator = ReferenceGenerator(ReferenceConfig.from_params(
-        read_node_params(files, 'reference_node')))
+    generator = ReferenceGenerator(
+        ReferenceConfig.from_params(read_node_params(files, 'reference_node'))
+    )
     received: list[JointTrajectory] = []
     with harness_node('test_clock_source') as (node, executor):
         clock = node.create_publisher(Clock, '/clock', QOS)
         sub = node.create_subscription(JointTrajectory, '/reference', received.append, QOS)
         process = _start(files, ros_env, tmp_path)
         try:
-            matched = spin_until(executor, lambda: clock.get_subscription_count() >= 1
-                                  and sub.get_publisher_count() >= 1, DISCOVERY_TIMEOUT_S,
-                                  process)
+            matched = spin_until(
+                executor,
+                lambda: clock.get_subscription_count() >= 1 and sub.get_publisher_count() >= 1,
+                DISCOVERY_TIMEOUT_S,
+                process,
+            )
             assert matched, f'no match; node stderr: {(tmp_path / "stderr").read_text()}'
             assert not received, 'published before the first tick'
             for k in range(N_LOCKSTEP):
                 clock.publish(_tick(k))
                 assert spin_until(executor, lambda k=k: len(received) == k + 1, 10.0), (
-                    f'tick {k}: {len(received)} references')
+                    f'tick {k}: {len(received)} references'
+                )
             for k in range(N_LOCKSTEP, N_LOCKSTEP + N_BURST):
                 clock.publish(_tick(k))
             total = N_LOCKSTEP + N_BURST
             assert spin_until(executor, lambda: len(received) >= total, 30.0), len(received)
-            spin_until(executor, lambda: False, 0.3)   # anything extra would arrive now
+            spin_until(executor, lambda: False, 0.3)  # anything extra would arrive now
         finally:
             code = _stop(process)
     stderr = (tmp_path / 'stderr').read_text()
@@ -81,24 +88,34 @@ def test_every_clock_tick_gets_exactly_its_reference(ros_env, tmp_path):
         # The point is at the stamp (standard meaning: header.stamp + time_from_start).
         assert (point.time_from_start.sec, point.time_from_start.nanosec) == (0, 0)
     t = seconds_from_stamp(stamps[:, 0], stamps[:, 1])
-    assert t[-1] > generator.end_time_s   # the hold after the motion is covered
-    for name, expected in zip(('positions', 'velocities', 'accelerations'),
-                              generator.sample(t), strict=True):
+    assert t[-1] > generator.end_time_s  # the hold after the motion is covered
+    for name, expected in zip(
+        ('positions', 'velocities', 'accelerations'), generator.sample(t), strict=True
+    ):
         got = np.array([getattr(m.points[0], name) for m in received])
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12, err_msg=name)
 
 
 BAD_FILES = {
-    'one waypoint': ('waypoints_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]',
-                     "'reference.waypoints_rad': expected at least 2 waypoints"),
-    'nan': ('waypoints_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, .nan, 0.0, 0.0, 0.0, 0.0]',
-            "'reference.waypoints_rad'[7]: expected a finite value, found nan"),
-    'times beat limits': ('max_velocity_rad_s: [0.5]',
-                          "'reference.segment_times_s': segment 0, joint1: peak velocity"),
+    'one waypoint': (
+        'waypoints_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]',
+        "'reference.waypoints_rad': expected at least 2 waypoints",
+    ),
+    'nan': (
+        'waypoints_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, .nan, 0.0, 0.0, 0.0, 0.0]',
+        "'reference.waypoints_rad'[7]: expected a finite value, found nan",
+    ),
+    'times beat limits': (
+        'max_velocity_rad_s: [0.5]',
+        "'reference.segment_times_s': segment 0, joint1: peak velocity",
+    ),
     'unparsable': ('waypoints_rad: [0.0, 1]', "Couldn't parse params file: '--params-file "),
-    'misspelt key': ('waypoint_rad: [0.0]', "key 'reference.waypoint_rad': not a parameter of "
-                                            "reference_node (did you mean "
-                                            "'reference.waypoints_rad'?)"),
+    'misspelt key': (
+        'waypoint_rad: [0.0]',
+        "key 'reference.waypoint_rad': not a parameter of "
+        'reference_node (did you mean '
+        "'reference.waypoints_rad'?)",
+    ),
 }
 
 
@@ -115,7 +132,7 @@ def test_bad_parameters_exit_2_with_one_line_and_publish_nothing(case, ros_env, 
         deadline = time.monotonic() + 30.0
         k = 0
         while process.poll() is None and time.monotonic() < deadline:
-            clock.publish(_tick(k))     # a started node would answer these
+            clock.publish(_tick(k))  # a started node would answer these
             k += 1
             executor.spin_once(timeout_sec=0.01)
         spin_until(executor, lambda: False, 0.3)
@@ -129,25 +146,28 @@ def test_bad_parameters_exit_2_with_one_line_and_publish_nothing(case, ros_env, 
     assert not received
 
 
-
 PLANT_NODE = ROOT / 'ws/install/twin_plant/lib/twin_plant/plant_node'
 PLANT_YAML = ROOT / 'ws/src/twin_plant/config/plant.yaml'
 PLANT_TICKS = 300
 
 
-@pytest.mark.skipif(not (PLANT_NODE.exists() and PLANT_YAML.exists()),
-                    reason='twin_plant plant_node not installed')
+@pytest.mark.skipif(
+    not (PLANT_NODE.exists() and PLANT_YAML.exists()), reason='twin_plant plant_node not installed'
+)
 def test_reference_answers_the_plants_clock(ros_env, tmp_path):
     """The real plant as the clock; the test stands in for the controller (zero torque)."""
     from sensor_msgs.msg import JointState
 
     run = tmp_path / 'run.yaml'
-    run.write_text('plant_node:\n  ros__parameters:\n    plant:\n'
-                   f'      end_time_s: {PLANT_TICKS * 0.001}\n'
-                   '      control_period_s: 0.001\n      wait_for_clock_subscribers: 2\n')
+    run.write_text(
+        'plant_node:\n  ros__parameters:\n    plant:\n'
+        f'      end_time_s: {PLANT_TICKS * 0.001}\n'
+        '      control_period_s: 0.001\n      wait_for_clock_subscribers: 2\n'
+    )
     files = [PAPER_PARAMS, PLANT_YAML, REFERENCE_YAML, run]
-    generator = ReferenceGenerator(ReferenceConfig.from_params(
-        read_node_params(files, 'reference_node')))
+    generator = ReferenceGenerator(
+        ReferenceConfig.from_params(read_node_params(files, 'reference_node'))
+    )
     clocks, references, states = [], [], {}
     (tmp_path / 'reference').mkdir()
     (tmp_path / 'plant').mkdir()
@@ -176,13 +196,17 @@ def test_reference_answers_the_plants_clock(ros_env, tmp_path):
         reference = _start(files, ros_env, tmp_path / 'reference')
         plant = None
         try:
-            assert spin_until(executor, lambda: sub.get_publisher_count() >= 1,
-                               DISCOVERY_TIMEOUT_S, reference)
-            plant = _start([PAPER_PARAMS, PLANT_YAML, run], ros_env, tmp_path / 'plant',
-                           PLANT_NODE)
+            assert spin_until(
+                executor, lambda: sub.get_publisher_count() >= 1, DISCOVERY_TIMEOUT_S, reference
+            )
+            plant = _start(
+                [PAPER_PARAMS, PLANT_YAML, run], ros_env, tmp_path / 'plant', PLANT_NODE
+            )
             done = spin_until(executor, lambda: len(references) >= PLANT_TICKS, 60.0, plant)
-            assert done, (f'{len(clocks)} ticks, {len(references)} references; plant: '
-                          f'{(tmp_path / "plant/stderr").read_text()}')
+            assert done, (
+                f'{len(clocks)} ticks, {len(references)} references; plant: '
+                f'{(tmp_path / "plant/stderr").read_text()}'
+            )
             spin_until(executor, lambda: False, 0.3)
         finally:
             if plant is not None:
@@ -194,7 +218,8 @@ def test_reference_answers_the_plants_clock(ros_env, tmp_path):
     assert [tuple(s) for s in stamps] == ticks
     assert ticks == [(0, k * 1_000_000) for k in range(PLANT_TICKS)]
     t = seconds_from_stamp(stamps[:, 0], stamps[:, 1])
-    for name, expected in zip(('positions', 'velocities', 'accelerations'),
-                              generator.sample(t), strict=True):
+    for name, expected in zip(
+        ('positions', 'velocities', 'accelerations'), generator.sample(t), strict=True
+    ):
         got = np.array([getattr(m.points[0], name) for m in references])
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12, err_msg=name)

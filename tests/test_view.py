@@ -33,10 +33,18 @@ pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 CHROMIUM = Path('/usr/bin/chromium')
 # Headless on a closed network: no background networking (else connections get refused),
 # software WebGL through SwiftShader (no GPU here).
-CHROMIUM_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
-                  '--no-first-run', '--disable-background-networking',
-                  '--disable-component-update', '--disable-sync', '--use-angle=swiftshader',
-                  '--enable-unsafe-swiftshader')
+CHROMIUM_FLAGS = (
+    '--headless',
+    '--no-sandbox',
+    '--disable-gpu',
+    '--disable-quic',
+    '--no-first-run',
+    '--disable-background-networking',
+    '--disable-component-update',
+    '--disable-sync',
+    '--use-angle=swiftshader',
+    '--enable-unsafe-swiftshader',
+)
 WINDOW = (1200, 800)
 # The 3D canvas between the plots panel (left, 420 px) and the control panel (right).
 SCENE_BOX = (440, 150, 800, 750)  # x0, y0, x1, y1 (above the axes gizmo)
@@ -81,8 +89,9 @@ def test_assembler_pairs_topics_by_stamp_and_drops_stale():
     assert a.add('disturbance', 1_000_000_000, np.full(6, 5.0)) is None
     t, q, theta, q_des, tau, tau_ext = a.add('reference', 1_000_000_000, np.full(6, 0.3))
     assert t == pytest.approx(1.0)
-    np.testing.assert_allclose([q[0], theta[0], q_des[0], tau[0], tau_ext[0]],
-                               [0.1, 0.2, 0.3, 2.0, 5.0])
+    np.testing.assert_allclose(
+        [q[0], theta[0], q_des[0], tau[0], tau_ext[0]], [0.1, 0.2, 0.3, 2.0, 5.0]
+    )
     assert a.add('joint_states', 1_000_000_000, js) is None  # that tick is done
     a.add('joint_states', 1_001_000_000, js)
     a.add('motor_states', 1_001_000_000, np.zeros(6))
@@ -120,15 +129,18 @@ def test_scene_kinematics_of_the_generated_urdf(structure):
     # Pitching joint 2 by 90 degrees lays links 2..6 along +x in the base frame.
     poses = arm.link_poses(np.r_[0.0, np.pi / 2, np.zeros(4)])
     X = poses['link6']
-    np.testing.assert_allclose(X[:3, 3], [sum(structure.link_length_m[1:5]), 0,
-                                          structure.link_length_m[0]], atol=1e-12)
+    np.testing.assert_allclose(
+        X[:3, 3], [sum(structure.link_length_m[1:5]), 0, structure.link_length_m[0]], atol=1e-12
+    )
     with pytest.raises(SceneError, match='q: expected 6 values'):
         arm.link_poses(np.zeros(5))
 
 
 def test_scene_rejects_bad_geometry_and_parses_primitives():
-    urdf = ('<robot name="r"><link name="a"><visual><origin xyz="0 0 1"/><geometry>'
-            '<box size="1 2 3"/></geometry></visual></link></robot>')
+    urdf = (
+        '<robot name="r"><link name="a"><visual><origin xyz="0 0 1"/><geometry>'
+        '<box size="1 2 3"/></geometry></visual></link></robot>'
+    )
     (visual,) = parse_visuals(urdf)
     assert visual.shape == 'box' and visual.size == (1, 2, 3)
     np.testing.assert_allclose(visual.X_link_visual[:3, 3], [0, 0, 1])
@@ -145,9 +157,13 @@ def test_rotations(axis):
     np.testing.assert_allclose(R @ [0, 0, 1], axis, atol=1e-12)
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
     w, x, y, z = rotation_to_wxyz(R)
-    R_back = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                       [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                       [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    R_back = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     np.testing.assert_allclose(R_back, R, atol=1e-12)
 
 
@@ -156,7 +172,7 @@ def test_deflection_scale_and_pose():
     from twin_analysis.view.server import auto_deflection_scale
 
     np.testing.assert_allclose(deflected_pose(np.ones(6), np.full(6, 1.01), 100.0), 2.0)
-    assert auto_deflection_scale(np.full(6, 3e-4)) == 1000.0   # gravity-sized: x1000 (max)
+    assert auto_deflection_scale(np.full(6, 3e-4)) == 1000.0  # gravity-sized: x1000 (max)
     assert auto_deflection_scale(np.r_[0.12, np.zeros(5)]) == 2.0  # 10 N m on K = 85 N m/rad
     assert auto_deflection_scale(np.zeros(6)) == 1000.0
     check_loopback('127.0.0.1')
@@ -167,19 +183,25 @@ def test_deflection_scale_and_pose():
 
 
 def test_view_refuses_a_non_loopback_host():
-    run = subprocess.run([str(TWIN), 'view', '--host', '0.0.0.0', '--port', '8999'],
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [str(TWIN), 'view', '--host', '0.0.0.0', '--port', '8999'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 2
     assert "host: expected a loopback address (127.0.0.1), found '0.0.0.0'" in run.stderr
 
 
 def test_cores_import_without_rclpy():
-    code = ('import sys; sys.modules["rclpy"] = None\n'
-            'import twin_analysis.view.frames, twin_analysis.view.scene, '
-            'twin_analysis.view.bag_source\n'
-            'loaded = [m for m, mod in sys.modules.items() if mod is not None\n'
-            '          and m.startswith(("rclpy", "sensor_msgs", "std_msgs", "viser"))]\n'
-            'assert not loaded, loaded')
+    code = (
+        'import sys; sys.modules["rclpy"] = None\n'
+        'import twin_analysis.view.frames, twin_analysis.view.scene, '
+        'twin_analysis.view.bag_source\n'
+        'loaded = [m for m, mod in sys.modules.items() if mod is not None\n'
+        '          and m.startswith(("rclpy", "sensor_msgs", "std_msgs", "viser"))]\n'
+        'assert not loaded, loaded'
+    )
     run = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
 
@@ -196,12 +218,28 @@ def bag(env, tmp_path_factory) -> Path:
     """A short disturbance run: the quintic move, and 10 N m on joint 2 from t = 1 s."""
     root = tmp_path_factory.mktemp('view')
     early = root / 'early_disturbance.yaml'
-    early.write_text('twin_launch:\n  ros__parameters:\n'
-                     f'    launch.disturbance.start_s: {DISTURBANCE_AT_S}\n')
+    early.write_text(
+        f'twin_launch:\n  ros__parameters:\n    launch.disturbance.start_s: {DISTURBANCE_AT_S}\n'
+    )
     path = root / 'bag'
-    run = subprocess.run([str(TWIN), 'launch', '--duration', str(RUN_S), '--scenario',
-                          'disturbance', '--param-file', str(early), '--record', str(path)],
-                         env=env, capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [
+            str(TWIN),
+            'launch',
+            '--duration',
+            str(RUN_S),
+            '--scenario',
+            'disturbance',
+            '--param-file',
+            str(early),
+            '--record',
+            str(path),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     return path
 
@@ -229,8 +267,13 @@ def test_live_source_receives_a_replayed_bag(env, bag, monkeypatch):
         # Looped, as discovery may take longer than one pass; no --wait-subscribers (the view
         # does not subscribe to every recorded topic; best-effort ticks sent before
         # discovery completes are simply not seen).
-        replay = subprocess.Popen([str(TWIN), 'replay', str(bag), '--loop'], env=env,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        replay = subprocess.Popen(
+            [str(TWIN), 'replay', str(bag), '--loop'],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         try:
             deadline = time.monotonic() + 90
             # Until one pass arrived mostly complete (a pass that restarts at t = 0 starts a
@@ -283,9 +326,18 @@ class _Chromium:
         from websockets.sync.client import connect
 
         self.process = subprocess.Popen(
-            [str(CHROMIUM), *CHROMIUM_FLAGS, f'--user-data-dir={profile}',
-             f'--window-size={WINDOW[0]},{WINDOW[1]}', '--remote-debugging-port=0',
-             'about:blank'], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            [
+                str(CHROMIUM),
+                *CHROMIUM_FLAGS,
+                f'--user-data-dir={profile}',
+                f'--window-size={WINDOW[0]},{WINDOW[1]}',
+                '--remote-debugging-port=0',
+                'about:blank',
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         port = None
         for line in self.process.stderr:
             match = re.search(r'DevTools listening on ws://127\.0\.0\.1:(\d+)/', line)
@@ -297,8 +349,13 @@ class _Chromium:
         page = next(t for t in targets if t['type'] == 'page')
         self._ws = connect(page['webSocketDebuggerUrl'], max_size=None, open_timeout=30)
         self._id = 0
-        self.call('Emulation.setDeviceMetricsOverride', width=WINDOW[0], height=WINDOW[1],
-                  deviceScaleFactor=1, mobile=False)
+        self.call(
+            'Emulation.setDeviceMetricsOverride',
+            width=WINDOW[0],
+            height=WINDOW[1],
+            deviceScaleFactor=1,
+            mobile=False,
+        )
 
     def call(self, method: str, **params):
         self._id += 1
@@ -310,14 +367,17 @@ class _Chromium:
                 return reply['result']
 
     def evaluate(self, expression: str):
-        return self.call('Runtime.evaluate', expression=expression,
-                         returnByValue=True)['result'].get('value')
+        return self.call('Runtime.evaluate', expression=expression, returnByValue=True)[
+            'result'
+        ].get('value')
 
     def close_notifications(self) -> int:
         """Dismiss viser's notices ("Software WebGL rendering detected" covers the scene)."""
-        return self.evaluate("(() => { const b = [...document.querySelectorAll("
-                             "'.mantine-Notification-root button')]; b.forEach(x => x.click());"
-                             " return b.length; })()")
+        return self.evaluate(
+            '(() => { const b = [...document.querySelectorAll('
+            "'.mantine-Notification-root button')]; b.forEach(x => x.click());"
+            ' return b.length; })()'
+        )
 
     def screenshot(self) -> np.ndarray:
         from PIL import Image
@@ -338,9 +398,11 @@ def _masks(image: np.ndarray) -> dict[str, np.ndarray]:
     """Pixels of the arm's blue, the disturbance red, the deflection orange; scene region."""
     x0, y0, x1, y1 = SCENE_BOX
     r, g, b = (image[y0:y1, x0:x1, c] for c in range(3))
-    return {'blue': (b > 150) & (b > r + 60) & (b > g + 30),
-            'red': (r > 150) & (r > g + 60) & (np.abs(g - b) < 40),
-            'orange': (r > 180) & (g > b + 30) & (r > g + 20)}
+    return {
+        'blue': (b > 150) & (b > r + 60) & (b > g + 30),
+        'red': (r > 150) & (r > g + 60) & (np.abs(g - b) < 40),
+        'orange': (r > 180) & (g > b + 30) & (r > g + 20),
+    }
 
 
 def _render(browser: _Chromium, url: str, timeout_s: float = 90) -> np.ndarray:
@@ -352,18 +414,37 @@ def _render(browser: _Chromium, url: str, timeout_s: float = 90) -> np.ndarray:
         time.sleep(1.0)
         browser.close_notifications()
         image = browser.screenshot()
-        if _masks(image)['blue'].sum() > 500 and previous is not None \
-                and np.abs(image - previous).max() == 0:
+        if (
+            _masks(image)['blue'].sum() > 500
+            and previous is not None
+            and np.abs(image - previous).max() == 0
+        ):
             return image
         previous = image
-    raise AssertionError(f'{url}: the arm was not drawn within {timeout_s} s '
-                         f'({_masks(previous)["blue"].sum()} blue pixels)')
+    raise AssertionError(
+        f'{url}: the arm was not drawn within {timeout_s} s '
+        f'({_masks(previous)["blue"].sum()} blue pixels)'
+    )
 
 
 def _start_view(bag: Path, port: int, t_s: float, env) -> subprocess.Popen:
-    return subprocess.Popen([str(TWIN), 'view', '--bag', str(bag), '--port', str(port),
-                             '--start-time', str(t_s), '--paused'], env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            str(TWIN),
+            'view',
+            '--bag',
+            str(bag),
+            '--port',
+            str(port),
+            '--start-time',
+            str(t_s),
+            '--paused',
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_listening(process: subprocess.Popen, port: int, timeout_s: float = 120) -> None:
@@ -374,12 +455,14 @@ def _wait_listening(process: subprocess.Popen, port: int, timeout_s: float = 120
         time.sleep(0.2)
 
 
-@pytest.mark.skipif(not CHROMIUM.exists(),
-                    reason='needs /usr/bin/chromium (scripts/setup as root)')
+@pytest.mark.skipif(
+    not CHROMIUM.exists(), reason='needs /usr/bin/chromium (scripts/setup as root)'
+)
 def test_view_page_draws_the_arm_moving_on_loopback_only(bag, env, tmp_path):
     ports = (_free_port(), _free_port())
-    views = [_start_view(bag, port, t, env)
-             for port, t in zip(ports, (T_EARLY, T_LATE), strict=True)]
+    views = [
+        _start_view(bag, port, t, env) for port, t in zip(ports, (T_EARLY, T_LATE), strict=True)
+    ]
     browser = None
     try:
         for view, port in zip(views, ports, strict=True):
@@ -419,7 +502,10 @@ def test_view_page_draws_the_arm_moving_on_loopback_only(bag, env, tmp_path):
     assert np.abs(early[y0:y1, x0:x1] - late[y0:y1, x0:x1]).mean() > 1.0, tmp_path
     # The disturbance (from t = 1 s) is marked in red only in the late frame.
     assert m_early['red'].sum() < 50 < 300 < m_late['red'].sum(), (
-        m_early['red'].sum(), m_late['red'].sum(), tmp_path)
+        m_early['red'].sum(),
+        m_late['red'].sum(),
+        tmp_path,
+    )
 
 
 def test_write_tf_chains_to_the_view_kinematics(bag, tmp_path):
@@ -429,26 +515,32 @@ def test_write_tf_chains_to_the_view_kinematics(bag, tmp_path):
     from twin_bringup.bag import bag_info, read_messages
 
     out = tmp_path / 'with_tf'
-    run = subprocess.run([str(TWIN), 'view', '--bag', str(bag), '--write-tf', str(out),
-                          '--tf-rate', '50'], capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [str(TWIN), 'view', '--bag', str(bag), '--write-tf', str(out), '--tf-rate', '50'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 0, run.stderr
     counts = {t.name: t.count for t in bag_info(out).topics}
-    original = {t.name: t.count for t in bag_info(bag).topics
-                if t.name not in ('/tf', '/tf_static')}  # the recorder's, at every tick
+    original = {
+        t.name: t.count for t in bag_info(bag).topics if t.name not in ('/tf', '/tf_static')
+    }  # the recorder's, at every tick
     assert {k: v for k, v in counts.items() if k in original} == original
     assert counts['/tf'] == round(RUN_S * 50) and counts['/tf_static'] == 1
     arm = ArmKinematics(robot_description_from_bag(bag))
     frames = frames_from_bag(bag)
-    stamp, msg = next((ts, m) for _t, ts, m in read_messages(out, ['/tf'])
-                      if ts >= 1_000_000_000)
+    stamp, msg = next((ts, m) for _t, ts, m in read_messages(out, ['/tf']) if ts >= 1_000_000_000)
     X_world = {'base_link': np.eye(4)}
     for tf in msg.transforms:  # parent before child along the chain
         r, t = tf.transform.rotation, tf.transform.translation
         X = np.eye(4)
         w, x, y, z = r.w, r.x, r.y, r.z
-        X[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]
+        X[:3, :3] = [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
         X[:3, 3] = [t.x, t.y, t.z]
         X_world[tf.child_frame_id] = X_world[tf.header.frame_id] @ X
     expected = arm.link_poses(frames.q[frames.index_at(stamp / 1e9)])

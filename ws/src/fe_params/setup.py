@@ -1,4 +1,3 @@
-
 from setuptools import find_packages, setup
 
 package_name = 'fe_params'
@@ -18,7 +17,6 @@ setup(
     description='Structure to parameters',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [
-        ],
+        'console_scripts': [],
     },
 )

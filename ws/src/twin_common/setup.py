@@ -1,4 +1,3 @@
-
 from setuptools import find_packages, setup
 
 package_name = 'twin_common'
@@ -18,7 +17,6 @@ setup(
     description='Common base of the twin',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [
-        ],
+        'console_scripts': [],
     },
 )

@@ -21,8 +21,15 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 # ANSYS ANTYPE codes as stored in the result header key 'kan'.
-ANALYSIS_TYPES = {0: 'static', 1: 'buckling', 2: 'modal', 3: 'harmonic', 4: 'transient',
-                  7: 'substructuring', 8: 'spectrum'}
+ANALYSIS_TYPES = {
+    0: 'static',
+    1: 'buckling',
+    2: 'modal',
+    3: 'harmonic',
+    4: 'transient',
+    7: 'substructuring',
+    8: 'spectrum',
+}
 MODAL = 2
 
 
@@ -67,10 +74,14 @@ class AnsysModes:
     n_constrained_dofs: int
 
     def to_json(self) -> dict:
-        return {'source': self.source, 'kind': self.kind,
-                'frequencies_hz': [float(f) for f in self.frequencies_hz],
-                'rigid_body_modes': self.rigid_body_modes, 'n_dofs': self.n_dofs,
-                'n_constrained_dofs': self.n_constrained_dofs}
+        return {
+            'source': self.source,
+            'kind': self.kind,
+            'frequencies_hz': [float(f) for f in self.frequencies_hz],
+            'rigid_body_modes': self.rigid_body_modes,
+            'n_dofs': self.n_dofs,
+            'n_constrained_dofs': self.n_constrained_dofs,
+        }
 
 
 def _open(path: str | Path, expected: str):
@@ -82,8 +93,10 @@ def _open(path: str | Path, expected: str):
     try:
         return mapdl_reader.read_binary(str(path))
     except Exception as exc:  # the reader raises assorted types on foreign files
-        raise AnsysImportError(f'{path}: expected an ANSYS {expected} file, cannot read it '
-                               f'({type(exc).__name__}: {exc})') from None
+        raise AnsysImportError(
+            f'{path}: expected an ANSYS {expected} file, cannot read it '
+            f'({type(exc).__name__}: {exc})'
+        ) from None
 
 
 def analysis_type(path: str | Path) -> str:
@@ -91,8 +104,10 @@ def analysis_type(path: str | Path) -> str:
     result = _open(path, 'result (.rst)')
     header = getattr(result, '_resultheader', None)
     if header is None or 'kan' not in header:
-        raise AnsysImportError(f'{path}: expected an ANSYS result (.rst) file with an '
-                               f'analysis-type header, found {type(result).__name__}')
+        raise AnsysImportError(
+            f'{path}: expected an ANSYS result (.rst) file with an '
+            f'analysis-type header, found {type(result).__name__}'
+        )
     code = int(header['kan'])
     return ANALYSIS_TYPES.get(code, f'ANTYPE {code}')
 
@@ -110,23 +125,39 @@ def read_rst_modes(path: str | Path) -> AnsysModes:
     result = _open(path, 'result (.rst)')
     header = getattr(result, '_resultheader', None)
     if header is None or 'kan' not in header:
-        raise AnsysImportError(f'{path}: expected an ANSYS result (.rst) file, found '
-                               f'{type(result).__name__}')
+        raise AnsysImportError(
+            f'{path}: expected an ANSYS result (.rst) file, found {type(result).__name__}'
+        )
     code = int(header['kan'])
     if code != MODAL:
         raise AnsysImportError(
             f'{path}: expected a modal analysis (ANTYPE {MODAL}), found '
-            f'{ANALYSIS_TYPES.get(code, "unknown")} (ANTYPE {code})')
+            f'{ANALYSIS_TYPES.get(code, "unknown")} (ANTYPE {code})'
+        )
     freqs = np.asarray(result.time_values, dtype=float)
     node_ids = np.asarray(result.mesh.nnum, dtype=np.int64)
-    shapes = np.stack([np.asarray(result.nodal_displacement(i)[1], dtype=float)[:, :3]
-                       for i in range(result.nsets)], axis=2)
-    materials = {int(k): {str(n): float(v) for n, v in m.items()}
-                 for k, m in result.materials.items()}
-    return AnsysModes(source=str(path), kind='rst', frequencies_hz=freqs, rigid_body_modes=0,
-                      node_ids=node_ids, nodes=np.asarray(result.mesh.nodes, dtype=float),
-                      shapes=shapes, materials=materials, n_dofs=int(3 * node_ids.size),
-                      n_constrained_dofs=0)
+    shapes = np.stack(
+        [
+            np.asarray(result.nodal_displacement(i)[1], dtype=float)[:, :3]
+            for i in range(result.nsets)
+        ],
+        axis=2,
+    )
+    materials = {
+        int(k): {str(n): float(v) for n, v in m.items()} for k, m in result.materials.items()
+    }
+    return AnsysModes(
+        source=str(path),
+        kind='rst',
+        frequencies_hz=freqs,
+        rigid_body_modes=0,
+        node_ids=node_ids,
+        nodes=np.asarray(result.mesh.nodes, dtype=float),
+        shapes=shapes,
+        materials=materials,
+        n_dofs=int(3 * node_ids.size),
+        n_constrained_dofs=0,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,13 +192,15 @@ def read_full(path: str | Path) -> AnsysMatrices:
     path = Path(path)
     full = _open(path, 'full (.full)')
     if not hasattr(full, 'load_km'):
-        raise AnsysImportError(f'{path}: expected an ANSYS .full file with K and M, found '
-                               f'{type(full).__name__}')
+        raise AnsysImportError(
+            f'{path}: expected an ANSYS .full file with K and M, found {type(full).__name__}'
+        )
     try:
         dof_ref, k, m = full.load_km(sort=True)
     except Exception as exc:
-        raise AnsysImportError(f'{path}: cannot read K and M ({type(exc).__name__}: '
-                               f'{exc})') from None
+        raise AnsysImportError(
+            f'{path}: cannot read K and M ({type(exc).__name__}: {exc})'
+        ) from None
     if k is None or m is None:
         raise AnsysImportError(f'{path}: expected both stiffness and mass matrices')
     k = sp.csr_matrix(k)
@@ -176,8 +209,9 @@ def read_full(path: str | Path) -> AnsysMatrices:
     k = (k + sp.triu(k, 1).T).tocsr()
     m = (m + sp.triu(m, 1).T).tocsr()
     constrained = (k.diagonal() == 0) & (m.diagonal() == 0)
-    return AnsysMatrices(stiffness=k, mass=m, dof_ref=np.asarray(dof_ref),
-                         constrained=constrained, source=str(path))
+    return AnsysMatrices(
+        stiffness=k, mass=m, dof_ref=np.asarray(dof_ref), constrained=constrained, source=str(path)
+    )
 
 
 def full_modes(path: str | Path, n_modes: int = 10) -> AnsysModes:
@@ -196,24 +230,43 @@ def full_modes(path: str | Path, n_modes: int = 10) -> AnsysModes:
     mats = read_full(path)
     free = np.flatnonzero(~mats.constrained)
     if not 1 <= int(n_modes) < free.size - 7:
-        raise AnsysImportError(f'{path}: n_modes: expected 1..{free.size - 8}, found '
-                               f'{n_modes}')
+        raise AnsysImportError(f'{path}: n_modes: expected 1..{free.size - 8}, found {n_modes}')
     kff = mats.stiffness[free][:, free].tocsc()
     mff = mats.mass[free][:, free].tocsc()
     dm = mff.diagonal()
     sigma = -1e-7 * float(np.median(kff.diagonal()[dm > 0] / dm[dm > 0]))
-    lu = spla.splu((kff - sigma * mff).tocsc(), permc_spec='MMD_AT_PLUS_A',
-                   diag_pivot_thresh=0.0, options={'SymmetricMode': True})
+    lu = spla.splu(
+        (kff - sigma * mff).tocsc(),
+        permc_spec='MMD_AT_PLUS_A',
+        diag_pivot_thresh=0.0,
+        options={'SymmetricMode': True},
+    )
     op = spla.LinearOperator(kff.shape, matvec=lu.solve, dtype=float)
-    lam = np.sort(spla.eigsh(kff, k=int(n_modes) + 6, M=mff, sigma=sigma, OPinv=op,
-                             return_eigenvectors=False, tol=1e-10))
+    lam = np.sort(
+        spla.eigsh(
+            kff,
+            k=int(n_modes) + 6,
+            M=mff,
+            sigma=sigma,
+            OPinv=op,
+            return_eigenvectors=False,
+            tol=1e-10,
+        )
+    )
     rigid = lam < 1e-3 * abs(sigma)
-    elastic = lam[~rigid][:int(n_modes)]
-    return AnsysModes(source=str(path), kind='full',
-                      frequencies_hz=np.sqrt(elastic) / (2 * np.pi),
-                      rigid_body_modes=int(rigid.sum()), node_ids=None, nodes=None,
-                      shapes=None, materials={}, n_dofs=int(mats.constrained.size),
-                      n_constrained_dofs=int(mats.constrained.sum()))
+    elastic = lam[~rigid][: int(n_modes)]
+    return AnsysModes(
+        source=str(path),
+        kind='full',
+        frequencies_hz=np.sqrt(elastic) / (2 * np.pi),
+        rigid_body_modes=int(rigid.sum()),
+        node_ids=None,
+        nodes=None,
+        shapes=None,
+        materials={},
+        n_dofs=int(mats.constrained.size),
+        n_constrained_dofs=int(mats.constrained.sum()),
+    )
 
 
 def import_modes(path: str | Path, n_modes: int = 10) -> AnsysModes:

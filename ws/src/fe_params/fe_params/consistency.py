@@ -149,89 +149,146 @@ def check_paper(flat: Mapping[str, Any], origin: str = '<params>') -> PaperCheck
     gh = pin.computeGeneralizedGravity(model, data, q_h).copy()
     pin.computeJointJacobians(model, data, q_h)
     pin.framesForwardKinematics(model, data, q_h)
-    jac = pin.getFrameJacobian(model, data, model.getFrameId(TOOL_FRAME),
-                               pin.LOCAL_WORLD_ALIGNED)
+    jac = pin.getFrameJacobian(model, data, model.getFrameId(TOOL_FRAME), pin.LOCAL_WORLD_ALIGNED)
     load_h = jac[:3].T @ np.array([0.0, 0.0, -tip_load])
 
     f = []
     rel_k = _rel(k_table3, k_printed)
     pi6 = np.pi / 6
     near_pi6 = np.flatnonzero(np.abs(np.abs(rotation_implied) - pi6) < 1e-3 * pi6)
-    f.append(Finding(
-        'table3_vs_K', 'Table 3 T/Δθ (eq. 27) vs printed K [N m/rad]',
-        _fmt(k_printed), _fmt(k_table3), bool(np.any(rel_k > MATCH_RTOL)),
-        f'differs by {_fmt(100 * rel_k, 3)} %; signs follow Table 3. T_i/K_i = '
-        f'{_fmt(rotation_implied, 4)} rad: joints '
-        f'{", ".join(str(i + 1) for i in near_pi6)} give π/6 = 0.5236 rad (30°) within '
-        f"0.1 %, i.e. the printed K were computed with a 30° rotation, not with Table 3's "
-        f'angles' + ('' if 5 in near_pi6 else f'; K6 fits neither (T6/K6 = '
-                     f'{rotation_implied[5]:.4g} rad, T6/(π/6) = {torque[5] / pi6:.4g} N m/rad)')))
-    f.append(Finding(
-        'rayleigh_alpha', 'Rayleigh α from ω1, ω2, ξ (eq. 30, closed form) [1/s]',
-        _fmt(alpha_p), _fmt(rayleigh.alpha_per_s),
-        bool(_rel(alpha_p, rayleigh.alpha_per_s) > MATCH_RTOL),
-        f'α = 2ξω1ω2/(ω1+ω2) for ξ1 = ξ2 = {xi[0]:g}, ω = {_fmt(omega[:2])} rad/s; the '
-        f'printed value is {rayleigh.alpha_per_s / max(alpha_p, 1e-300):.3g} times smaller'))
-    f.append(Finding(
-        'rayleigh_beta', 'Rayleigh β (eq. 30, closed form) [s]', _fmt(beta_p, 5),
-        _fmt(rayleigh.beta_s), bool(_rel(beta_p, rayleigh.beta_s) > MATCH_RTOL),
-        f'β = 2ξ/(ω1+ω2); the printed β is {beta_p / rayleigh.beta_s:.4g} times larger. '
-        f'With the printed α, β eq. 30 gives ξ = {_fmt(xi_printed, 4)} at ω1, ω2, '
-        f'not {xi[0]:g}'))
-    f.append(Finding(
-        'damping_vs_betaK', 'printed D vs printed β·K (eq. 29, α = 0) [N m s/rad]',
-        _fmt(d_printed, 3), _fmt(beta_p * k_printed, 3),
-        bool(np.any(_rel(beta_p * k_printed, d_printed) > 0.02)),
-        f'D_i/K_i = {_fmt(beta_d, 4)} s: the printed D is β_printed·K (to the printed '
-        f'rounding), so it carries the β error'))
-    f.append(Finding(
-        'damping_ratio_implied', 'damping ratio the printed D implies at ω1 (ξ = βω1/2)',
-        _fmt(xi[0]), _fmt(xi_d, 3), bool(np.any(_rel(xi_d, xi[0]) > MATCH_RTOL)),
-        f'the stated target is ξ = {xi[0]:g}; as one-DOF joint oscillators (J, K, D '
-        f'printed) ζ_i = D/(2√(KJ)) = {_fmt(zeta_joint, 3)}: every joint is heavily '
-        f'over-damped'))
+    f.append(
+        Finding(
+            'table3_vs_K',
+            'Table 3 T/Δθ (eq. 27) vs printed K [N m/rad]',
+            _fmt(k_printed),
+            _fmt(k_table3),
+            bool(np.any(rel_k > MATCH_RTOL)),
+            f'differs by {_fmt(100 * rel_k, 3)} %; signs follow Table 3. T_i/K_i = '
+            f'{_fmt(rotation_implied, 4)} rad: joints '
+            f'{", ".join(str(i + 1) for i in near_pi6)} give π/6 = 0.5236 rad (30°) within '
+            f"0.1 %, i.e. the printed K were computed with a 30° rotation, not with Table 3's "
+            f'angles'
+            + (
+                ''
+                if 5 in near_pi6
+                else f'; K6 fits neither (T6/K6 = '
+                f'{rotation_implied[5]:.4g} rad, T6/(π/6) = {torque[5] / pi6:.4g} N m/rad)'
+            ),
+        )
+    )
+    f.append(
+        Finding(
+            'rayleigh_alpha',
+            'Rayleigh α from ω1, ω2, ξ (eq. 30, closed form) [1/s]',
+            _fmt(alpha_p),
+            _fmt(rayleigh.alpha_per_s),
+            bool(_rel(alpha_p, rayleigh.alpha_per_s) > MATCH_RTOL),
+            f'α = 2ξω1ω2/(ω1+ω2) for ξ1 = ξ2 = {xi[0]:g}, ω = {_fmt(omega[:2])} rad/s; the '
+            f'printed value is {rayleigh.alpha_per_s / max(alpha_p, 1e-300):.3g} times smaller',
+        )
+    )
+    f.append(
+        Finding(
+            'rayleigh_beta',
+            'Rayleigh β (eq. 30, closed form) [s]',
+            _fmt(beta_p, 5),
+            _fmt(rayleigh.beta_s),
+            bool(_rel(beta_p, rayleigh.beta_s) > MATCH_RTOL),
+            f'β = 2ξ/(ω1+ω2); the printed β is {beta_p / rayleigh.beta_s:.4g} times larger. '
+            f'With the printed α, β eq. 30 gives ξ = {_fmt(xi_printed, 4)} at ω1, ω2, '
+            f'not {xi[0]:g}',
+        )
+    )
+    f.append(
+        Finding(
+            'damping_vs_betaK',
+            'printed D vs printed β·K (eq. 29, α = 0) [N m s/rad]',
+            _fmt(d_printed, 3),
+            _fmt(beta_p * k_printed, 3),
+            bool(np.any(_rel(beta_p * k_printed, d_printed) > 0.02)),
+            f'D_i/K_i = {_fmt(beta_d, 4)} s: the printed D is β_printed·K (to the printed '
+            f'rounding), so it carries the β error',
+        )
+    )
+    f.append(
+        Finding(
+            'damping_ratio_implied',
+            'damping ratio the printed D implies at ω1 (ξ = βω1/2)',
+            _fmt(xi[0]),
+            _fmt(xi_d, 3),
+            bool(np.any(_rel(xi_d, xi[0]) > MATCH_RTOL)),
+            f'the stated target is ξ = {xi[0]:g}; as one-DOF joint oscillators (J, K, D '
+            f'printed) ζ_i = D/(2√(KJ)) = {_fmt(zeta_joint, 3)}: every joint is heavily '
+            f'over-damped',
+        )
+    )
     rel_j = _rel(inertia.inertia_kgm2, j_printed)
-    f.append(Finding(
-        'inertia_eq28', 'J from eq. 28 (Tables 1, 4, q = 0 kinematics) vs printed J [kg m²]',
-        _fmt(j_printed), _fmt(inertia.inertia_kgm2),
-        bool(np.any(rel_j > MATCH_RTOL)),
-        f"ratio eq.28/printed = {_fmt(inertia.inertia_kgm2 / j_printed, 3)}; the paper's "
-        f'axes and distances d_k are unknown (Figure 1 unavailable), so the kinematic '
-        f'assumptions of robot_description.py enter here'))
+    f.append(
+        Finding(
+            'inertia_eq28',
+            'J from eq. 28 (Tables 1, 4, q = 0 kinematics) vs printed J [kg m²]',
+            _fmt(j_printed),
+            _fmt(inertia.inertia_kgm2),
+            bool(np.any(rel_j > MATCH_RTOL)),
+            f"ratio eq.28/printed = {_fmt(inertia.inertia_kgm2 / j_printed, 3)}; the paper's "
+            f'axes and distances d_k are unknown (Figure 1 unavailable), so the kinematic '
+            f'assumptions of robot_description.py enter here',
+        )
+    )
     own6 = structure.link_principal_inertia_kgm2[5]
-    f.append(Finding(
-        'J6_below_link6', "printed J6 vs link 6's own principal inertias (Table 4) [kg m²]",
-        _fmt(j_printed[5]), f'≥ {own6.min():.4g} (min of {_fmt(own6)})',
-        bool(j_printed[5] < own6.min()),
-        'eq. 28 gives J6 = I6 + m6 d6² ≥ the smallest principal inertia of link 6 about '
-        'any axis; the printed J6 is below it, which no axis or d6 can give '
-        f'(10·J6 = {10 * j_printed[5]:.4g} is within 0.5 % of Ip1 = {own6[0]:.4g}: a '
-        'shifted decimal point would explain it)'))
+    f.append(
+        Finding(
+            'J6_below_link6',
+            "printed J6 vs link 6's own principal inertias (Table 4) [kg m²]",
+            _fmt(j_printed[5]),
+            f'≥ {own6.min():.4g} (min of {_fmt(own6)})',
+            bool(j_printed[5] < own6.min()),
+            'eq. 28 gives J6 = I6 + m6 d6² ≥ the smallest principal inertia of link 6 about '
+            'any axis; the printed J6 is below it, which no axis or d6 can give '
+            f'(10·J6 = {10 * j_printed[5]:.4g} is within 0.5 % of Ip1 = {own6[0]:.4g}: a '
+            'shifted decimal point would explain it)',
+        )
+    )
     mass = structure.total_link_mass_kg
-    f.append(Finding(
-        'load_scale', 'load scale: arm weight and gravity torque vs 50 N load, 10 N m '
-        'disturbance',
-        f'{tip_load:g} N tip load ({PAYLOAD_KG:g} kg), {DISTURBANCE_NM:g} N m at J2',
-        f'arm {mass:.3f} kg ({mass * structure.gravity_m_s2:.2f} N); J2 gravity torque '
-        f'{abs(g0[1]):.3g} N m at q = 0, {abs(gh[1]):.3g} N m arm horizontal',
-        True,
-        f"the load is {tip_load / (mass * structure.gravity_m_s2):.1f}x the arm's weight; "
-        f'the disturbance is {DISTURBANCE_NM / abs(g0[1]):.0f}x the J2 gravity torque at '
-        f'q = 0 and {DISTURBANCE_NM / abs(gh[1]):.1f}x with the arm horizontal. The 50 N '
-        f'load gives |τ| = {_fmt(np.abs(load_h), 3)} N m with the arm horizontal (none at '
-        f"the upright q = 0, and never about the vertical J1), below Table 3's "
-        f'{_fmt(np.abs(torque), 3)} N m'))
+    f.append(
+        Finding(
+            'load_scale',
+            'load scale: arm weight and gravity torque vs 50 N load, 10 N m disturbance',
+            f'{tip_load:g} N tip load ({PAYLOAD_KG:g} kg), {DISTURBANCE_NM:g} N m at J2',
+            f'arm {mass:.3f} kg ({mass * structure.gravity_m_s2:.2f} N); J2 gravity torque '
+            f'{abs(g0[1]):.3g} N m at q = 0, {abs(gh[1]):.3g} N m arm horizontal',
+            True,
+            f"the load is {tip_load / (mass * structure.gravity_m_s2):.1f}x the arm's weight; "
+            f'the disturbance is {DISTURBANCE_NM / abs(g0[1]):.0f}x the J2 gravity torque at '
+            f'q = 0 and {DISTURBANCE_NM / abs(gh[1]):.1f}x with the arm horizontal. The 50 N '
+            f'load gives |τ| = {_fmt(np.abs(load_h), 3)} N m with the arm horizontal (none at '
+            f"the upright q = 0, and never about the vertical J1), below Table 3's "
+            f'{_fmt(np.abs(torque), 3)} N m',
+        )
+    )
     return PaperChecks(
-        structure=structure, reaction_torque_nm=torque, rotation_rad=rotation,
-        tip_load_n=tip_load, k_table3=k_table3, rotation_implied_rad=rotation_implied,
-        rayleigh=rayleigh, xi_printed_at_modes=xi_printed, beta_implied_by_d=beta_d,
-        xi_implied_by_d_at_omega1=xi_d, joint_zeta_printed=zeta_joint, inertia=inertia,
-        gravity_q0_nm=g0, gravity_horizontal_nm=gh, load_torque_horizontal_nm=load_h,
-        findings=tuple(f))
+        structure=structure,
+        reaction_torque_nm=torque,
+        rotation_rad=rotation,
+        tip_load_n=tip_load,
+        k_table3=k_table3,
+        rotation_implied_rad=rotation_implied,
+        rayleigh=rayleigh,
+        xi_printed_at_modes=xi_printed,
+        beta_implied_by_d=beta_d,
+        xi_implied_by_d_at_omega1=xi_d,
+        joint_zeta_printed=zeta_joint,
+        inertia=inertia,
+        gravity_q0_nm=g0,
+        gravity_horizontal_nm=gh,
+        load_torque_horizontal_nm=load_h,
+        findings=tuple(f),
+    )
 
 
-def self_consistent_params(flat: Mapping[str, Any], damping_ratio: float = SELF_CONSISTENT_XI
-                           ) -> dict[str, Any]:
+def self_consistent_params(
+    flat: Mapping[str, Any], damping_ratio: float = SELF_CONSISTENT_XI
+) -> dict[str, Any]:
     """The "paper, self-consistent" set: the printed set with Rayleigh damping redone.
 
     Kept as printed: link data (Tables 1, 4), ``K`` (Sec. 3.1.1), ``J`` (Sec. 3.1.2),
@@ -260,15 +317,20 @@ def self_consistent_params(flat: Mapping[str, Any], damping_ratio: float = SELF_
     omega = structure.modal_omega_rad_s
     xi = np.full(omega.size, float(damping_ratio))
     rayleigh = dv.rayleigh_coefficients(omega[:2], xi[:2])
-    damping = dv.joint_damping(rayleigh.alpha_per_s, rayleigh.beta_s,
-                               structure.rotor_inertia_kgm2, structure.stiffness_nm_per_rad)
+    damping = dv.joint_damping(
+        rayleigh.alpha_per_s,
+        rayleigh.beta_s,
+        structure.rotor_inertia_kgm2,
+        structure.stiffness_nm_per_rad,
+    )
     out = dict(flat)
     out['parameter_set'] = 'paper_self_consistent'
     out['source'] = (
         'Wen et al. 2026 (Appl. Sci. 16, 2088): Tables 1-4, K, J, omega1, omega2 as printed; '
         f'Rayleigh alpha, beta recomputed in closed form from eq. 30 with xi1 = xi2 = '
         f'{damping_ratio:g} at omega1, omega2, and D = alpha J + beta K (eq. 29); '
-        'generated by `twin fe params --set self_consistent`')
+        'generated by `twin fe params --set self_consistent`'
+    )
     out['modal.damping_ratio'] = [float(v) for v in xi]
     out['rayleigh.alpha_per_s'] = float(rayleigh.alpha_per_s)
     out['rayleigh.beta_s'] = float(rayleigh.beta_s)
@@ -286,8 +348,13 @@ docs/paper_consistency.md. Do not edit by hand; regenerate.
 """
 
 
-def render_report(checks: PaperChecks, self_consistent: Mapping[str, Any], *,
-                  params_name: str, solid: Mapping[str, Any] | None = None) -> str:
+def render_report(
+    checks: PaperChecks,
+    self_consistent: Mapping[str, Any],
+    *,
+    params_name: str,
+    solid: Mapping[str, Any] | None = None,
+) -> str:
     """The Markdown consistency report.
 
     Parameters
@@ -319,62 +386,86 @@ def render_report(checks: PaperChecks, self_consistent: Mapping[str, Any], *,
         '|---|---|---|---|',
     ]
     for f in checks.findings:
-        lines.append(f'| {f.title} | {f.printed} | {f.recomputed} | '
-                     f'{"**MISMATCH**" if f.flagged else "ok"} |')
+        lines.append(
+            f'| {f.title} | {f.printed} | {f.recomputed} | '
+            f'{"**MISMATCH**" if f.flagged else "ok"} |'
+        )
     lines += ['']
     for f in checks.findings:
         lines += [f'- **{f.key}**: {f.note}.']
-    lines += ['', '## 1. Joint stiffness: Table 3 vs K (eq. 27, K_i = T_i / Δθ_i)', '',
-              '| joint | T_i [N m] | Δθ_i [rad] | T_i/Δθ_i [N m/rad] | printed K_i | '
-              'difference | T_i/K_i [rad] |', '|---|---|---|---|---|---|---|']
+    lines += [
+        '',
+        '## 1. Joint stiffness: Table 3 vs K (eq. 27, K_i = T_i / Δθ_i)',
+        '',
+        '| joint | T_i [N m] | Δθ_i [rad] | T_i/Δθ_i [N m/rad] | printed K_i | '
+        'difference | T_i/K_i [rad] |',
+        '|---|---|---|---|---|---|---|',
+    ]
     for i in range(6):
         lines.append(
             f'| J{i + 1} | {checks.reaction_torque_nm[i]:.5g} | {checks.rotation_rad[i]:g} | '
             f'{checks.k_table3[i]:.4g} | {s.stiffness_nm_per_rad[i]:.5g} | '
             f'{100 * (checks.k_table3[i] / s.stiffness_nm_per_rad[i] - 1):+.1f} % | '
-            f'{checks.rotation_implied_rad[i]:.4f} |')
+            f'{checks.rotation_implied_rad[i]:.4f} |'
+        )
     r = checks.rayleigh
     omega = s.modal_omega_rad_s
     lines += [
-        '', '## 2. Rayleigh damping (eqs. 29-30)', '',
+        '',
+        '## 2. Rayleigh damping (eqs. 29-30)',
+        '',
         f'Inputs as printed: ω1 = {omega[0]:g} rad/s, ω2 = {omega[1]:g} rad/s, '
-        f'ξ1 = ξ2 = {s.modal_damping_ratio[0]:g}.', '',
-        '| quantity | printed | eq. 30 closed form |', '|---|---|---|',
+        f'ξ1 = ξ2 = {s.modal_damping_ratio[0]:g}.',
+        '',
+        '| quantity | printed | eq. 30 closed form |',
+        '|---|---|---|',
         f'| α [1/s] | {s.rayleigh_alpha_per_s:.4g} | {r.alpha_per_s:.4g} |',
         f'| β [s] | {s.rayleigh_beta_s:.5g} | {r.beta_s:.4g} |',
         f'| ξ(ω1) | {checks.xi_printed_at_modes[0]:.4g} | {r.fitted_damping_ratio[0]:.4g} |',
         f'| ξ(ω2) | {checks.xi_printed_at_modes[1]:.4g} | {r.fitted_damping_ratio[1]:.4g} |',
         '',
         'Closed form: β = 2(ξ2ω2 − ξ1ω1)/(ω2² − ω1²), α = 2ω1ω2(ξ1ω2 − ξ2ω1)/(ω2² − ω1²); '
-        'for equal ξ, β = 2ξ/(ω1+ω2) and α = βω1ω2.', '',
+        'for equal ξ, β = 2ξ/(ω1+ω2) and α = βω1ω2.',
+        '',
         '| joint | printed D [N m s/rad] | β_printed·K | D/K [s] | ξ = (D/K)ω1/2 | '
-        'ζ = D/(2√(KJ)) |', '|---|---|---|---|---|---|']
+        'ζ = D/(2√(KJ)) |',
+        '|---|---|---|---|---|---|',
+    ]
     for i in range(6):
         lines.append(
             f'| J{i + 1} | {s.damping_nms_per_rad[i]:.3g} | '
             f'{s.rayleigh_beta_s * s.stiffness_nm_per_rad[i]:.3g} | '
             f'{checks.beta_implied_by_d[i]:.4g} | {checks.xi_implied_by_d_at_omega1[i]:.3g} | '
-            f'{checks.joint_zeta_printed[i]:.3g} |')
+            f'{checks.joint_zeta_printed[i]:.3g} |'
+        )
     t = checks.inertia
     lines += [
-        '', '## 3. Equivalent joint inertia (eq. 28, J_i = Σ_{k≥i} (I_k + m_k d_k²))', '',
+        '',
+        '## 3. Equivalent joint inertia (eq. 28, J_i = Σ_{k≥i} (I_k + m_k d_k²))',
+        '',
         "I_k: link k's Table 4 inertia about the axis through its COM parallel to joint "
         "i's axis; d_k: distance of link k's COM (Table 1) from joint i's axis; both at "
         f'q = 0 with the kinematics of `robot_description.py` (axes {" ".join(s.joint_axes)}, '
         'links stacked upright). With these choices J_i is the diagonal M_ii(0) of the '
-        "joint-space mass matrix (checked against Pinocchio's CRBA in the tests).", '',
+        "joint-space mass matrix (checked against Pinocchio's CRBA in the tests).",
+        '',
         '| joint | Σ I_k [kg m²] | Σ m_k d_k² [kg m²] | J_i eq. 28 | printed J_i | ratio |',
-        '|---|---|---|---|---|---|']
+        '|---|---|---|---|---|---|',
+    ]
     for i in range(6):
         lines.append(
             f'| J{i + 1} | {t.own_kgm2[i].sum():.4g} | {t.transfer_kgm2[i].sum():.4g} | '
             f'{t.inertia_kgm2[i]:.4g} | {s.rotor_inertia_kgm2[i]:.5g} | '
-            f'{t.inertia_kgm2[i] / s.rotor_inertia_kgm2[i]:.3g} |')
+            f'{t.inertia_kgm2[i] / s.rotor_inertia_kgm2[i]:.3g} |'
+        )
     own6 = s.link_principal_inertia_kgm2[5]
     lines += [
-        '', f'Link 6 alone has principal inertias {_fmt(own6)} kg m² (Table 4); the printed '
-        f'J6 = {s.rotor_inertia_kgm2[5]:.4g} kg m² is smaller than all three.', '',
-        '## 4. Load scale', '',
+        '',
+        f'Link 6 alone has principal inertias {_fmt(own6)} kg m² (Table 4); the printed '
+        f'J6 = {s.rotor_inertia_kgm2[5]:.4g} kg m² is smaller than all three.',
+        '',
+        '## 4. Load scale',
+        '',
         f'- Arm mass {s.total_link_mass_kg:.3f} kg (Table 1).',
         f'- Generalised gravity G(q) [N m]: q = 0 {_fmt(checks.gravity_q0_nm, 3)}; '
         f'arm horizontal (q2 = π/2) {_fmt(checks.gravity_horizontal_nm, 3)}.',
@@ -389,24 +480,32 @@ def render_report(checks: PaperChecks, self_consistent: Mapping[str, Any], *,
     if solid is not None:
         f_hz = np.asarray(solid['frequencies_hz'], dtype=float)
         lines += [
-            '', '## 5. Solid model of the arm (project solver)', '',
+            '',
+            '## 5. Solid model of the arm (project solver)',
+            '',
             f'Parametric stand-in for the CAD: {solid["description"]}; '
             f'{solid["n_elements"]} {solid["element"]} elements, '
-            f'{solid["n_dofs"]} DOFs, base clamped, Table 2 aluminium. Not the paper\'s '
+            f"{solid['n_dofs']} DOFs, base clamped, Table 2 aluminium. Not the paper's "
             'geometry, so not a check of its '
-            'numbers, only of their order of magnitude.', '',
-            '| mode | f [Hz] | ω [rad/s] |', '|---|---|---|']
+            'numbers, only of their order of magnitude.',
+            '',
+            '| mode | f [Hz] | ω [rad/s] |',
+            '|---|---|---|',
+        ]
         for i, fi in enumerate(f_hz):
             lines.append(f'| {i + 1} | {fi:.4g} | {2 * np.pi * fi:.4g} |')
-        lines += ['', f'Paper (Sec. 3.1.3): ω1 = {omega[0]:g} rad/s, ω2 = {omega[1]:g} '
-                  'rad/s.']
+        lines += ['', f'Paper (Sec. 3.1.3): ω1 = {omega[0]:g} rad/s, ω2 = {omega[1]:g} rad/s.']
     sc = StructuralParams.from_params(self_consistent)
     xi_as_printed = dv.modal_damping_ratio(omega[:2], s.rayleigh_alpha_per_s, s.rayleigh_beta_s)
-    xi_self_consistent = dv.modal_damping_ratio(omega[:2], sc.rayleigh_alpha_per_s,
-                                                sc.rayleigh_beta_s)
+    xi_self_consistent = dv.modal_damping_ratio(
+        omega[:2], sc.rayleigh_alpha_per_s, sc.rayleigh_beta_s
+    )
     lines += [
-        '', '## Parameter sets', '',
-        '| quantity | paper, as printed | paper, self-consistent |', '|---|---|---|',
+        '',
+        '## Parameter sets',
+        '',
+        '| quantity | paper, as printed | paper, self-consistent |',
+        '|---|---|---|',
         f'| parameter_set | {s.parameter_set} | {sc.parameter_set} |',
         f'| K [N m/rad] | {_fmt(s.stiffness_nm_per_rad, 5)} | '
         f'{_fmt(sc.stiffness_nm_per_rad, 5)} |',
@@ -416,11 +515,14 @@ def render_report(checks: PaperChecks, self_consistent: Mapping[str, Any], *,
         f'| D [N m s/rad] | {_fmt(s.damping_nms_per_rad, 3)} | '
         f'{_fmt(sc.damping_nms_per_rad, 3)} |',
         f'| ξ(ω1), ξ(ω2) | {_fmt(xi_as_printed, 3)} | {_fmt(xi_self_consistent, 3)} |',
-        '', 'The self-consistent set keeps K and J as printed: Table 3 does not determine K '
+        '',
+        'The self-consistent set keeps K and J as printed: Table 3 does not determine K '
         "(section 1) and the paper's experiments used the printed K; eq. 28 needs the "
         "CAD's axes and distances, which the paper does not give, so a recomputed J would "
         "replace the paper's number by our kinematic assumption. It recomputes only what "
         "is pure arithmetic on the paper's own inputs: α, β (eq. 30) and D = αJ + βK "
         '(eq. 29). Its file: `ws/src/twin_description/config/paper_self_consistent.yaml` '
-        '(`twin fe params --set self_consistent`).', '']
+        '(`twin fe params --set self_consistent`).',
+        '',
+    ]
     return '\n'.join(lines)

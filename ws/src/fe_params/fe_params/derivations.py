@@ -52,6 +52,7 @@ def _array(name: str, values, *, size: int | None = None, rule: str = 'finite') 
 
 # --- (27) stiffness ---------------------------------------------------------------------
 
+
 def joint_stiffness(reaction_torque_nm, rotation_rad) -> np.ndarray:
     """Equivalent rotational stiffness of each joint from a prescribed-rotation analysis.
 
@@ -81,6 +82,7 @@ def joint_stiffness(reaction_torque_nm, rotation_rad) -> np.ndarray:
 
 
 # --- (28) inertia -----------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class JointInertiaTerms:
@@ -171,11 +173,17 @@ def equivalent_joint_inertia(structure: StructuralParams, q_rad=None) -> JointIn
             own[i, k] = float(local @ (inertia_com[k] * local))
             transfer[i, k] = structure.link_mass_kg[k] * d * d
             distance[i, k] = d
-    return JointInertiaTerms(inertia_kgm2=(own + transfer).sum(axis=1), own_kgm2=own,
-                             transfer_kgm2=transfer, distance_m=distance, axis_world=axes)
+    return JointInertiaTerms(
+        inertia_kgm2=(own + transfer).sum(axis=1),
+        own_kgm2=own,
+        transfer_kgm2=transfer,
+        distance_m=distance,
+        axis_world=axes,
+    )
 
 
 # --- (29)-(30) Rayleigh damping ---------------------------------------------------------
+
 
 def modal_damping_ratio(omega_rad_s, alpha_per_s: float, beta_s: float) -> np.ndarray:
     """Damping ratio of each mode under Rayleigh damping.
@@ -269,8 +277,9 @@ def rayleigh_coefficients(omega_rad_s, damping_ratio) -> RayleighCoefficients:
         xi = np.full(omega.size, float(xi[0]))
     xi = _array('damping_ratio', xi, size=omega.size, rule='nonnegative')
     if np.unique(omega).size != omega.size:
-        raise DerivationError(f'omega_rad_s: expected distinct frequencies, found '
-                              f'{omega.tolist()}')
+        raise DerivationError(
+            f'omega_rad_s: expected distinct frequencies, found {omega.tolist()}'
+        )
     if omega.size == 2:
         w1, w2 = omega
         x1, x2 = xi
@@ -286,9 +295,13 @@ def rayleigh_coefficients(omega_rad_s, damping_ratio) -> RayleighCoefficients:
         alpha, beta = coef / scale
         method = f'least squares ({omega.size} modes)'
     return RayleighCoefficients(
-        alpha_per_s=float(alpha), beta_s=float(beta), omega_rad_s=omega,
+        alpha_per_s=float(alpha),
+        beta_s=float(beta),
+        omega_rad_s=omega,
         target_damping_ratio=xi,
-        fitted_damping_ratio=modal_damping_ratio(omega, alpha, beta), method=method)
+        fitted_damping_ratio=modal_damping_ratio(omega, alpha, beta),
+        method=method,
+    )
 
 
 def distinct_modes(frequencies, count: int = 2, rtol: float = 1e-6) -> np.ndarray:
@@ -310,13 +323,16 @@ def distinct_modes(frequencies, count: int = 2, rtol: float = 1e-6) -> np.ndarra
         if v > chosen[-1] * (1 + rtol):
             chosen.append(v)
     if len(chosen) < count:
-        raise DerivationError(f'frequencies: expected {count} distinct values, found '
-                              f'{len(chosen)} in {values.tolist()}')
+        raise DerivationError(
+            f'frequencies: expected {count} distinct values, found '
+            f'{len(chosen)} in {values.tolist()}'
+        )
     return np.asarray(chosen)
 
 
-def joint_damping(alpha_per_s: float, beta_s: float, inertia_kgm2, stiffness_nm_per_rad
-                  ) -> np.ndarray:
+def joint_damping(
+    alpha_per_s: float, beta_s: float, inertia_kgm2, stiffness_nm_per_rad
+) -> np.ndarray:
     """Diagonal joint-space damping from Rayleigh coefficients.
 
     .. math:: D = \\alpha J + \\beta K \\qquad \\text{(29), joint space}
@@ -346,13 +362,13 @@ def joint_damping(alpha_per_s: float, beta_s: float, inertia_kgm2, stiffness_nm_
     alpha = _array('alpha_per_s', alpha_per_s, size=1)[0]
     beta = _array('beta_s', beta_s, size=1)[0]
     inertia = _array('inertia_kgm2', inertia_kgm2, rule='positive')
-    stiffness = _array('stiffness_nm_per_rad', stiffness_nm_per_rad, size=inertia.size,
-                       rule='positive')
+    stiffness = _array(
+        'stiffness_nm_per_rad', stiffness_nm_per_rad, size=inertia.size, rule='positive'
+    )
     return alpha * inertia + beta * stiffness
 
 
-def joint_damping_ratio(damping_nms_per_rad, stiffness_nm_per_rad, inertia_kgm2
-                        ) -> np.ndarray:
+def joint_damping_ratio(damping_nms_per_rad, stiffness_nm_per_rad, inertia_kgm2) -> np.ndarray:
     """Damping ratio of each joint taken as a one-DOF oscillator ``J, K, D``.
 
     .. math:: \\zeta_i = \\frac{D_i}{2\\sqrt{K_i J_i}}
@@ -372,8 +388,9 @@ def joint_damping_ratio(damping_nms_per_rad, stiffness_nm_per_rad, inertia_kgm2
         Lengths differ or values have the wrong sign.
     """
     damping = _array('damping_nms_per_rad', damping_nms_per_rad, rule='nonnegative')
-    stiffness = _array('stiffness_nm_per_rad', stiffness_nm_per_rad, size=damping.size,
-                       rule='positive')
+    stiffness = _array(
+        'stiffness_nm_per_rad', stiffness_nm_per_rad, size=damping.size, rule='positive'
+    )
     inertia = _array('inertia_kgm2', inertia_kgm2, size=damping.size, rule='positive')
     return damping / (2.0 * np.sqrt(stiffness * inertia))
 
@@ -389,8 +406,9 @@ def stiffness_proportional_beta(damping_nms_per_rad, stiffness_nm_per_rad) -> np
         Lengths differ or values have the wrong sign.
     """
     damping = _array('damping_nms_per_rad', damping_nms_per_rad, rule='nonnegative')
-    stiffness = _array('stiffness_nm_per_rad', stiffness_nm_per_rad, size=damping.size,
-                       rule='positive')
+    stiffness = _array(
+        'stiffness_nm_per_rad', stiffness_nm_per_rad, size=damping.size, rule='positive'
+    )
     return damping / stiffness
 
 
@@ -406,6 +424,8 @@ def natural_frequencies_hz(eigenvalues_rad2_s2) -> np.ndarray:
     floor = -1e-9 * float(np.max(np.abs(lam)))
     if np.any(lam < floor):
         i = int(np.flatnonzero(lam < floor)[0])
-        raise DerivationError(f'eigenvalues_rad2_s2[{i}]: expected >= 0 (a stable '
-                              f'structure), found {float(lam[i])!r}')
+        raise DerivationError(
+            f'eigenvalues_rad2_s2[{i}]: expected >= 0 (a stable '
+            f'structure), found {float(lam[i])!r}'
+        )
     return np.sqrt(np.clip(lam, 0.0, None)) / (2.0 * np.pi)

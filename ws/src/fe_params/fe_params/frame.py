@@ -68,8 +68,9 @@ def _finite(name: str, value, *, nonzero: bool = False) -> float:
     except (TypeError, ValueError):
         raise FrameError(f'{name}: expected a number, found {value!r}') from None
     if not math.isfinite(x) or (nonzero and x == 0.0):
-        raise FrameError(f'{name}: expected a finite{" non-zero" if nonzero else ""} value, '
-                         f'found {value!r}')
+        raise FrameError(
+            f'{name}: expected a finite{" non-zero" if nonzero else ""} value, found {value!r}'
+        )
     return x
 
 
@@ -84,8 +85,10 @@ def beam_rotation(axis: np.ndarray, reference: np.ndarray | None = None) -> np.n
         reference = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
     z = reference - np.dot(reference, x) * x
     if np.linalg.norm(z) < 1e-9:
-        raise FrameError(f'reference: expected a vector not parallel to the beam axis '
-                         f'{x.tolist()}, found {np.asarray(reference).tolist()}')
+        raise FrameError(
+            f'reference: expected a vector not parallel to the beam axis '
+            f'{x.tolist()}, found {np.asarray(reference).tolist()}'
+        )
     z /= np.linalg.norm(z)
     return np.vstack([x, np.cross(z, x), z])
 
@@ -95,31 +98,42 @@ def _bending_shapes(xi: float, length: float, phi: float) -> tuple[np.ndarray, n
     ``psi ~ dw/dx``) for nodal values ``(w1, psi1, w2, psi2)``, ``phi = 12 EI/(kGA L^2)``."""
     mu = 1.0 / (1.0 + phi)
     L = length
-    n_w = mu * np.array([
-        2 * xi**3 - 3 * xi**2 - phi * xi + 1 + phi,
-        L * (xi**3 - (2 + phi / 2) * xi**2 + (1 + phi / 2) * xi),
-        -2 * xi**3 + 3 * xi**2 + phi * xi,
-        L * (xi**3 - (1 - phi / 2) * xi**2 - phi / 2 * xi),
-    ])
-    n_psi = mu * np.array([
-        6 / L * (xi**2 - xi),
-        3 * xi**2 - (4 + phi) * xi + 1 + phi,
-        -6 / L * (xi**2 - xi),
-        3 * xi**2 - (2 - phi) * xi,
-    ])
+    n_w = mu * np.array(
+        [
+            2 * xi**3 - 3 * xi**2 - phi * xi + 1 + phi,
+            L * (xi**3 - (2 + phi / 2) * xi**2 + (1 + phi / 2) * xi),
+            -2 * xi**3 + 3 * xi**2 + phi * xi,
+            L * (xi**3 - (1 - phi / 2) * xi**2 - phi / 2 * xi),
+        ]
+    )
+    n_psi = mu * np.array(
+        [
+            6 / L * (xi**2 - xi),
+            3 * xi**2 - (4 + phi) * xi + 1 + phi,
+            -6 / L * (xi**2 - xi),
+            3 * xi**2 - (2 - phi) * xi,
+        ]
+    )
     return n_w, n_psi
 
 
-def _bending_matrices(length: float, ei: float, kga: float, rho_a: float, rho_i: float
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def _bending_matrices(
+    length: float, ei: float, kga: float, rho_a: float, rho_i: float
+) -> tuple[np.ndarray, np.ndarray]:
     L = length
     phi = 12.0 * ei / (kga * L * L)
-    k = ei / ((1.0 + phi) * L**3) * np.array([
-        [12, 6 * L, -12, 6 * L],
-        [6 * L, (4 + phi) * L * L, -6 * L, (2 - phi) * L * L],
-        [-12, -6 * L, 12, -6 * L],
-        [6 * L, (2 - phi) * L * L, -6 * L, (4 + phi) * L * L],
-    ])
+    k = (
+        ei
+        / ((1.0 + phi) * L**3)
+        * np.array(
+            [
+                [12, 6 * L, -12, 6 * L],
+                [6 * L, (4 + phi) * L * L, -6 * L, (2 - phi) * L * L],
+                [-12, -6 * L, 12, -6 * L],
+                [6 * L, (2 - phi) * L * L, -6 * L, (4 + phi) * L * L],
+            ]
+        )
+    )
     m = np.zeros((4, 4))
     for xi, weight in zip(_GAUSS_X, _GAUSS_W, strict=True):
         n_w, n_psi = _bending_shapes(xi, L, phi)
@@ -127,8 +141,9 @@ def _bending_matrices(length: float, ei: float, kga: float, rho_a: float, rho_i:
     return k, m
 
 
-def timoshenko_beam_matrices(length_m: float, section: BeamSection,
-                             material: IsotropicMaterial) -> tuple[np.ndarray, np.ndarray]:
+def timoshenko_beam_matrices(
+    length_m: float, section: BeamSection, material: IsotropicMaterial
+) -> tuple[np.ndarray, np.ndarray]:
     """Local stiffness and consistent mass of a 2-node, 12-DOF Timoshenko beam element.
 
     DOF order per node ``(u, v, w, theta_x, theta_y, theta_z)``, ``x`` along the beam.
@@ -177,15 +192,18 @@ def timoshenko_beam_matrices(length_m: float, section: BeamSection,
     m = np.zeros((12, 12))
     bar = np.array([[1.0, -1.0], [-1.0, 1.0]])
     lumped = np.array([[2.0, 1.0], [1.0, 2.0]]) / 6.0
-    for dof, stiff, inertia in ((0, E * A, rho * A),
-                                (3, G * section.torsion_constant_m4,
-                                 rho * section.polar_moment_m4)):
+    for dof, stiff, inertia in (
+        (0, E * A, rho * A),
+        (3, G * section.torsion_constant_m4, rho * section.polar_moment_m4),
+    ):
         idx = [dof, dof + 6]
         k[np.ix_(idx, idx)] = stiff / L * bar
         m[np.ix_(idx, idx)] = inertia * L * lumped
     # x-y plane: (v, theta_z) = (w, psi); x-z plane: (w, theta_y) = (w, -psi).
-    for (trans, rot, sign), second in (((1, 5, 1.0), section.second_moment_z_m4),
-                                       ((2, 4, -1.0), section.second_moment_y_m4)):
+    for (trans, rot, sign), second in (
+        ((1, 5, 1.0), section.second_moment_z_m4),
+        ((2, 4, -1.0), section.second_moment_y_m4),
+    ):
         kb, mb = _bending_matrices(L, E * second, kappa * G * A, rho * A, rho * second)
         s = np.array([1.0, sign, 1.0, sign])
         idx = [trans, rot, trans + 6, rot + 6]
@@ -213,11 +231,11 @@ class BeamElement:
         if not isinstance(self.section, BeamSection):
             raise FrameError(f'section: expected a BeamSection, found {self.section!r}')
         if not isinstance(self.material, IsotropicMaterial):
-            raise FrameError(f'material: expected an IsotropicMaterial, found '
-                             f'{self.material!r}')
+            raise FrameError(f'material: expected an IsotropicMaterial, found {self.material!r}')
         if self.reference is not None:
-            object.__setattr__(self, 'reference',
-                               tuple(_vector3('reference', self.reference, unit=True)))
+            object.__setattr__(
+                self, 'reference', tuple(_vector3('reference', self.reference, unit=True))
+            )
 
 
 @dataclass(frozen=True)
@@ -243,18 +261,23 @@ class FrameJoint:
     stiffness_nm_per_rad: float | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, 'axis', tuple(_vector3(f'{self.name}.axis', self.axis,
-                                                        unit=True)))
+        object.__setattr__(
+            self, 'axis', tuple(_vector3(f'{self.name}.axis', self.axis, unit=True))
+        )
         k = self.stiffness_nm_per_rad
         if k is not None:
             k = _finite(f'{self.name}.stiffness_nm_per_rad', k)
             if k <= 0:
-                raise FrameError(f'{self.name}.stiffness_nm_per_rad: expected a finite value '
-                                 f'> 0 or None (locked), found {self.stiffness_nm_per_rad!r}')
+                raise FrameError(
+                    f'{self.name}.stiffness_nm_per_rad: expected a finite value '
+                    f'> 0 or None (locked), found {self.stiffness_nm_per_rad!r}'
+                )
             object.__setattr__(self, 'stiffness_nm_per_rad', k)
         if self.parent_node == self.child_node:
-            raise FrameError(f'{self.name}: expected distinct parent and child nodes, found '
-                             f'{self.parent_node} twice')
+            raise FrameError(
+                f'{self.name}: expected distinct parent and child nodes, found '
+                f'{self.parent_node} twice'
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -367,8 +390,7 @@ class FrameModel:
     def __post_init__(self):
         xyz = np.array(self.node_coordinates, dtype=float)
         if xyz.ndim != 2 or xyz.shape[1] != 3 or xyz.shape[0] < 2:
-            raise FrameError(f'node_coordinates: expected shape (n >= 2, 3), found '
-                             f'{xyz.shape}')
+            raise FrameError(f'node_coordinates: expected shape (n >= 2, 3), found {xyz.shape}')
         if not np.all(np.isfinite(xyz)):
             raise FrameError('node_coordinates: expected finite values, found NaN/inf')
         xyz.setflags(write=False)
@@ -380,8 +402,9 @@ class FrameModel:
 
         def check_node(name: str, node) -> None:
             if not isinstance(node, (int, np.integer)) or not 0 <= node < n_nodes:
-                raise FrameError(f'{name}: expected a node index in 0..{n_nodes - 1}, found '
-                                 f'{node!r}')
+                raise FrameError(
+                    f'{name}: expected a node index in 0..{n_nodes - 1}, found {node!r}'
+                )
 
         if not self.elements:
             raise FrameError('elements: expected at least one BeamElement, found none')
@@ -391,8 +414,10 @@ class FrameModel:
             check_node(f'elements[{e}].node_j', element.node_j)
             length = np.linalg.norm(xyz[element.node_j] - xyz[element.node_i])
             if length < 1e-9:
-                raise FrameError(f'elements[{e}] ({element.label or "beam"}): expected a '
-                                 f'length > 0, found {length:.3g} m')
+                raise FrameError(
+                    f'elements[{e}] ({element.label or "beam"}): expected a '
+                    f'length > 0, found {length:.3g} m'
+                )
             reached[[element.node_i, element.node_j]] = True
         children = {}
         for j, joint in enumerate(self.joints):
@@ -400,25 +425,36 @@ class FrameModel:
             check_node(f'{joint.name}.child_node', joint.child_node)
             gap = np.linalg.norm(xyz[joint.child_node] - xyz[joint.parent_node])
             if gap > 1e-9:
-                raise FrameError(f'{joint.name}: expected coincident parent and child nodes, '
-                                 f'found them {gap:.3g} m apart')
+                raise FrameError(
+                    f'{joint.name}: expected coincident parent and child nodes, '
+                    f'found them {gap:.3g} m apart'
+                )
             if joint.child_node in children:
-                raise FrameError(f'{joint.name}: child node {joint.child_node} is already the '
-                                 f'child of {self.joints[children[joint.child_node]].name}')
+                raise FrameError(
+                    f'{joint.name}: child node {joint.child_node} is already the '
+                    f'child of {self.joints[children[joint.child_node]].name}'
+                )
             if joint.parent_node in children.values() or any(
-                    k.child_node == joint.parent_node for k in self.joints[j + 1:]):
-                raise FrameError(f'{joint.name}: expected joints in chain order (parent node '
-                                 f'{joint.parent_node} is the child of a later joint)')
+                k.child_node == joint.parent_node for k in self.joints[j + 1 :]
+            ):
+                raise FrameError(
+                    f'{joint.name}: expected joints in chain order (parent node '
+                    f'{joint.parent_node} is the child of a later joint)'
+                )
             children[joint.child_node] = j
             reached[[joint.parent_node, joint.child_node]] = True
         for n in self.fixed_nodes:
             check_node('fixed_nodes', n)
             if n in children:
-                raise FrameError(f'fixed_nodes: node {n} is the child of joint '
-                                 f'{self.joints[children[n]].name}; clamp its parent instead')
+                raise FrameError(
+                    f'fixed_nodes: node {n} is the child of joint '
+                    f'{self.joints[children[n]].name}; clamp its parent instead'
+                )
         if not reached.all():
-            raise FrameError(f'node_coordinates: node {int(np.flatnonzero(~reached)[0])} is '
-                             f'not connected to any element or joint')
+            raise FrameError(
+                f'node_coordinates: node {int(np.flatnonzero(~reached)[0])} is '
+                f'not connected to any element or joint'
+            )
         if self.tip_node is not None:
             check_node('tip_node', self.tip_node)
         object.__setattr__(self, '_children', children)
@@ -437,10 +473,13 @@ class FrameModel:
             ref = None if element.reference is None else np.array(element.reference)
             R = beam_rotation(end - start, ref)
             T = np.kron(np.eye(4), R)
-            k_loc, m_loc = timoshenko_beam_matrices(np.linalg.norm(end - start),
-                                                    element.section, element.material)
-            idx = np.r_[6 * element.node_i:6 * element.node_i + 6,
-                        6 * element.node_j:6 * element.node_j + 6]
+            k_loc, m_loc = timoshenko_beam_matrices(
+                np.linalg.norm(end - start), element.section, element.material
+            )
+            idx = np.r_[
+                6 * element.node_i : 6 * element.node_i + 6,
+                6 * element.node_j : 6 * element.node_j + 6,
+            ]
             K[np.ix_(idx, idx)] += T.T @ k_loc @ T
             M[np.ix_(idx, idx)] += T.T @ m_loc @ T
         # Reduced coordinates: 6 per independent node, then one phi per joint. A joint's
@@ -450,25 +489,32 @@ class FrameModel:
         phi_dof = 6 * len(independent) + np.arange(len(self.joints))
         Tr = np.zeros((n_full, n_red))
         for i, n in enumerate(independent):
-            Tr[6 * n:6 * n + 6, 6 * i:6 * i + 6] = np.eye(6)
+            Tr[6 * n : 6 * n + 6, 6 * i : 6 * i + 6] = np.eye(6)
         for j, joint in enumerate(self.joints):
             p, c = joint.parent_node, joint.child_node
-            Tr[6 * c:6 * c + 6] = Tr[6 * p:6 * p + 6]
-            Tr[6 * c + 3:6 * c + 6, phi_dof[j]] += joint.axis
+            Tr[6 * c : 6 * c + 6] = Tr[6 * p : 6 * p + 6]
+            Tr[6 * c + 3 : 6 * c + 6, phi_dof[j]] += joint.axis
         fixed = np.zeros(n_red, bool)
         for n in self.fixed_nodes:
             i = independent.index(n)
-            fixed[6 * i:6 * i + 6] = True
+            fixed[6 * i : 6 * i + 6] = True
         spring = np.zeros(len(self.joints))
         for j, joint in enumerate(self.joints):
             if joint.stiffness_nm_per_rad is None:
                 fixed[phi_dof[j]] = True
             else:
                 spring[j] = joint.stiffness_nm_per_rad
-        for name, value in (('_K_full', K), ('_M_full', M), ('_Tr', Tr),
-                            ('_K_red', Tr.T @ K @ Tr), ('_M_red', Tr.T @ M @ Tr),
-                            ('_phi_dof', phi_dof), ('_fixed', fixed), ('_spring', spring),
-                            ('_independent', independent)):
+        for name, value in (
+            ('_K_full', K),
+            ('_M_full', M),
+            ('_Tr', Tr),
+            ('_K_red', Tr.T @ K @ Tr),
+            ('_M_red', Tr.T @ M @ Tr),
+            ('_phi_dof', phi_dof),
+            ('_fixed', fixed),
+            ('_spring', spring),
+            ('_independent', independent),
+        ):
             object.__setattr__(self, name, value)
 
     # -- inspection ----------------------------------------------------------------------
@@ -491,10 +537,14 @@ class FrameModel:
     @property
     def total_mass_kg(self) -> float:
         """Sum of the elements' ``rho A L`` [kg]."""
-        return float(sum(
-            e.material.density_kg_m3 * e.section.area_m2 * np.linalg.norm(
-                self.node_coordinates[e.node_j] - self.node_coordinates[e.node_i])
-            for e in self.elements))
+        return float(
+            sum(
+                e.material.density_kg_m3
+                * e.section.area_m2
+                * np.linalg.norm(self.node_coordinates[e.node_j] - self.node_coordinates[e.node_i])
+                for e in self.elements
+            )
+        )
 
     def free_matrices(self, springs: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Stiffness and mass on the free reduced coordinates (after joints and supports).
@@ -510,12 +560,17 @@ class FrameModel:
     def _joint(self, joint_index) -> int:
         n = len(self.joints)
         names = f' ({self.joints[0].name}..{self.joints[-1].name})' if n else ''
-        if (isinstance(joint_index, bool) or not isinstance(joint_index, (int, np.integer))
-                or not 0 <= joint_index < n):
-            raise FrameError(f'joint_index: expected an integer in 0..{n - 1}{names}, found '
-                             f'{joint_index!r}' if n else
-                             f'joint_index: expected a model with joints, found none '
-                             f'(joint_index {joint_index!r})')
+        if (
+            isinstance(joint_index, bool)
+            or not isinstance(joint_index, (int, np.integer))
+            or not 0 <= joint_index < n
+        ):
+            raise FrameError(
+                f'joint_index: expected an integer in 0..{n - 1}{names}, found {joint_index!r}'
+                if n
+                else f'joint_index: expected a model with joints, found none '
+                f'(joint_index {joint_index!r})'
+            )
         return int(joint_index)
 
     def _load_vector(self, loads) -> np.ndarray:
@@ -523,18 +578,20 @@ class FrameModel:
         if isinstance(loads, Mapping):
             for node, value in loads.items():
                 if not isinstance(node, (int, np.integer)) or not 0 <= node < self.n_nodes:
-                    raise FrameError(f'loads: expected node indices in 0..{self.n_nodes - 1}, '
-                                     f'found {node!r}')
+                    raise FrameError(
+                        f'loads: expected node indices in 0..{self.n_nodes - 1}, found {node!r}'
+                    )
                 v = np.asarray(value, dtype=float).reshape(-1)
                 if v.size not in (3, 6):
-                    raise FrameError(f'loads[{node}]: expected 3 (force) or 6 (force, '
-                                     f'moment) values, found {v.size}')
-                f[node, :v.size] += v
+                    raise FrameError(
+                        f'loads[{node}]: expected 3 (force) or 6 (force, '
+                        f'moment) values, found {v.size}'
+                    )
+                f[node, : v.size] += v
         else:
             arr = np.asarray(loads, dtype=float)
             if arr.shape != (self.n_nodes, 6):
-                raise FrameError(f'loads: expected shape ({self.n_nodes}, 6), found '
-                                 f'{arr.shape}')
+                raise FrameError(f'loads: expected shape ({self.n_nodes}, 6), found {arr.shape}')
             f += arr
         if not np.all(np.isfinite(f)):
             raise FrameError('loads: expected finite values, found NaN/inf')
@@ -549,8 +606,9 @@ class FrameModel:
 
     # -- analyses ------------------------------------------------------------------------
 
-    def _solve(self, loads, drives: Mapping[int, float],
-               restraints: Sequence[tuple[int, np.ndarray]] = ()) -> StaticResult:
+    def _solve(
+        self, loads, drives: Mapping[int, float], restraints: Sequence[tuple[int, np.ndarray]] = ()
+    ) -> StaticResult:
         f_red = self._Tr.T @ self._load_vector(loads)
         fixed = self._fixed.copy()
         u = np.zeros(fixed.size)
@@ -564,14 +622,16 @@ class FrameModel:
         free = ~fixed
         rows = np.zeros((len(restraints), 6 * self.n_nodes))
         for r, (node, direction) in enumerate(restraints):
-            rows[r, 6 * node:6 * node + 6] = direction
+            rows[r, 6 * node : 6 * node + 6] = direction
         C = rows @ self._Tr
         K_ff = K[np.ix_(free, free)]
         try:
             factor = scipy.linalg.cho_factor(K_ff)
         except np.linalg.LinAlgError:
-            raise FrameError('static: expected a supported structure, found a rigid-body '
-                             'motion (stiffness singular: no clamped node, base free?)') from None
+            raise FrameError(
+                'static: expected a supported structure, found a rigid-body '
+                'motion (stiffness singular: no clamped node, base free?)'
+            ) from None
         rhs = f_red[free] - K[np.ix_(free, fixed)] @ u[fixed]
         u_f = scipy.linalg.cho_solve(factor, rhs)
         lam = np.zeros(len(restraints))
@@ -586,16 +646,18 @@ class FrameModel:
         reactions = []
         for n in self.fixed_nodes:
             i = self._independent.index(n)
-            reactions.append(residual[6 * i:6 * i + 6])
+            reactions.append(residual[6 * i : 6 * i + 6])
         return StaticResult(
             displacements=(self._Tr @ u).reshape(self.n_nodes, 6),
             joint_rotation_rad=u[self._phi_dof].copy(),
             joint_torque_nm=structural[self._phi_dof].copy(),
             reactions=np.array(reactions).reshape(len(self.fixed_nodes), 6),
-            restraint_reactions=-lam)
+            restraint_reactions=-lam,
+        )
 
-    def static(self, loads, joint_rotations_rad: Mapping[int, float] | None = None
-               ) -> StaticResult:
+    def static(
+        self, loads, joint_rotations_rad: Mapping[int, float] | None = None
+    ) -> StaticResult:
         """Linear static solution ``K u = f`` with supports, joints and driven joints.
 
         Parameters
@@ -617,12 +679,15 @@ class FrameModel:
         FrameError
             Bad loads, bad joint index, or a structure without supports.
         """
-        drives = {self._joint(j): _finite(f'joint_rotations_rad[{j}]', v)
-                  for j, v in (joint_rotations_rad or {}).items()}
+        drives = {
+            self._joint(j): _finite(f'joint_rotations_rad[{j}]', v)
+            for j, v in (joint_rotations_rad or {}).items()
+        }
         return self._solve(loads, drives)
 
-    def joint_stiffness(self, joint_index: int, rotation_rad: float, tip_load_n: float,
-                        restrain_tip: bool = False) -> JointStiffness:
+    def joint_stiffness(
+        self, joint_index: int, rotation_rad: float, tip_load_n: float, restrain_tip: bool = False
+    ) -> JointStiffness:
         """Equivalent stiffness of joint ``i`` by prescribed rotation (paper eq. 27).
 
         The joint is driven by ``dtheta`` (the relative rotation of its two coincident
@@ -655,16 +720,21 @@ class FrameModel:
         j = self._joint(joint_index)
         dtheta = _finite('rotation_rad', rotation_rad, nonzero=True)
         loads = self.tip_load(tip_load_n)
-        restraints = [(self.tip_node, np.r_[0.0, 0.0, 0.0, self.joints[j].axis])] \
-            if restrain_tip else []
+        restraints = (
+            [(self.tip_node, np.r_[0.0, 0.0, 0.0, self.joints[j].axis])] if restrain_tip else []
+        )
         driven = self._solve(loads, {j: dtheta}, restraints).joint_torque_nm[j]
         held = self._solve(loads, {j: 0.0}, restraints).joint_torque_nm[j]
         return JointStiffness(
-            joint_name=self.joints[j].name, rotation_rad=dtheta, tip_load_n=float(tip_load_n),
-            torque_nm=float(driven), stiffness_nm_per_rad=float(driven / dtheta),
+            joint_name=self.joints[j].name,
+            rotation_rad=dtheta,
+            tip_load_n=float(tip_load_n),
+            torque_nm=float(driven),
+            stiffness_nm_per_rad=float(driven / dtheta),
             load_torque_nm=float(held),
             elastic_stiffness_nm_per_rad=float((driven - held) / dtheta),
-            method='linear, tip rotation about the axis held' if restrain_tip else 'linear')
+            method='linear, tip rotation about the axis held' if restrain_tip else 'linear',
+        )
 
     def modal(self, n_modes: int = 6, springs: bool = True) -> ModalResult:
         """The lowest undamped modes, ``K x = omega^2 M x`` (dense ``scipy.linalg.eigh``).
@@ -689,20 +759,33 @@ class FrameModel:
         """
         K, M = self.free_matrices(springs)
         n_free = K.shape[0]
-        if (isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer))
-                or not 1 <= n_modes <= n_free):
+        if (
+            isinstance(n_modes, bool)
+            or not isinstance(n_modes, (int, np.integer))
+            or not 1 <= n_modes <= n_free
+        ):
             raise FrameError(f'n_modes: expected an integer in 1..{n_free}, found {n_modes!r}')
         lam, x = scipy.linalg.eigh(K, M, subset_by_index=[0, int(n_modes) - 1])
         u = np.zeros((self._fixed.size, int(n_modes)))
         u[~self._fixed] = x
         shapes = (self._Tr @ u).T.reshape(int(n_modes), self.n_nodes, 6)
-        return ModalResult(omega_rad_s=np.sqrt(np.clip(lam, 0.0, None)), shapes=shapes,
-                           joint_rotations=u[self._phi_dof].T.copy())
+        return ModalResult(
+            omega_rad_s=np.sqrt(np.clip(lam, 0.0, None)),
+            shapes=shapes,
+            joint_rotations=u[self._phi_dof].T.copy(),
+        )
 
 
-def build_cantilever(length_m: float, section: BeamSection, material: IsotropicMaterial,
-                     n_elements: int, direction=(1.0, 0.0, 0.0), origin=(0.0, 0.0, 0.0),
-                     base: str = 'fixed', reference=None) -> FrameModel:
+def build_cantilever(
+    length_m: float,
+    section: BeamSection,
+    material: IsotropicMaterial,
+    n_elements: int,
+    direction=(1.0, 0.0, 0.0),
+    origin=(0.0, 0.0, 0.0),
+    base: str = 'fixed',
+    reference=None,
+) -> FrameModel:
     """A straight uniform beam clamped at ``origin`` (node 0), tip = last node.
 
     Parameters
@@ -764,33 +847,49 @@ def arm_geometry(structure: StructuralParams, q=None) -> tuple[np.ndarray, np.nd
 
     q = np.zeros(N_JOINTS) if q is None else np.asarray(q, dtype=float).reshape(-1)
     if q.size != N_JOINTS or not np.all(np.isfinite(q)):
-        raise FrameError(f'q: expected {N_JOINTS} finite joint angles [rad], found '
-                         f'{np.asarray(q).tolist()!r}')
+        raise FrameError(
+            f'q: expected {N_JOINTS} finite joint angles [rad], found {np.asarray(q).tolist()!r}'
+        )
     model = build_model(structure)
     data = model.createData()
     pin.framesForwardKinematics(model, data, q)
-    points = np.array([data.oMi[i].translation for i in range(1, N_JOINTS + 1)]
-                      + [data.oMf[model.getFrameId(TOOL_FRAME)].translation])
-    axes = np.array([data.oMi[i].rotation @ np.array(AXES[structure.joint_axes[i - 1]])
-                     for i in range(1, N_JOINTS + 1)])
+    points = np.array(
+        [data.oMi[i].translation for i in range(1, N_JOINTS + 1)]
+        + [data.oMf[model.getFrameId(TOOL_FRAME)].translation]
+    )
+    axes = np.array(
+        [
+            data.oMi[i].rotation @ np.array(AXES[structure.joint_axes[i - 1]])
+            for i in range(1, N_JOINTS + 1)
+        ]
+    )
     return points, axes
 
 
-def link_sections(structure: StructuralParams, material: IsotropicMaterial,
-                  wall_ratio: float = 0.0) -> tuple[BeamSection, ...]:
+def link_sections(
+    structure: StructuralParams, material: IsotropicMaterial, wall_ratio: float = 0.0
+) -> tuple[BeamSection, ...]:
     """The mass-equivalent cross-section of each link (module assumption 2).
 
     ``rho A_i L_i = m_i`` with Table 1's ``L_i``, ``m_i``; see
     :meth:`fe_params.frame_sections.BeamSection.for_mass`.
     """
-    return tuple(BeamSection.for_mass(m, L, material, wall_ratio)
-                 for m, L in zip(structure.link_mass_kg, structure.link_length_m, strict=True))
+    return tuple(
+        BeamSection.for_mass(m, L, material, wall_ratio)
+        for m, L in zip(structure.link_mass_kg, structure.link_length_m, strict=True)
+    )
 
 
-def build_frame(structure: StructuralParams, material: IsotropicMaterial, q=None,
-                joints: str = 'locked', elements_per_link: int = 4,
-                joint_stiffness_nm_per_rad=None, wall_ratio: float = 0.0,
-                base: str = 'fixed') -> FrameModel:
+def build_frame(
+    structure: StructuralParams,
+    material: IsotropicMaterial,
+    q=None,
+    joints: str = 'locked',
+    elements_per_link: int = 4,
+    joint_stiffness_nm_per_rad=None,
+    wall_ratio: float = 0.0,
+    base: str = 'fixed',
+) -> FrameModel:
     """The frame model of the arm at configuration ``q`` (module assumptions 1-5).
 
     Parameters
@@ -831,12 +930,16 @@ def build_frame(structure: StructuralParams, material: IsotropicMaterial, q=None
     if base not in BASE_MODES:
         raise FrameError(f'base: expected one of {BASE_MODES}, found {base!r}')
     n_el = _count('elements_per_link', elements_per_link)
-    stiffness = structure.stiffness_nm_per_rad if joint_stiffness_nm_per_rad is None else \
-        np.asarray(joint_stiffness_nm_per_rad, dtype=float).reshape(-1)
-    if stiffness.size != N_JOINTS or not np.all(np.isfinite(stiffness)) or np.any(
-            stiffness <= 0):
-        raise FrameError(f'joint_stiffness_nm_per_rad: expected {N_JOINTS} finite values > 0, '
-                         f'found {np.asarray(joint_stiffness_nm_per_rad).tolist()!r}')
+    stiffness = (
+        structure.stiffness_nm_per_rad
+        if joint_stiffness_nm_per_rad is None
+        else np.asarray(joint_stiffness_nm_per_rad, dtype=float).reshape(-1)
+    )
+    if stiffness.size != N_JOINTS or not np.all(np.isfinite(stiffness)) or np.any(stiffness <= 0):
+        raise FrameError(
+            f'joint_stiffness_nm_per_rad: expected {N_JOINTS} finite values > 0, '
+            f'found {np.asarray(joint_stiffness_nm_per_rad).tolist()!r}'
+        )
     points, axes = arm_geometry(structure, q)
     sections = link_sections(structure, material, wall_ratio)
     nodes = [points[0]]
@@ -845,25 +948,48 @@ def build_frame(structure: StructuralParams, material: IsotropicMaterial, q=None
     for i in range(N_JOINTS):
         length = np.linalg.norm(points[i + 1] - points[i])
         if length < 1e-9:
-            raise FrameError(f'link{i + 1}: expected a length > 0 from joint {i + 1} to '
-                             f'{"tool0" if i == N_JOINTS - 1 else f"joint {i + 2}"}, found '
-                             f'{length:.3g} m')
+            raise FrameError(
+                f'link{i + 1}: expected a length > 0 from joint {i + 1} to '
+                f'{"tool0" if i == N_JOINTS - 1 else f"joint {i + 2}"}, found '
+                f'{length:.3g} m'
+            )
         first = len(nodes)
-        nodes += list(points[i] + np.linspace(0.0, 1.0, n_el + 1)[:, None]
-                      * (points[i + 1] - points[i]))
+        nodes += list(
+            points[i] + np.linspace(0.0, 1.0, n_el + 1)[:, None] * (points[i + 1] - points[i])
+        )
         locked = joints == 'locked' or (base == 'free' and i == 0)
-        frame_joints.append(FrameJoint(structure.joint_names[i], parent, first, tuple(axes[i]),
-                                       None if locked else float(stiffness[i])))
-        elements += [BeamElement(first + k, first + k + 1, sections[i], material,
-                                 label=f'link{i + 1}') for k in range(n_el)]
+        frame_joints.append(
+            FrameJoint(
+                structure.joint_names[i],
+                parent,
+                first,
+                tuple(axes[i]),
+                None if locked else float(stiffness[i]),
+            )
+        )
+        elements += [
+            BeamElement(first + k, first + k + 1, sections[i], material, label=f'link{i + 1}')
+            for k in range(n_el)
+        ]
         parent = first + n_el
-    return FrameModel(np.array(nodes), tuple(elements), tuple(frame_joints),
-                      (0,) if base == 'fixed' else (), tip_node=parent)
+    return FrameModel(
+        np.array(nodes),
+        tuple(elements),
+        tuple(frame_joints),
+        (0,) if base == 'fixed' else (),
+        tip_node=parent,
+    )
 
 
-def joint_stiffness_large_rotation(structure: StructuralParams, material: IsotropicMaterial,
-                                   joint_index: int, rotation_rad: float, tip_load_n: float,
-                                   q=None, **frame_options) -> JointStiffness:
+def joint_stiffness_large_rotation(
+    structure: StructuralParams,
+    material: IsotropicMaterial,
+    joint_index: int,
+    rotation_rad: float,
+    tip_load_n: float,
+    q=None,
+    **frame_options,
+) -> JointStiffness:
     """Eq. (27) with the prescribed rotation applied to the geometry (finite rotation).
 
     The arm is rebuilt at ``q + dtheta e_i`` and joint ``i`` is held there by its drive;
@@ -900,7 +1026,12 @@ def joint_stiffness_large_rotation(structure: StructuralParams, material: Isotro
     held = before.static(before.tip_load(tip_load_n), {j: 0.0}).joint_torque_nm[j]
     driven = after.static(after.tip_load(tip_load_n), {j: 0.0}).joint_torque_nm[j]
     return JointStiffness(
-        joint_name=before.joints[j].name, rotation_rad=dtheta, tip_load_n=float(tip_load_n),
-        torque_nm=float(driven), stiffness_nm_per_rad=float(driven / dtheta),
-        load_torque_nm=float(held), elastic_stiffness_nm_per_rad=float((driven - held) / dtheta),
-        method='large rotation (geometry rotated by the prescribed angle)')
+        joint_name=before.joints[j].name,
+        rotation_rad=dtheta,
+        tip_load_n=float(tip_load_n),
+        torque_nm=float(driven),
+        stiffness_nm_per_rad=float(driven / dtheta),
+        load_torque_nm=float(held),
+        elastic_stiffness_nm_per_rad=float((driven - held) / dtheta),
+        method='large rotation (geometry rotated by the prescribed angle)',
+    )

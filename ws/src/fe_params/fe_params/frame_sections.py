@@ -28,11 +28,16 @@ def _check(name: str, value: Any, rule: str) -> float:
         number = float(value)
     except (TypeError, ValueError):
         raise FrameError(f'{name}: expected a number, found {value!r}') from None
-    ok = math.isfinite(number) and {
-        'positive': number > 0, 'nonnegative': number >= 0, 'any': True}[rule]
+    ok = (
+        math.isfinite(number)
+        and {'positive': number > 0, 'nonnegative': number >= 0, 'any': True}[rule]
+    )
     if not ok:
-        need = {'positive': 'a finite value > 0', 'nonnegative': 'a finite value >= 0',
-                'any': 'a finite value'}[rule]
+        need = {
+            'positive': 'a finite value > 0',
+            'nonnegative': 'a finite value >= 0',
+            'any': 'a finite value',
+        }[rule]
         raise FrameError(f'{name}: expected {need}, found {value!r}')
     return number
 
@@ -68,12 +73,16 @@ class IsotropicMaterial:
     poisson_ratio: float
 
     def __post_init__(self):
-        for name, rule in (('density_kg_m3', 'positive'), ('youngs_modulus_pa', 'positive'),
-                           ('poisson_ratio', 'any')):
+        for name, rule in (
+            ('density_kg_m3', 'positive'),
+            ('youngs_modulus_pa', 'positive'),
+            ('poisson_ratio', 'any'),
+        ):
             object.__setattr__(self, name, _check(name, getattr(self, name), rule))
         if not -1.0 < self.poisson_ratio < 0.5:
-            raise FrameError(f'poisson_ratio: expected a value in (-1, 0.5), found '
-                             f'{self.poisson_ratio!r}')
+            raise FrameError(
+                f'poisson_ratio: expected a value in (-1, 0.5), found {self.poisson_ratio!r}'
+            )
 
     @property
     def shear_modulus_pa(self) -> float:
@@ -81,8 +90,9 @@ class IsotropicMaterial:
         return self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio))
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], origin: str = '<params>'
-                    ) -> 'IsotropicMaterial':
+    def from_params(
+        cls, params: Mapping[str, Any], origin: str = '<params>'
+    ) -> 'IsotropicMaterial':
         """The material of a flat params dictionary (keys ``fe.material.*``).
 
         Raises
@@ -95,8 +105,9 @@ class IsotropicMaterial:
             if key not in params:
                 raise FrameError(f'{origin}: key {key!r}: missing')
             try:
-                values[field_name] = _check(field_name, params[key], 'positive'
-                                            if field_name != 'poisson_ratio' else 'any')
+                values[field_name] = _check(
+                    field_name, params[key], 'positive' if field_name != 'poisson_ratio' else 'any'
+                )
             except FrameError as exc:
                 detail = str(exc).split(': ', 1)[1]
                 raise FrameError(f'{origin}: key {key!r}: {detail}') from None
@@ -104,8 +115,9 @@ class IsotropicMaterial:
             return cls(**values)
         except FrameError as exc:
             detail = str(exc).split(': ', 1)[1]
-            raise FrameError(f"{origin}: key {MATERIAL_KEYS['poisson_ratio']!r}: {detail}"
-                             ) from None
+            raise FrameError(
+                f'{origin}: key {MATERIAL_KEYS["poisson_ratio"]!r}: {detail}'
+            ) from None
 
 
 def cowper_shear_factor(radius_ratio: float, poisson_ratio: float) -> float:
@@ -119,7 +131,7 @@ def cowper_shear_factor(radius_ratio: float, poisson_ratio: float) -> float:
     which gives ``6(1+nu)/(7+6nu)`` for a solid bar (``c = 0``, 0.886 at ``nu = 0.33``)
     and ``2(1+nu)/(4+3nu)`` for a thin-walled tube (``c -> 1``).
     """
-    c2 = radius_ratio ** 2
+    c2 = radius_ratio**2
     nu = poisson_ratio
     return 6 * (1 + nu) * (1 + c2) ** 2 / ((7 + 6 * nu) * (1 + c2) ** 2 + (20 + 12 * nu) * c2)
 
@@ -158,20 +170,29 @@ class BeamSection:
     polar_moment_m4: float | None = None
 
     def __post_init__(self):
-        for name in ('area_m2', 'second_moment_y_m4', 'second_moment_z_m4',
-                     'torsion_constant_m4', 'shear_factor'):
+        for name in (
+            'area_m2',
+            'second_moment_y_m4',
+            'second_moment_z_m4',
+            'torsion_constant_m4',
+            'shear_factor',
+        ):
             object.__setattr__(self, name, _check(name, getattr(self, name), 'positive'))
         if self.shear_factor > 1.0:
-            raise FrameError(f'shear_factor: expected a value in (0, 1], found '
-                             f'{self.shear_factor!r}')
-        polar = (self.second_moment_y_m4 + self.second_moment_z_m4
-                 if self.polar_moment_m4 is None else self.polar_moment_m4)
-        object.__setattr__(self, 'polar_moment_m4', _check('polar_moment_m4', polar,
-                                                           'positive'))
+            raise FrameError(
+                f'shear_factor: expected a value in (0, 1], found {self.shear_factor!r}'
+            )
+        polar = (
+            self.second_moment_y_m4 + self.second_moment_z_m4
+            if self.polar_moment_m4 is None
+            else self.polar_moment_m4
+        )
+        object.__setattr__(self, 'polar_moment_m4', _check('polar_moment_m4', polar, 'positive'))
 
     @classmethod
-    def circular_tube(cls, outer_radius_m: float, inner_radius_m: float = 0.0,
-                      poisson_ratio: float = 0.33) -> 'BeamSection':
+    def circular_tube(
+        cls, outer_radius_m: float, inner_radius_m: float = 0.0, poisson_ratio: float = 0.33
+    ) -> 'BeamSection':
         """A solid (``inner_radius_m = 0``) or hollow circular section.
 
         ``A = pi (r_o^2 - r_i^2)``, ``I_y = I_z = pi (r_o^4 - r_i^4) / 4``,
@@ -185,17 +206,23 @@ class BeamSection:
         r_o = _check('outer_radius_m', outer_radius_m, 'positive')
         r_i = _check('inner_radius_m', inner_radius_m, 'nonnegative')
         if r_i >= r_o:
-            raise FrameError(f'inner_radius_m: expected a value < outer_radius_m = {r_o!r}, '
-                             f'found {r_i!r}')
-        second = math.pi * (r_o ** 4 - r_i ** 4) / 4.0
-        return cls(area_m2=math.pi * (r_o ** 2 - r_i ** 2), second_moment_y_m4=second,
-                   second_moment_z_m4=second, torsion_constant_m4=2.0 * second,
-                   shear_factor=cowper_shear_factor(r_i / r_o, poisson_ratio),
-                   polar_moment_m4=2.0 * second)
+            raise FrameError(
+                f'inner_radius_m: expected a value < outer_radius_m = {r_o!r}, found {r_i!r}'
+            )
+        second = math.pi * (r_o**4 - r_i**4) / 4.0
+        return cls(
+            area_m2=math.pi * (r_o**2 - r_i**2),
+            second_moment_y_m4=second,
+            second_moment_z_m4=second,
+            torsion_constant_m4=2.0 * second,
+            shear_factor=cowper_shear_factor(r_i / r_o, poisson_ratio),
+            polar_moment_m4=2.0 * second,
+        )
 
     @classmethod
-    def for_mass(cls, mass_kg: float, length_m: float, material: IsotropicMaterial,
-                 wall_ratio: float = 0.0) -> 'BeamSection':
+    def for_mass(
+        cls, mass_kg: float, length_m: float, material: IsotropicMaterial, wall_ratio: float = 0.0
+    ) -> 'BeamSection':
         """The circular tube that gives a beam of this length the given mass.
 
         .. math:: r_o = \\sqrt{\\frac{m}{\\rho \\pi L (1 - c^2)}}, \\qquad r_i = c\\, r_o

@@ -20,6 +20,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 import re
+import signal
+import threading
 
 import numpy as np
 
@@ -422,25 +424,31 @@ def _check_cdb_blocks(path: Path) -> None:
                 except (IndexError, ValueError):
                     raise MeshError(f'{path}: line {i + 1}: damaged CMBLOCK header') from None
                 n_lines = -(-count // int(per_line.group(1))) if per_line else -1
-                block = lines[i + 2:i + 2 + n_lines]
+                block = lines[i + 2 : i + 2 + n_lines]
                 if n_lines < 0 or len(block) < n_lines:
-                    raise MeshError(f'{path}: CMBLOCK at line {start + 1} is cut short (a '
-                                    'truncated file)')
+                    raise MeshError(
+                        f'{path}: CMBLOCK at line {start + 1} is cut short (a truncated file)'
+                    )
                 end = i + 2 + n_lines
             else:
                 end = i + 2
                 while end < len(lines) and not (
-                        lines[end].strip().upper().startswith('N,') if head == 'NBLOCK'
-                        else lines[end].strip() == '-1'):
+                    lines[end].strip().upper().startswith('N,')
+                    if head == 'NBLOCK'
+                    else lines[end].strip() == '-1'
+                ):
                     end += 1
                 if end >= len(lines):
-                    raise MeshError(f'{path}: {head} at line {start + 1} has no end (a '
-                                    'truncated file)')
-                block = lines[i + 2:end]
+                    raise MeshError(
+                        f'{path}: {head} at line {start + 1} has no end (a truncated file)'
+                    )
+                block = lines[i + 2 : end]
             for offset, line in enumerate(block):
                 if not _CDB_NUMBERS.match(line):
-                    raise MeshError(f'{path}: line {i + 3 + offset}: damaged {head} '
-                                    f'(expected numbers, found {line.strip()[:30]!r})')
+                    raise MeshError(
+                        f'{path}: line {i + 3 + offset}: damaged {head} '
+                        f'(expected numbers, found {line.strip()[:30]!r})'
+                    )
             i = end
         i += 1
 
@@ -467,8 +475,10 @@ def read_cdb(path: str | Path) -> SolidMesh:
     except Exception as exc:  # the reader raises assorted types on foreign files
         raise MeshError(f'{path}: not a readable ANSYS archive ({exc})') from None
     if grid is None or grid.n_cells == 0 or grid.n_points == 0:
-        raise MeshError(f'{path}: no elements (an empty, truncated or foreign file, not an '
-                        'ANSYS archive with NBLOCK and EBLOCK)')
+        raise MeshError(
+            f'{path}: no elements (an empty, truncated or foreign file, not an '
+            'ANSYS archive with NBLOCK and EBLOCK)'
+        )
     kinds = {}
     for vtk_type, conn in grid.cells_dict.items():
         if int(vtk_type) in _VTK_KIND:
@@ -588,6 +598,15 @@ def _gmsh_session():
     return gmsh
 
 
+def _finalize(gmsh) -> None:
+    """End the gmsh session and restore Python's SIGPIPE disposition (ignored): meshing
+    resets it to the default behind Python's back, and a later write to a closed socket
+    (a Dask connection, a closed pipe) would then kill the process with exit code 141."""
+    gmsh.finalize()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGPIPE, signal.SIG_IGN)
+
+
 def _collect(gmsh, source: str, groups: Mapping[str, list[tuple[int, int]]]) -> SolidMesh:
     """Nodes, tetrahedra and physical groups of the current gmsh model."""
     tags, coords, _ = gmsh.model.mesh.getNodes()
@@ -683,7 +702,7 @@ def beam_mesh(
             groups,
         )
     finally:
-        gmsh.finalize()
+        _finalize(gmsh)
 
 
 @dataclass(frozen=True)
@@ -759,7 +778,7 @@ def arm_mesh(geometry: ArmGeometry, target_elements: int = 5000) -> SolidMesh:
             gmsh, geometry.volume_m3(), target_elements, 'parametric arm', groups
         )
     finally:
-        gmsh.finalize()
+        _finalize(gmsh)
 
 
 def write_msh(mesh: SolidMesh, path: str | Path) -> None:

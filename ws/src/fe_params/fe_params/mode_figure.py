@@ -13,14 +13,26 @@ from fe_params.mesh import SolidMesh
 
 
 def _surface_edges(faces: np.ndarray) -> np.ndarray:
-    edges = np.concatenate([np.stack([faces[:, i], faces[:, (i + 1) % faces.shape[1]]],
-                                     axis=1) for i in range(faces.shape[1])])
+    edges = np.concatenate(
+        [
+            np.stack([faces[:, i], faces[:, (i + 1) % faces.shape[1]]], axis=1)
+            for i in range(faces.shape[1])
+        ]
+    )
     return np.unique(np.sort(edges, axis=1), axis=0)
 
 
-def mode_shapes_figure(mesh: SolidMesh, shapes: np.ndarray, frequencies_hz, path: str | Path,
-                       *, title: str = '', scale_fraction: float = 0.12, n_modes: int = 6,
-                       dpi: int = 110) -> Path:
+def mode_shapes_figure(
+    mesh: SolidMesh,
+    shapes: np.ndarray,
+    frequencies_hz,
+    path: str | Path,
+    *,
+    title: str = '',
+    scale_fraction: float = 0.12,
+    n_modes: int = 6,
+    dpi: int = 110,
+) -> Path:
     """Draw up to ``n_modes`` mode shapes in a 2x3 grid and save a PNG.
 
     Parameters
@@ -63,11 +75,11 @@ def mode_shapes_figure(mesh: SolidMesh, shapes: np.ndarray, frequencies_hz, path
         s = scale_fraction * size / max(float(amp.max()), 1e-300)
         xd = x + s * phi
         ax = fig.add_subplot(rows, cols, m + 1, projection='3d')
-        ax.add_collection3d(Line3DCollection(x[edges], colors=(0.55, 0.55, 0.55),
-                                             linewidths=0.25, alpha=0.6))
+        ax.add_collection3d(
+            Line3DCollection(x[edges], colors=(0.55, 0.55, 0.55), linewidths=0.25, alpha=0.6)
+        )
         level = amp[faces].mean(axis=1) / max(float(amp.max()), 1e-300)
-        poly = Poly3DCollection(xd[faces], facecolors=cmap(level), edgecolors='none',
-                                alpha=0.95)
+        poly = Poly3DCollection(xd[faces], facecolors=cmap(level), edgecolors='none', alpha=0.95)
         ax.add_collection3d(poly)
         half = 0.5 * size * (1 + scale_fraction)
         ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -76,8 +88,10 @@ def mode_shapes_figure(mesh: SolidMesh, shapes: np.ndarray, frequencies_hz, path
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=18, azim=-35)
         ax.locator_params(nbins=3)
-        ax.set_title(f'({"abcdef"[m] if m < 6 else m + 1}) Mode {m + 1}: '
-                     f'{frequencies_hz[m]:.4g} Hz', fontsize=10)
+        ax.set_title(
+            f'({"abcdef"[m] if m < 6 else m + 1}) Mode {m + 1}: {frequencies_hz[m]:.4g} Hz',
+            fontsize=10,
+        )
         ax.tick_params(labelsize=6)
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, 1))
     fig.colorbar(sm, ax=fig.axes, shrink=0.5, label='|displacement| / max (per mode)')

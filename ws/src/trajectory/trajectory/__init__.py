@@ -1,2 +1,1 @@
-"""Quintic-polynomial joint reference planner and reference publisher node.
-"""
+"""Quintic-polynomial joint reference planner and reference publisher node."""

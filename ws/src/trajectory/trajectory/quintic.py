@@ -71,16 +71,24 @@ def quintic_coefficients(q0, qd0, qdd0, q1, qd1, qdd1, duration_s) -> np.ndarray
         A duration is not finite and positive, or a boundary value is not finite.
     """
     T = _positive_durations(duration_s)
-    q0, qd0, qdd0, q1, qd1, qdd1 = (np.asarray(x, dtype=float)
-                                     for x in (q0, qd0, qdd0, q1, qd1, qdd1))
-    for name, value in (('q0', q0), ('qd0', qd0), ('qdd0', qdd0), ('q1', q1), ('qd1', qd1),
-                        ('qdd1', qdd1)):
+    q0, qd0, qdd0, q1, qd1, qdd1 = (
+        np.asarray(x, dtype=float) for x in (q0, qd0, qdd0, q1, qd1, qdd1)
+    )
+    for name, value in (
+        ('q0', q0),
+        ('qd0', qd0),
+        ('qdd0', qdd0),
+        ('q1', q1),
+        ('qd1', qd1),
+        ('qdd1', qdd1),
+    ):
         if not np.all(np.isfinite(value)):
             raise QuinticError(f'{name}: expected finite values, found {value.tolist()!r}')
     h = q1 - q0
     a3 = (20.0 * h - (8.0 * qd1 + 12.0 * qd0) * T - (3.0 * qdd0 - qdd1) * T**2) / (2.0 * T**3)
     a4 = (-30.0 * h + (14.0 * qd1 + 16.0 * qd0) * T + (3.0 * qdd0 - 2.0 * qdd1) * T**2) / (
-        2.0 * T**4)
+        2.0 * T**4
+    )
     a5 = (12.0 * h - 6.0 * (qd1 + qd0) * T + (qdd1 - qdd0) * T**2) / (2.0 * T**5)
     parts = np.broadcast_arrays(q0, qd0, 0.5 * qdd0, a3, a4, a5)
     return np.stack(parts, axis=-1)
@@ -108,7 +116,7 @@ def derivative_coefficients(coefficients, order: int = 3) -> np.ndarray:
     out = np.zeros((order + 1, *c.shape))
     out[0] = c
     for k in range(1, order + 1):
-        out[k, ..., :m - k] = out[k - 1, ..., 1:m - k + 1] * np.arange(1, m - k + 1)
+        out[k, ..., : m - k] = out[k - 1, ..., 1 : m - k + 1] * np.arange(1, m - k + 1)
     return out
 
 
@@ -182,8 +190,8 @@ def peak_magnitudes(coefficients, duration_s) -> tuple[np.ndarray, np.ndarray]:
     peak_v = np.empty(flat_T.size)
     peak_a = np.empty(flat_T.size)
     for i, (coeff, t_end) in enumerate(zip(flat_c, flat_T, strict=True)):
-        vel = coeff[1:] * k                       # (2)
-        acc = vel[1:] * k[:-1]                    # (3)
+        vel = coeff[1:] * k  # (2)
+        acc = vel[1:] * k[:-1]  # (3)
         jerk = acc[1:] * k[:-2]
         peak_v[i] = _peak_abs(vel, acc, t_end)
         peak_a[i] = _peak_abs(acc, jerk, t_end)
@@ -226,12 +234,19 @@ def meets_limits(coefficients, duration_s, max_velocity, max_acceleration) -> bo
     a relative slack of ``LIMIT_RTOL`` absorbs rounding of a peak that sits on its limit.
     """
     peak_v, peak_a = peak_magnitudes(coefficients, duration_s)
-    return bool(np.all(peak_v <= np.asarray(max_velocity) * (1.0 + LIMIT_RTOL))
-                and np.all(peak_a <= np.asarray(max_acceleration) * (1.0 + LIMIT_RTOL)))
+    return bool(
+        np.all(peak_v <= np.asarray(max_velocity) * (1.0 + LIMIT_RTOL))
+        and np.all(peak_a <= np.asarray(max_acceleration) * (1.0 + LIMIT_RTOL))
+    )
 
 
-def shortest_duration(feasible: Callable[[float], bool], lower_s: float, upper_s: float,
-                      grid_ratio: float = 1.25, rtol: float = 1e-9) -> float:
+def shortest_duration(
+    feasible: Callable[[float], bool],
+    lower_s: float,
+    upper_s: float,
+    grid_ratio: float = 1.25,
+    rtol: float = 1e-9,
+) -> float:
     """Shortest duration ``T`` in ``[lower_s, upper_s]`` with ``feasible(T)`` true.
 
     For general boundary conditions feasibility need not be monotone in ``T`` (a segment that
@@ -251,16 +266,18 @@ def shortest_duration(feasible: Callable[[float], bool], lower_s: float, upper_s
         No grid point up to ``upper_s`` is feasible.
     """
     if not (0 < lower_s <= upper_s and np.isfinite(upper_s)):
-        raise QuinticError(f'search interval: expected 0 < lower <= upper < inf, found '
-                           f'[{lower_s!r}, {upper_s!r}]')
+        raise QuinticError(
+            f'search interval: expected 0 < lower <= upper < inf, found [{lower_s!r}, {upper_s!r}]'
+        )
     if feasible(lower_s):
         return float(lower_s)
     low, high = lower_s, lower_s
     while not feasible(high):
         low, high = high, high * grid_ratio
         if low >= upper_s:
-            raise QuinticError(f'duration: no value in [{lower_s:.6g}, {upper_s:.6g}] s meets '
-                               'the limits')
+            raise QuinticError(
+                f'duration: no value in [{lower_s:.6g}, {upper_s:.6g}] s meets the limits'
+            )
     while high - low > rtol * high:
         mid = 0.5 * (low + high)
         low, high = (low, mid) if feasible(mid) else (mid, high)
@@ -278,8 +295,9 @@ def _derivative_row(order: int, tau: float) -> np.ndarray:
     return polynomial_derivatives(np.eye(N_COEFFICIENTS), tau, order)[order]
 
 
-def min_jerk_spline_derivatives(positions, durations_s, qd_start=0.0, qdd_start=0.0,
-                                qd_end=0.0, qdd_end=0.0) -> tuple[np.ndarray, np.ndarray]:
+def min_jerk_spline_derivatives(
+    positions, durations_s, qd_start=0.0, qdd_start=0.0, qd_end=0.0, qdd_end=0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Interior waypoint velocities and accelerations of the clamped quintic spline.
 
     With positions ``q_0..q_{n-1}`` at knots separated by ``T_0..T_{n-2}`` and prescribed
@@ -331,12 +349,12 @@ def min_jerk_spline_derivatives(positions, durations_s, qd_start=0.0, qdd_start=
         before, after = _boundary_map(T[j - 1]), _boundary_map(T[j])
         for r, order in enumerate((3, 4)):
             row = 2 * (j - 1) + r
-            G[row, 3 * (j - 1):3 * (j + 1)] += _derivative_row(order, T[j - 1]) @ before
-            G[row, 3 * j:3 * (j + 2)] -= _derivative_row(order, 0.0) @ after
+            G[row, 3 * (j - 1) : 3 * (j + 1)] += _derivative_row(order, T[j - 1]) @ before
+            G[row, 3 * j : 3 * (j + 2)] -= _derivative_row(order, 0.0) @ after
     states = np.stack([q, qd, qdd], axis=1).reshape(3 * n, n_joints)
     unknown = np.zeros(3 * n, dtype=bool)
-    unknown[3:3 * (n - 1)] = True
-    unknown[3::3] = False                     # positions are known everywhere
+    unknown[3 : 3 * (n - 1)] = True
+    unknown[3::3] = False  # positions are known everywhere
     solution = np.linalg.solve(G[:, unknown], -G[:, ~unknown] @ states[~unknown])
     states[unknown] = solution
     states = states.reshape(n, 3, n_joints)

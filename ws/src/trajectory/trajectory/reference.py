@@ -49,29 +49,75 @@ KEY_MAX_ACCELERATION = 'reference.max_acceleration_rad_s2'
 KEY_WAYPOINT_VELOCITIES = 'reference.waypoint_velocities_rad_s'
 KEY_WAYPOINT_ACCELERATIONS = 'reference.waypoint_accelerations_rad_s2'
 KEY_START_TIME = 'reference.start_time_s'
-REFERENCE_SCHEMA = Schema('reference', 'reference.', (
-    Param(KEY_WAYPOINTS, 'double_array', 'rad', 'waypoints, row-major n x J, n >= 2'),
-    Param(KEY_SEGMENT_TIMES, 'double_array', 's',
-          'n - 1 segment durations > 0; unset: time scaling by the limits', 'positive'),
-    Param(KEY_MAX_VELOCITY, 'double_array', 'rad/s',
-          'joint velocity limits, 1 or J values (time scaling)', 'positive'),
-    Param(KEY_MAX_ACCELERATION, 'double_array', 'rad/s^2',
-          'joint acceleration limits, 1 or J values (time scaling)', 'positive'),
-    Param(KEY_WAYPOINT_VELOCITIES, 'double_array', 'rad/s',
-          'velocities at the waypoints, n x J; unset: minimum-jerk spline'),
-    Param(KEY_WAYPOINT_ACCELERATIONS, 'double_array', 'rad/s^2',
-          'accelerations at the waypoints, n x J'),
-    Param(KEY_START_TIME, 'double', 's', 'sim time of the first waypoint; held before',
-          'nonnegative'),
-))
+REFERENCE_SCHEMA = Schema(
+    'reference',
+    'reference.',
+    (
+        Param(KEY_WAYPOINTS, 'double_array', 'rad', 'waypoints, row-major n x J, n >= 2'),
+        Param(
+            KEY_SEGMENT_TIMES,
+            'double_array',
+            's',
+            'n - 1 segment durations > 0; unset: time scaling by the limits',
+            'positive',
+        ),
+        Param(
+            KEY_MAX_VELOCITY,
+            'double_array',
+            'rad/s',
+            'joint velocity limits, 1 or J values (time scaling)',
+            'positive',
+        ),
+        Param(
+            KEY_MAX_ACCELERATION,
+            'double_array',
+            'rad/s^2',
+            'joint acceleration limits, 1 or J values (time scaling)',
+            'positive',
+        ),
+        Param(
+            KEY_WAYPOINT_VELOCITIES,
+            'double_array',
+            'rad/s',
+            'velocities at the waypoints, n x J; unset: minimum-jerk spline',
+        ),
+        Param(
+            KEY_WAYPOINT_ACCELERATIONS,
+            'double_array',
+            'rad/s^2',
+            'accelerations at the waypoints, n x J',
+        ),
+        Param(
+            KEY_START_TIME,
+            'double',
+            's',
+            'sim time of the first waypoint; held before',
+            'nonnegative',
+        ),
+    ),
+)
 # The joint order, from the structural set (section /**) when the node receives it.
-JOINT_NAMES_SCHEMA = Schema('reference joints', '', (
-    Param(KEY_JOINT_NAMES, 'string_array', '-',
-          'joint order of the reference (structural set; default joint1..joint6)'),
-))
+JOINT_NAMES_SCHEMA = Schema(
+    'reference joints',
+    '',
+    (
+        Param(
+            KEY_JOINT_NAMES,
+            'string_array',
+            '-',
+            'joint order of the reference (structural set; default joint1..joint6)',
+        ),
+    ),
+)
 # Optional names: the config's rules say which combinations are needed.
-_OPTIONAL = (KEY_SEGMENT_TIMES, KEY_MAX_VELOCITY, KEY_MAX_ACCELERATION, KEY_WAYPOINT_VELOCITIES,
-             KEY_WAYPOINT_ACCELERATIONS, KEY_START_TIME)
+_OPTIONAL = (
+    KEY_SEGMENT_TIMES,
+    KEY_MAX_VELOCITY,
+    KEY_MAX_ACCELERATION,
+    KEY_WAYPOINT_VELOCITIES,
+    KEY_WAYPOINT_ACCELERATIONS,
+    KEY_START_TIME,
+)
 # Search interval of the time scaling for segments with moving ends [s]: below a microsecond
 # no control loop can follow, above ~3 h no run lasts.
 MIN_SEARCH_DURATION_S = 1e-6
@@ -97,15 +143,19 @@ def _array(value: Any, key: str, origin: str, *, ndim: int) -> np.ndarray:
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):
-        raise ReferenceConfigError(f'{origin}: key {key!r}: expected numbers, found '
-                                   f'{value!r}') from None
+        raise ReferenceConfigError(
+            f'{origin}: key {key!r}: expected numbers, found {value!r}'
+        ) from None
     if array.ndim != ndim:
-        raise ReferenceConfigError(f'{origin}: key {key!r}: expected a {ndim}-d array, found '
-                                   f'shape {array.shape}')
+        raise ReferenceConfigError(
+            f'{origin}: key {key!r}: expected a {ndim}-d array, found shape {array.shape}'
+        )
     if not np.all(np.isfinite(array)):
         i = int(np.flatnonzero(~np.isfinite(array.reshape(-1)))[0])
-        raise ReferenceConfigError(f'{origin}: key {key!r}[{i}]: expected a finite value, '
-                                   f'found {float(array.reshape(-1)[i])!r}')
+        raise ReferenceConfigError(
+            f'{origin}: key {key!r}[{i}]: expected a finite value, '
+            f'found {float(array.reshape(-1)[i])!r}'
+        )
     array.setflags(write=False)
     return array
 
@@ -147,67 +197,90 @@ class ReferenceConfig:
         origin = self.origin
         names = tuple(str(n) for n in self.joint_names)
         if not names or len(set(names)) != len(names):
-            raise ReferenceConfigError(f'{origin}: key {KEY_JOINT_NAMES!r}: expected distinct '
-                                       f'names, found {list(names)!r}')
+            raise ReferenceConfigError(
+                f'{origin}: key {KEY_JOINT_NAMES!r}: expected distinct '
+                f'names, found {list(names)!r}'
+            )
         object.__setattr__(self, 'joint_names', names)
         n_joints = len(names)
         waypoints = _array(self.waypoints_rad, KEY_WAYPOINTS, origin, ndim=2)
         if waypoints.shape[1] != n_joints:
-            raise ReferenceConfigError(f'{origin}: key {KEY_WAYPOINTS!r}: expected rows of '
-                                       f'{n_joints} joint values, found shape {waypoints.shape}')
+            raise ReferenceConfigError(
+                f'{origin}: key {KEY_WAYPOINTS!r}: expected rows of '
+                f'{n_joints} joint values, found shape {waypoints.shape}'
+            )
         n = waypoints.shape[0]
         if n < 2:
-            raise ReferenceConfigError(f'{origin}: key {KEY_WAYPOINTS!r}: expected at least 2 '
-                                       f'waypoints ({2 * n_joints} values), found {n}')
+            raise ReferenceConfigError(
+                f'{origin}: key {KEY_WAYPOINTS!r}: expected at least 2 '
+                f'waypoints ({2 * n_joints} values), found {n}'
+            )
         object.__setattr__(self, 'waypoints_rad', waypoints)
         if self.segment_times_s is not None:
             times = _array(self.segment_times_s, KEY_SEGMENT_TIMES, origin, ndim=1)
             if times.size != n - 1:
-                raise ReferenceConfigError(f'{origin}: key {KEY_SEGMENT_TIMES!r}: expected '
-                                           f'{n - 1} durations for {n} waypoints, found '
-                                           f'{times.size}')
+                raise ReferenceConfigError(
+                    f'{origin}: key {KEY_SEGMENT_TIMES!r}: expected '
+                    f'{n - 1} durations for {n} waypoints, found '
+                    f'{times.size}'
+                )
             if np.any(times <= 0):
                 i = int(np.flatnonzero(times <= 0)[0])
-                raise ReferenceConfigError(f'{origin}: key {KEY_SEGMENT_TIMES!r}[{i}]: expected '
-                                           f'a duration > 0 s, found {float(times[i])!r}')
+                raise ReferenceConfigError(
+                    f'{origin}: key {KEY_SEGMENT_TIMES!r}[{i}]: expected '
+                    f'a duration > 0 s, found {float(times[i])!r}'
+                )
             object.__setattr__(self, 'segment_times_s', times)
-        for attr, key in (('max_velocity_rad_s', KEY_MAX_VELOCITY),
-                          ('max_acceleration_rad_s2', KEY_MAX_ACCELERATION)):
+        for attr, key in (
+            ('max_velocity_rad_s', KEY_MAX_VELOCITY),
+            ('max_acceleration_rad_s2', KEY_MAX_ACCELERATION),
+        ):
             value = getattr(self, attr)
             if value is None:
                 continue
             limit = _array(value, key, origin, ndim=1)
             if limit.size != n_joints:
-                raise ReferenceConfigError(f'{origin}: key {key!r}: expected {n_joints} values '
-                                           f'(one per joint), found {limit.size}')
+                raise ReferenceConfigError(
+                    f'{origin}: key {key!r}: expected {n_joints} values '
+                    f'(one per joint), found {limit.size}'
+                )
             if np.any(limit <= 0):
                 i = int(np.flatnonzero(limit <= 0)[0])
-                raise ReferenceConfigError(f'{origin}: key {key!r}[{i}]: expected a limit > 0, '
-                                           f'found {float(limit[i])!r}')
+                raise ReferenceConfigError(
+                    f'{origin}: key {key!r}[{i}]: expected a limit > 0, found {float(limit[i])!r}'
+                )
             object.__setattr__(self, attr, limit)
-        for attr, key in (('waypoint_velocities_rad_s', KEY_WAYPOINT_VELOCITIES),
-                          ('waypoint_accelerations_rad_s2', KEY_WAYPOINT_ACCELERATIONS)):
+        for attr, key in (
+            ('waypoint_velocities_rad_s', KEY_WAYPOINT_VELOCITIES),
+            ('waypoint_accelerations_rad_s2', KEY_WAYPOINT_ACCELERATIONS),
+        ):
             value = getattr(self, attr)
             if value is None:
                 continue
             states = _array(value, key, origin, ndim=2)
             if states.shape != waypoints.shape:
-                raise ReferenceConfigError(f'{origin}: key {key!r}: expected shape '
-                                           f'{waypoints.shape} like {KEY_WAYPOINTS}, found '
-                                           f'{states.shape}')
+                raise ReferenceConfigError(
+                    f'{origin}: key {key!r}: expected shape '
+                    f'{waypoints.shape} like {KEY_WAYPOINTS}, found '
+                    f'{states.shape}'
+                )
             object.__setattr__(self, attr, states)
         try:
             start = float(self.start_time_s)
         except (TypeError, ValueError):
             start = float('nan')
         if not (np.isfinite(start) and start >= 0):
-            raise ReferenceConfigError(f'{origin}: key {KEY_START_TIME!r}: expected a finite '
-                                       f'time >= 0 s, found {self.start_time_s!r}')
+            raise ReferenceConfigError(
+                f'{origin}: key {KEY_START_TIME!r}: expected a finite '
+                f'time >= 0 s, found {self.start_time_s!r}'
+            )
         object.__setattr__(self, 'start_time_s', start)
         if self.segment_times_s is None and not self.time_scaled:
-            raise ReferenceConfigError(f'{origin}: key {KEY_SEGMENT_TIMES!r}: missing (give it, '
-                                       f'or {KEY_MAX_VELOCITY} and/or {KEY_MAX_ACCELERATION} '
-                                       'for time scaling)')
+            raise ReferenceConfigError(
+                f'{origin}: key {KEY_SEGMENT_TIMES!r}: missing (give it, '
+                f'or {KEY_MAX_VELOCITY} and/or {KEY_MAX_ACCELERATION} '
+                'for time scaling)'
+            )
 
     @property
     def time_scaled(self) -> bool:
@@ -217,13 +290,14 @@ class ReferenceConfig:
     @property
     def interior_rule(self) -> str:
         """``'given'`` or ``'min_jerk_spline'`` (module docstring)."""
-        given = (self.waypoint_velocities_rad_s is not None
-                 or self.waypoint_accelerations_rad_s2 is not None)
+        given = (
+            self.waypoint_velocities_rad_s is not None
+            or self.waypoint_accelerations_rad_s2 is not None
+        )
         return 'given' if given else 'min_jerk_spline'
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], origin: str = '<params>'
-                    ) -> 'ReferenceConfig':
+    def from_params(cls, params: Mapping[str, Any], origin: str = '<params>') -> 'ReferenceConfig':
         """Build from a flat parameter dictionary (names ``reference.*``, see
         ``config/reference.yaml``); ``joint_names`` comes from the arm (``robot.*``, see
         :func:`twin_description.arm.arm_from_params`) or the structural set if present.
@@ -250,16 +324,17 @@ class ReferenceConfig:
                 return None
             flat = _array(params[key], key, origin, ndim=1)
             if flat.size % n_joints:
-                raise ReferenceConfigError(f'{origin}: key {key!r}: expected rows of {n_joints} '
-                                           f'joint values (a multiple of {n_joints}), found '
-                                           f'{flat.size} values')
+                raise ReferenceConfigError(
+                    f'{origin}: key {key!r}: expected rows of {n_joints} '
+                    f'joint values (a multiple of {n_joints}), found '
+                    f'{flat.size} values'
+                )
             return flat.reshape(-1, n_joints)
 
         def limit(key: str) -> np.ndarray | None:
             if key not in params:
                 return None
-            value = _array(np.atleast_1d(params[key]), key, origin,
-                           ndim=1)
+            value = _array(np.atleast_1d(params[key]), key, origin, ndim=1)
             return np.full(n_joints, value[0]) if value.size == 1 else value
 
         waypoints = rows(KEY_WAYPOINTS)
@@ -270,18 +345,22 @@ class ReferenceConfig:
         try:
             start = float(start)
         except (TypeError, ValueError):
-            raise ReferenceConfigError(f'{origin}: key {KEY_START_TIME!r}: expected a number, '
-                                       f'found {start!r}') from None
+            raise ReferenceConfigError(
+                f'{origin}: key {KEY_START_TIME!r}: expected a number, found {start!r}'
+            ) from None
         return cls(
             waypoints_rad=waypoints,
-            segment_times_s=None if times is None else _array(
-                np.atleast_1d(times), KEY_SEGMENT_TIMES, origin,
-                ndim=1),
+            segment_times_s=None
+            if times is None
+            else _array(np.atleast_1d(times), KEY_SEGMENT_TIMES, origin, ndim=1),
             max_velocity_rad_s=limit(KEY_MAX_VELOCITY),
             max_acceleration_rad_s2=limit(KEY_MAX_ACCELERATION),
             waypoint_velocities_rad_s=rows(KEY_WAYPOINT_VELOCITIES),
             waypoint_accelerations_rad_s2=rows(KEY_WAYPOINT_ACCELERATIONS),
-            start_time_s=start, joint_names=names, origin=origin)
+            start_time_s=start,
+            joint_names=names,
+            origin=origin,
+        )
 
 
 class ReferenceGenerator:
@@ -312,30 +391,50 @@ class ReferenceGenerator:
         self.config = config
         waypoints = config.waypoints_rad
         n, n_joints = waypoints.shape
-        self._v_max = (np.full(n_joints, np.inf) if config.max_velocity_rad_s is None
-                       else config.max_velocity_rad_s)
-        self._a_max = (np.full(n_joints, np.inf) if config.max_acceleration_rad_s2 is None
-                       else config.max_acceleration_rad_s2)
+        self._v_max = (
+            np.full(n_joints, np.inf)
+            if config.max_velocity_rad_s is None
+            else config.max_velocity_rad_s
+        )
+        self._a_max = (
+            np.full(n_joints, np.inf)
+            if config.max_acceleration_rad_s2 is None
+            else config.max_acceleration_rad_s2
+        )
         if config.interior_rule == 'given':
             zeros = np.zeros_like(waypoints)
-            self.knot_velocities_rad_s = (zeros if config.waypoint_velocities_rad_s is None
-                                          else config.waypoint_velocities_rad_s)
+            self.knot_velocities_rad_s = (
+                zeros
+                if config.waypoint_velocities_rad_s is None
+                else config.waypoint_velocities_rad_s
+            )
             self.knot_accelerations_rad_s2 = (
-                zeros if config.waypoint_accelerations_rad_s2 is None
-                else config.waypoint_accelerations_rad_s2)
+                zeros
+                if config.waypoint_accelerations_rad_s2 is None
+                else config.waypoint_accelerations_rad_s2
+            )
             self._check_given_states()
-            times = (config.segment_times_s if config.segment_times_s is not None
-                     else self._scale_given())
+            times = (
+                config.segment_times_s
+                if config.segment_times_s is not None
+                else self._scale_given()
+            )
         else:
-            times = (config.segment_times_s if config.segment_times_s is not None
-                     else self._scale_spline())
+            times = (
+                config.segment_times_s
+                if config.segment_times_s is not None
+                else self._scale_spline()
+            )
             self.knot_velocities_rad_s, self.knot_accelerations_rad_s2 = (
-                min_jerk_spline_derivatives(waypoints, times))
+                min_jerk_spline_derivatives(waypoints, times)
+            )
         self.segment_times_s = np.array(times, dtype=float)
         self.knot_times_s = config.start_time_s + np.concatenate(
-            ([0.0], np.cumsum(self.segment_times_s)))
-        self.coefficients = self._coefficients(self.segment_times_s, self.knot_velocities_rad_s,
-                                               self.knot_accelerations_rad_s2)
+            ([0.0], np.cumsum(self.segment_times_s))
+        )
+        self.coefficients = self._coefficients(
+            self.segment_times_s, self.knot_velocities_rad_s, self.knot_accelerations_rad_s2
+        )
         # (4, n - 1, J, 6): position, velocity, acceleration and jerk polynomials.
         self._derivative_coefficients = derivative_coefficients(self.coefficients, 3)
         peak_v, peak_a = peak_magnitudes(self.coefficients, self.segment_times_s[:, None])
@@ -343,9 +442,15 @@ class ReferenceGenerator:
         self.peak_acceleration_rad_s2 = peak_a.max(axis=0)
         if config.time_scaled:
             self._check_limits(peak_v, peak_a)
-        for array in (self.segment_times_s, self.knot_times_s, self.coefficients,
-                      self.knot_velocities_rad_s, self.knot_accelerations_rad_s2,
-                      self.peak_velocity_rad_s, self.peak_acceleration_rad_s2):
+        for array in (
+            self.segment_times_s,
+            self.knot_times_s,
+            self.coefficients,
+            self.knot_velocities_rad_s,
+            self.knot_accelerations_rad_s2,
+            self.peak_velocity_rad_s,
+            self.peak_acceleration_rad_s2,
+        ):
             array.setflags(write=False)
 
     # -- construction -----------------------------------------------------------------------
@@ -355,30 +460,46 @@ class ReferenceGenerator:
 
     def _coefficients(self, times, velocities, accelerations) -> np.ndarray:
         q = self.config.waypoints_rad
-        return quintic_coefficients(q[:-1], velocities[:-1], accelerations[:-1], q[1:],
-                                    velocities[1:], accelerations[1:], np.asarray(times)[:, None])
+        return quintic_coefficients(
+            q[:-1],
+            velocities[:-1],
+            accelerations[:-1],
+            q[1:],
+            velocities[1:],
+            accelerations[1:],
+            np.asarray(times)[:, None],
+        )
 
     def _check_given_states(self) -> None:
         names = self.config.joint_names
         for key, states, limit, unit in (
-                (KEY_WAYPOINT_VELOCITIES, self.knot_velocities_rad_s, self._v_max, 'rad/s'),
-                (KEY_WAYPOINT_ACCELERATIONS, self.knot_accelerations_rad_s2, self._a_max,
-                 'rad/s^2')):
+            (KEY_WAYPOINT_VELOCITIES, self.knot_velocities_rad_s, self._v_max, 'rad/s'),
+            (KEY_WAYPOINT_ACCELERATIONS, self.knot_accelerations_rad_s2, self._a_max, 'rad/s^2'),
+        ):
             over = np.abs(states) > limit
             if over.any():
                 k, j = (int(i) for i in np.argwhere(over)[0])
-                raise self._error(key, f'waypoint {k}, {names[j]}: expected |value| <= '
-                                       f'{limit[j]:.6g} {unit} (the limit), found '
-                                       f'{states[k, j]:.6g}; no duration can meet it')
+                raise self._error(
+                    key,
+                    f'waypoint {k}, {names[j]}: expected |value| <= '
+                    f'{limit[j]:.6g} {unit} (the limit), found '
+                    f'{states[k, j]:.6g}; no duration can meet it',
+                )
 
     def _no_displacement(self, segment: int) -> ReferenceConfigError:
-        return self._error(KEY_WAYPOINTS, f'waypoints {segment} and {segment + 1} are equal: '
-                                          'time scaling needs a displacement (give '
-                                          f'{KEY_SEGMENT_TIMES} for a dwell)')
+        return self._error(
+            KEY_WAYPOINTS,
+            f'waypoints {segment} and {segment + 1} are equal: '
+            'time scaling needs a displacement (give '
+            f'{KEY_SEGMENT_TIMES} for a dwell)',
+        )
 
     def _scale_given(self) -> np.ndarray:
-        q, qd, qdd = (self.config.waypoints_rad, self.knot_velocities_rad_s,
-                      self.knot_accelerations_rad_s2)
+        q, qd, qdd = (
+            self.config.waypoints_rad,
+            self.knot_velocities_rad_s,
+            self.knot_accelerations_rad_s2,
+        )
         times = np.empty(q.shape[0] - 1)
         for i in range(times.size):
             h = q[i + 1] - q[i]
@@ -392,22 +513,32 @@ class ReferenceGenerator:
             def feasible(T, i=i):
                 c = quintic_coefficients(q[i], qd[i], qdd[i], q[i + 1], qd[i + 1], qdd[i + 1], T)
                 peak_v, peak_a = peak_magnitudes(c, T)
-                return bool(np.all(peak_v <= self._v_max * (1 + LIMIT_RTOL))
-                            and np.all(peak_a <= self._a_max * (1 + LIMIT_RTOL)))
+                return bool(
+                    np.all(peak_v <= self._v_max * (1 + LIMIT_RTOL))
+                    and np.all(peak_a <= self._a_max * (1 + LIMIT_RTOL))
+                )
 
-            lower = max(np.max(np.abs(h) / self._v_max),
-                        np.max(np.abs(qd[i + 1] - qd[i]) / self._a_max), MIN_SEARCH_DURATION_S)
+            lower = max(
+                np.max(np.abs(h) / self._v_max),
+                np.max(np.abs(qd[i + 1] - qd[i]) / self._a_max),
+                MIN_SEARCH_DURATION_S,
+            )
             try:
                 times[i] = shortest_duration(feasible, lower, MAX_SEARCH_DURATION_S)
             except QuinticError as exc:
-                raise self._error(KEY_WAYPOINT_VELOCITIES, f'segment {i}: {exc} with the given '
-                                                           'waypoint states') from None
+                raise self._error(
+                    KEY_WAYPOINT_VELOCITIES, f'segment {i}: {exc} with the given waypoint states'
+                ) from None
         return times
 
     def _scale_spline(self) -> np.ndarray:
         q = self.config.waypoints_rad
-        proportions = np.array([rest_to_rest_duration(q[i + 1] - q[i], self._v_max, self._a_max)
-                                for i in range(q.shape[0] - 1)])
+        proportions = np.array(
+            [
+                rest_to_rest_duration(q[i + 1] - q[i], self._v_max, self._a_max)
+                for i in range(q.shape[0] - 1)
+            ]
+        )
         if np.any(proportions <= 0):
             raise self._no_displacement(int(np.flatnonzero(proportions <= 0)[0]))
         qd, qdd = min_jerk_spline_derivatives(q, proportions)
@@ -419,16 +550,20 @@ class ReferenceGenerator:
     def _check_limits(self, peak_v: np.ndarray, peak_a: np.ndarray) -> None:
         names = self.config.joint_names
         for peak, limit, key, what, unit in (
-                (peak_v, self._v_max, KEY_MAX_VELOCITY, 'velocity', 'rad/s'),
-                (peak_a, self._a_max, KEY_MAX_ACCELERATION, 'acceleration', 'rad/s^2')):
+            (peak_v, self._v_max, KEY_MAX_VELOCITY, 'velocity', 'rad/s'),
+            (peak_a, self._a_max, KEY_MAX_ACCELERATION, 'acceleration', 'rad/s^2'),
+        ):
             ratio = peak / (limit * (1 + LIMIT_RTOL))
             if np.any(ratio > 1):
                 i, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
                 where = KEY_SEGMENT_TIMES if self.config.segment_times_s is not None else key
-                raise self._error(where, f'segment {i}, {names[j]}: peak {what} '
-                                         f'{peak[i, j]:.6g} {unit} exceeds {key} = '
-                                         f'{limit[j]:.6g}; expected durations that meet the '
-                                         'limits')
+                raise self._error(
+                    where,
+                    f'segment {i}, {names[j]}: peak {what} '
+                    f'{peak[i, j]:.6g} {unit} exceeds {key} = '
+                    f'{limit[j]:.6g}; expected durations that meet the '
+                    'limits',
+                )
 
     # -- sampling ---------------------------------------------------------------------------
 
@@ -473,7 +608,7 @@ class ReferenceGenerator:
             raise QuinticError(f'order: expected 0..3, found {order!r}')
         knots = self.knot_times_s
         waypoints = self.config.waypoints_rad
-        poly = self._derivative_coefficients[:order + 1]
+        poly = self._derivative_coefficients[: order + 1]
         if t.ndim == 0:  # the node's per-tick call: skip the masking
             segment = int(np.searchsorted(knots, t, side='right')) - 1
             if 0 <= segment < knots.size - 1:
@@ -523,12 +658,13 @@ class ReferenceTable:
         Ticks computed per block.
     """
 
-    def __init__(self, generator: 'ReferenceGenerator', period_ns: int,
-                 block_ticks: int = 4096):
-        if isinstance(period_ns, bool) or not isinstance(period_ns, (int, np.integer)) \
-                or period_ns <= 0:
-            raise ReferenceConfigError(f'period_ns: expected an integer > 0, found '
-                                       f'{period_ns!r}')
+    def __init__(self, generator: 'ReferenceGenerator', period_ns: int, block_ticks: int = 4096):
+        if (
+            isinstance(period_ns, bool)
+            or not isinstance(period_ns, (int, np.integer))
+            or period_ns <= 0
+        ):
+            raise ReferenceConfigError(f'period_ns: expected an integer > 0, found {period_ns!r}')
         self.generator = generator
         self.period_ns = int(period_ns)
         self._block_ticks = int(block_ticks)
@@ -548,8 +684,9 @@ class ReferenceTable:
         k = min(int(k), self._hold_tick)
         block, row = divmod(k, self._block_ticks)
         if block != self._block:
-            rows = self.generator.derivatives(self.times_s(block * self._block_ticks,
-                                                           self._block_ticks), order=2)
+            rows = self.generator.derivatives(
+                self.times_s(block * self._block_ticks, self._block_ticks), order=2
+            )
             rows.setflags(write=False)
             self._rows, self._block = rows, block
         rows = self._rows

@@ -57,56 +57,82 @@ class ReferenceNode(Node):
         arm = arm_from_params(robot, origin) if robot.get('robot.urdf_file') else None
         config = ReferenceConfig.from_params({**values, **robot}, origin=origin)
         n = len(config.joint_names)
-        v_max = (config.max_velocity_rad_s if config.max_velocity_rad_s is not None
-                 else np.full(n, np.inf))
-        a_max = (config.max_acceleration_rad_s2 if config.max_acceleration_rad_s2 is not None
-                 else np.full(n, np.inf))
+        v_max = (
+            config.max_velocity_rad_s
+            if config.max_velocity_rad_s is not None
+            else np.full(n, np.inf)
+        )
+        a_max = (
+            config.max_acceleration_rad_s2
+            if config.max_acceleration_rad_s2 is not None
+            else np.full(n, np.inf)
+        )
         if arm is not None:
-            self._limits = JointLimits(arm.position_lower_rad, arm.position_upper_rad,
-                                       np.minimum(arm.velocity_limit_rad_s, v_max), a_max)
+            self._limits = JointLimits(
+                arm.position_lower_rad,
+                arm.position_upper_rad,
+                np.minimum(arm.velocity_limit_rad_s, v_max),
+                a_max,
+            )
         else:  # the paper arm's generated URDF: +-2 pi
-            self._limits = JointLimits(np.full(n, -2 * math.pi), np.full(n, 2 * math.pi),
-                                       v_max, a_max)
+            self._limits = JointLimits(
+                np.full(n, -2 * math.pi), np.full(n, 2 * math.pi), v_max, a_max
+            )
         self._now_s = 0.0
         self._generator = ReferenceGenerator(config)
         self._joint_names = list(config.joint_names)
-        self._publisher = self.create_publisher(JointTrajectory, '/reference',
-                                                topic_qos('/reference'))
-        self.hot_subscriptions = [self.create_subscription(Clock, '/clock', self._on_clock,
-                                                           topic_qos('/clock'))]
+        self._publisher = self.create_publisher(
+            JointTrajectory, '/reference', topic_qos('/reference')
+        )
+        self.hot_subscriptions = [
+            self.create_subscription(Clock, '/clock', self._on_clock, topic_qos('/clock'))
+        ]
         goal_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_goal,
-                                 goal_qos)
+        self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_goal, goal_qos)
         self._status = self.create_publisher(String, '~/goal_status', goal_qos)
         gen = self._generator
         self.get_logger().info(
             f'{config.waypoints_rad.shape[0]} waypoints, rule {config.interior_rule}, '
             f't = {gen.start_time_s:.3f} .. {gen.end_time_s:.3f} s, segment times '
-            f'{[round(float(x), 6) for x in gen.segment_times_s]} s')
+            f'{[round(float(x), 6) for x in gen.segment_times_s]} s'
+        )
 
     def _on_goal(self, msg: JointTrajectory) -> None:
         now = self._now_s
         answer = {'accepted': False, 'reason': '', 'start_s': now}
         try:
             points = msg.points
-            goal = Goal(list(msg.joint_names), np.array(
-                [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in points]),
+            goal = Goal(
+                list(msg.joint_names),
+                np.array(
+                    [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in points]
+                ),
                 np.array([list(p.positions) for p in points], dtype=float).reshape(
-                    len(points), -1),
-                velocities=(np.array([list(p.velocities) for p in points], dtype=float)
-                            if points and all(len(p.velocities) for p in points) else None),
-                accelerations=(np.array([list(p.accelerations) for p in points], dtype=float)
-                               if points and all(len(p.accelerations) for p in points)
-                               else None))
+                    len(points), -1
+                ),
+                velocities=(
+                    np.array([list(p.velocities) for p in points], dtype=float)
+                    if points and all(len(p.velocities) for p in points)
+                    else None
+                ),
+                accelerations=(
+                    np.array([list(p.accelerations) for p in points], dtype=float)
+                    if points and all(len(p.accelerations) for p in points)
+                    else None
+                ),
+            )
             state = np.array(self._generator.sample(now))
             self._generator = plan_goal(goal, self._joint_names, now, state, self._limits)
         except (GoalRejectedError, ValueError) as exc:
             answer['reason'] = f'rejected: {exc}'
             self.get_logger().warning(f'goal at t = {now:.3f} s {answer["reason"]}')
         else:
-            answer.update(accepted=True, end_s=self._generator.end_time_s,
-                          reason=f'accepted: {len(msg.points)} points, t = {now:.3f} .. '
-                                 f'{self._generator.end_time_s:.3f} s')
+            answer.update(
+                accepted=True,
+                end_s=self._generator.end_time_s,
+                reason=f'accepted: {len(msg.points)} points, t = {now:.3f} .. '
+                f'{self._generator.end_time_s:.3f} s',
+            )
             self.get_logger().info(f'goal {answer["reason"]}')
         self._status.publish(String(data=json.dumps(answer)))
 
@@ -116,9 +142,13 @@ class ReferenceNode(Node):
         q_des, qd_des, qdd_des = self._generator.sample(self._now_s)
         out = JointTrajectory(joint_names=self._joint_names)
         out.header.stamp = stamp
-        out.points = [JointTrajectoryPoint(
-            positions=q_des.tolist(), velocities=qd_des.tolist(),
-            accelerations=qdd_des.tolist())]  # time_from_start 0: the point is at the stamp
+        out.points = [
+            JointTrajectoryPoint(
+                positions=q_des.tolist(),
+                velocities=qd_des.tolist(),
+                accelerations=qdd_des.tolist(),
+            )
+        ]  # time_from_start 0: the point is at the stamp
         self._publisher.publish(out)
 
 

@@ -112,16 +112,23 @@ def _logs_meta(bag: Path) -> dict:
     except (OSError, json.JSONDecodeError, AttributeError):
         divergence = None
     if divergence is not None:
-        meta.update(status='diverged', diverged_at_s=float(divergence['time_s']),
-                    message=divergence['message'])
+        meta.update(
+            status='diverged',
+            diverged_at_s=float(divergence['time_s']),
+            message=divergence['message'],
+        )
     return meta
 
 
 def run_metadata(bag: str | Path) -> dict:
     """``run.json`` next to the bag (if it names this bag), over the launcher's logs."""
     bag = Path(bag)
-    meta = {'scenario': 'unknown', 'controller': 'unknown', 'parameter_set': 'unknown',
-            'status': 'unknown'}
+    meta = {
+        'scenario': 'unknown',
+        'controller': 'unknown',
+        'parameter_set': 'unknown',
+        'status': 'unknown',
+    }
     meta.update(_logs_meta(bag))
     path = bag.parent / RUN_FILE
     if path.exists():
@@ -146,8 +153,9 @@ def load_run(bag: str | Path) -> Run:
     """
     bag = Path(bag)
     try:  # one pass over the bag when every topic is there (a graph run's bag)
-        series = read_topics(bag, ['/joint_states', '/reference', '/effort_command',
-                                   '/disturbance'])
+        series = read_topics(
+            bag, ['/joint_states', '/reference', '/effort_command', '/disturbance']
+        )
         optional = series
     except BagError:
         series = read_topics(bag, ['/joint_states', '/reference'])
@@ -158,11 +166,12 @@ def load_run(bag: str | Path) -> Run:
             except BagError:
                 pass
     states, reference = series['/joint_states'], series['/reference']
-    stamps, i_s, i_r = np.intersect1d(states.stamp_ns, reference.stamp_ns,
-                                      return_indices=True)
+    stamps, i_s, i_r = np.intersect1d(states.stamp_ns, reference.stamp_ns, return_indices=True)
     if stamps.size < 2:
-        raise AnalysisError(f'{bag}: expected /joint_states and /reference on common stamps, '
-                            f'found {stamps.size} in common')
+        raise AnalysisError(
+            f'{bag}: expected /joint_states and /reference on common stamps, '
+            f'found {stamps.size} in common'
+        )
 
     def _on_stamps(topic: str, fill: float) -> np.ndarray:
         out = np.full((stamps.size, 6), fill)
@@ -178,12 +187,20 @@ def load_run(bag: str | Path) -> Run:
     meta = run_metadata(bag)
     if meta.get('status') == 'unknown' and (bag / 'metadata.yaml').exists():
         meta['status'] = 'complete'
-    return Run(name=str(meta.get('run', bag.name if bag.name != 'bag' else bag.parent.name)),
-               bag=bag, t=t, q=states.position[i_s, :6], qd=states.velocity[i_s, :6],
-               q_des=reference.position[i_r, :6], qd_des=qd_des,
-               tau_cmd=_on_stamps('/effort_command', math.nan), disturbance=disturbance,
-               motion_end_s=motion_end(t, qd_des),
-               disturbance_start_s=disturbance_start(t, disturbance), meta=meta)
+    return Run(
+        name=str(meta.get('run', bag.name if bag.name != 'bag' else bag.parent.name)),
+        bag=bag,
+        t=t,
+        q=states.position[i_s, :6],
+        qd=states.velocity[i_s, :6],
+        q_des=reference.position[i_r, :6],
+        qd_des=qd_des,
+        tau_cmd=_on_stamps('/effort_command', math.nan),
+        disturbance=disturbance,
+        motion_end_s=motion_end(t, qd_des),
+        disturbance_start_s=disturbance_start(t, disturbance),
+        meta=meta,
+    )
 
 
 def run_metrics(run: Run, disturbance_start_s: float | None = None) -> dict[str, np.ndarray]:
@@ -193,8 +210,15 @@ def run_metrics(run: Run, disturbance_start_s: float | None = None) -> dict[str,
     disturbed one, as the paper's Figure 11 compares them).
     """
     t_d = run.disturbance_start_s if disturbance_start_s is None else disturbance_start_s
-    return joint_metrics(run.t, run.q, run.q_des, run.qd, run.qd_des,
-                         motion_end_s=run.motion_end_s, disturbance_start_s=t_d)
+    return joint_metrics(
+        run.t,
+        run.q,
+        run.q_des,
+        run.qd,
+        run.qd_des,
+        motion_end_s=run.motion_end_s,
+        disturbance_start_s=t_d,
+    )
 
 
 def json_value(value: float):
@@ -208,17 +232,19 @@ def json_value(value: float):
 
 
 def per_joint(values) -> dict[str, object]:
-    return {j: json_value(v) for j, v in zip(JOINTS, np.asarray(values, dtype=float),
-                                            strict=True)}
+    return {j: json_value(v) for j, v in zip(JOINTS, np.asarray(values, dtype=float), strict=True)}
 
 
 def run_summary(run: Run, metrics: dict[str, np.ndarray]) -> dict:
     """The JSON record of one run: its facts and every metric per joint."""
     meta = {k: v for k, v in run.meta.items() if k not in ('run', 'bag')}
     return {
-        'bag': str(run.bag), **meta,
-        'ticks': int(run.t.size), 'sim_end_s': float(run.t[-1]),
-        'motion_end_s': run.motion_end_s, 'disturbance_start_s': run.disturbance_start_s,
+        'bag': str(run.bag),
+        **meta,
+        'ticks': int(run.t.size),
+        'sim_end_s': float(run.t[-1]),
+        'motion_end_s': run.motion_end_s,
+        'disturbance_start_s': run.disturbance_start_s,
         'max_abs_q_rad': per_joint(np.max(np.abs(run.q), axis=0)),
         'max_abs_error_rad': per_joint(np.max(np.abs(run.q_des - run.q), axis=0)),
         'metrics': {name: per_joint(v) for name, v in metrics.items()},
@@ -240,31 +266,33 @@ def analyze_runs(runs: list[Run]) -> dict:
         ``disturbance_response_rad`` of the ``no_load`` run over the disturbance run's
         window [t_d, t_end] (the "without disturbance" curve of the paper's Figure 11).
     """
-    out = {'runs': {}, 'results': {}, 'metrics': {}, 'reductions': {},
-           'disturbance_baseline': {}}
+    out = {'runs': {}, 'results': {}, 'metrics': {}, 'reductions': {}, 'disturbance_baseline': {}}
     computed = {}
     for run in runs:
         metrics = run_metrics(run)
         computed[run.name] = (run, metrics)
         out['runs'][run.name] = run_summary(run, metrics)
         m = run.meta
-        out['results'].setdefault(m['parameter_set'], {}).setdefault(
-            m['scenario'], {})[m['controller']] = run.name
+        out['results'].setdefault(m['parameter_set'], {}).setdefault(m['scenario'], {})[
+            m['controller']
+        ] = run.name
         out['metrics'].setdefault(m['parameter_set'], {}).setdefault(m['scenario'], {})[
-            m['controller']] = {'run': run.name, 'status': m.get('status'),
-                                **out['runs'][run.name]['metrics']}
+            m['controller']
+        ] = {'run': run.name, 'status': m.get('status'), **out['runs'][run.name]['metrics']}
     for pset, scenarios in out['results'].items():
         for scenario, modes in scenarios.items():
             if {'conventional', 'regression'} <= set(modes):
                 conv = computed[modes['conventional']][1]
                 reg = computed[modes['regression']][1]
                 out['reductions'].setdefault(pset, {})[scenario] = {
-                    name: per_joint(reduction_percent(conv[name], reg[name])) for name in conv}
+                    name: per_joint(reduction_percent(conv[name], reg[name])) for name in conv
+                }
         for mode, name in scenarios.get('disturbance', {}).items():
             base = scenarios.get('no_load', {}).get(mode)
             t_d = computed[name][0].disturbance_start_s
             if base is not None and t_d is not None:
                 baseline = run_metrics(computed[base][0], t_d)
                 out['disturbance_baseline'].setdefault(pset, {})[mode] = per_joint(
-                    baseline['disturbance_response_rad'])
+                    baseline['disturbance_response_rad']
+                )
     return out

@@ -66,9 +66,13 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    return {'nproc': os.cpu_count(), 'cpu_model': model,
-            'load_average': [round(x, 2) for x in os.getloadavg()],
-            'python': platform.python_version(), 'platform': platform.platform()}
+    return {
+        'nproc': os.cpu_count(),
+        'cpu_model': model,
+        'load_average': [round(x, 2) for x in os.getloadavg()],
+        'python': platform.python_version(),
+        'platform': platform.platform(),
+    }
 
 
 #: Shortest timed span that counts as resolved [s]: perf_counter resolves nanoseconds, but
@@ -85,15 +89,20 @@ def resolved(layer: str, seconds: float) -> float:
     if not (math.isfinite(seconds) and seconds >= MIN_TIMED_S):
         raise BenchResolutionError(
             f'{layer}: timed span {seconds:.3g} s is below the resolution {MIN_TIMED_S} s; '
-            'run it longer (no figure reported)')
+            'run it longer (no figure reported)'
+        )
     return seconds
 
 
 def spread(values: Sequence[float]) -> dict:
     """``median``, ``min``, ``max`` and ``runs`` of repeated measurements."""
     values = [float(v) for v in values]
-    return {'median': statistics.median(values), 'min': min(values), 'max': max(values),
-            'runs': len(values)}
+    return {
+        'median': statistics.median(values),
+        'min': min(values),
+        'max': max(values),
+        'runs': len(values),
+    }
 
 
 def _plant(param_files=None, substeps=None):
@@ -112,8 +121,9 @@ def _open_loop_torques(plant, n: int) -> np.ndarray:
     return plant.equilibrium_torque + 1e-3 * np.sin(2 * np.pi * t)[:, None]
 
 
-def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
-                 check_s: float = 0.2) -> dict:
+def bench_mujoco(
+    seconds: float = 1.0, param_files=None, repeats: int = 3, check_s: float = 0.2
+) -> dict:
     """MuJoCo on :func:`mjcf_from_plant`, same input as the plant benchmark (median of
     ``repeats``), RK4 at the accurate plant's step; one ``mj_step(nstep = substeps)`` call
     per control period.
@@ -165,18 +175,25 @@ def bench_mujoco(seconds: float = 1.0, param_files=None, repeats: int = 3,
         step(m, d, substeps)
         worst = max(worst, float(np.max(np.abs(d.qpos[q_adr] - plant.q))))
     sim = n * cfg.control_period_s
-    return {'rtf': sim / best, 'rtf_cpu': sim / best_cpu,
-            'spread': spread([sim / w for w in walls]),
-            'us_per_period': best / n * 1e6, 'timestep_s': float(m.opt.timestep),
-            'integrator': 'RK4', 'substeps': substeps, 'sim_s': sim,
-            'check_s': n_check * cfg.control_period_s,
-            'max_abs_dq_vs_plant_rad': worst,
-            'motion_rad': float(np.max(np.abs(plant.q - cfg.initial_q_rad)))}
+    return {
+        'rtf': sim / best,
+        'rtf_cpu': sim / best_cpu,
+        'spread': spread([sim / w for w in walls]),
+        'us_per_period': best / n * 1e6,
+        'timestep_s': float(m.opt.timestep),
+        'integrator': 'RK4',
+        'substeps': substeps,
+        'sim_s': sim,
+        'check_s': n_check * cfg.control_period_s,
+        'max_abs_dq_vs_plant_rad': worst,
+        'motion_rad': float(np.max(np.abs(plant.q - cfg.initial_q_rad))),
+    }
 
 
 # -- plant alone --------------------------------------------------------------------------
-def bench_plant_layer(seconds: float, param_files=None, repeats: int = 3,
-                      layer: str = 'plant') -> dict:
+def bench_plant_layer(
+    seconds: float, param_files=None, repeats: int = 3, layer: str = 'plant'
+) -> dict:
     """:func:`twin_plant.bench.bench_plant` once untimed (loads the compiled kernels), then
     ``repeats`` timed runs of ``seconds``: the median figures and their spread."""
     from twin_plant.bench import bench_plant
@@ -186,15 +203,19 @@ def bench_plant_layer(seconds: float, param_files=None, repeats: int = 3,
     for run in runs:
         resolved(layer, run['wall_s_per_sim_s'] * run['sim_s'])
     median = sorted(runs, key=lambda r: r['rtf'])[len(runs) // 2]
-    return {**median, 'rtf': statistics.median(r['rtf'] for r in runs),
-            'rtf_cpu': statistics.median(r['rtf_cpu'] for r in runs),
-            'us_per_period': statistics.median(r['us_per_period'] for r in runs),
-            'spread': spread([r['rtf'] for r in runs])}
+    return {
+        **median,
+        'rtf': statistics.median(r['rtf'] for r in runs),
+        'rtf_cpu': statistics.median(r['rtf_cpu'] for r in runs),
+        'us_per_period': statistics.median(r['us_per_period'] for r in runs),
+        'spread': spread([r['rtf'] for r in runs]),
+    }
 
 
 # -- closed loop in one process ----------------------------------------------------------
-def bench_inprocess(seconds: float = 1.0, param_files=None, repeats: int = 3,
-                    layer: str = 'inprocess') -> dict:
+def bench_inprocess(
+    seconds: float = 1.0, param_files=None, repeats: int = 3, layer: str = 'inprocess'
+) -> dict:
     """:func:`~twin_bringup.inprocess.run_inprocess` for ``seconds``: one short untimed run
     (loads the compiled kernels), then ``repeats`` runs timed on their tick loop alone
     (``loop_wall_s``, ``loop_cpu_s``); median ``rtf`` (wall) and ``rtf_cpu`` (this
@@ -212,14 +233,22 @@ def bench_inprocess(seconds: float = 1.0, param_files=None, repeats: int = 3,
     n = len(result.t)
     sim = n * float(result.t[1] - result.t[0]) if n > 1 else seconds
     wall, cpu = statistics.median(walls), statistics.median(cpus)
-    return {'rtf': sim / wall, 'rtf_cpu': sim / cpu, 'us_per_tick': wall / n * 1e6,
-            'cpu_us_per_tick': cpu / n * 1e6, 'spread': spread([sim / w for w in walls]),
-            'sim_s': sim, 'scenario': 'no_load', 'mode': result.mode}
+    return {
+        'rtf': sim / wall,
+        'rtf_cpu': sim / cpu,
+        'us_per_tick': wall / n * 1e6,
+        'cpu_us_per_tick': cpu / n * 1e6,
+        'spread': spread([sim / w for w in walls]),
+        'sim_s': sim,
+        'scenario': 'no_load',
+        'mode': result.mode,
+    }
 
 
 # -- node graph --------------------------------------------------------------------------
-def bench_graph(seconds: float = 5.0, record: bool = False, param_files=None,
-                processes: str = 'one') -> dict:
+def bench_graph(
+    seconds: float = 5.0, record: bool = False, param_files=None, processes: str = 'one'
+) -> dict:
     """The lockstep graph (``twin launch --processes one|separate``) for ``seconds`` of sim
     time; the launcher's real-time factor (first tick to the last tick answered, and
     recorded when recording)."""
@@ -229,16 +258,30 @@ def bench_graph(seconds: float = 5.0, record: bool = False, param_files=None,
     files = param_files or scenario_files(None, 'no_load')
     with tempfile.TemporaryDirectory(prefix='twin-bench-') as tmp:
         bag = Path(tmp) / 'bag' if record else None
-        launcher = GraphLauncher(LaunchOptions(list(files), duration_s=seconds, record=bag,
-                                               log_dir=Path(tmp) / 'logs', quiet=True,
-                                               processes=processes))
+        launcher = GraphLauncher(
+            LaunchOptions(
+                list(files),
+                duration_s=seconds,
+                record=bag,
+                log_dir=Path(tmp) / 'logs',
+                quiet=True,
+                processes=processes,
+            )
+        )
         result = launcher.run()
         if result.exit_code != 0:
-            raise RuntimeError(f'twin bench: the graph failed (code {result.exit_code}): '
-                               f'{result.message[-2000:]}')
-    return {'rtf': result.rtf, 'ticks': result.ticks, 'sim_s': result.sim_s,
-            'wall_s': result.wall_s, 'recording': record, 'processes': processes,
-            'us_per_tick': result.wall_s / max(result.ticks, 1) * 1e6}
+            raise RuntimeError(
+                f'twin bench: the graph failed (code {result.exit_code}): {result.message[-2000:]}'
+            )
+    return {
+        'rtf': result.rtf,
+        'ticks': result.ticks,
+        'sim_s': result.sim_s,
+        'wall_s': result.wall_s,
+        'recording': record,
+        'processes': processes,
+        'us_per_tick': result.wall_s / max(result.ticks, 1) * 1e6,
+    }
 
 
 # -- rclpy round trip --------------------------------------------------------------------
@@ -295,9 +338,13 @@ def _roundtrip(domain: int, count: int, warmup: int, timeout_s: float) -> dict:
     from twin_bringup.processes import die_with_parent
     from twin_common.dds import dds_env
 
-    echo = subprocess.Popen([sys.executable, '-m', 'twin_analysis.bench', '--echo'],
-                            env=dds_env(None, domain), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, preexec_fn=die_with_parent())
+    echo = subprocess.Popen(
+        [sys.executable, '-m', 'twin_analysis.bench', '--echo'],
+        env=dds_env(None, domain),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        preexec_fn=die_with_parent(),
+    )
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     node = rclpy.create_node('twin_bench_ping', context=context)
@@ -305,19 +352,29 @@ def _roundtrip(domain: int, count: int, warmup: int, timeout_s: float) -> dict:
     executor.add_node(node)
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     got = []
-    node.create_subscription(JointState, ECHO_PONG, lambda _m: got.append(time.perf_counter()),
-                             qos)
+    node.create_subscription(
+        JointState, ECHO_PONG, lambda _m: got.append(time.perf_counter()), qos
+    )
     ping = node.create_publisher(JointState, ECHO_PING, qos)
-    msg = JointState(name=[f'joint{i}' for i in range(1, 7)], position=[0.1] * 6,
-                     velocity=[0.2] * 6, effort=[0.3] * 6)
+    msg = JointState(
+        name=[f'joint{i}' for i in range(1, 7)],
+        position=[0.1] * 6,
+        velocity=[0.2] * 6,
+        effort=[0.3] * 6,
+    )
     samples = []
     try:
         deadline = time.monotonic() + timeout_s
-        while (ping.get_subscription_count() < 1 or node.count_publishers(ECHO_PONG) < 1
-               or not node.get_subscriptions_info_by_topic(ECHO_PONG)):
+        while (
+            ping.get_subscription_count() < 1
+            or node.count_publishers(ECHO_PONG) < 1
+            or not node.get_subscriptions_info_by_topic(ECHO_PONG)
+        ):
             if echo.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError('twin bench: the echo process did not come up: '
-                                   + echo.stderr.read().decode()[-1000:])
+                raise RuntimeError(
+                    'twin bench: the echo process did not come up: '
+                    + echo.stderr.read().decode()[-1000:]
+                )
             executor.spin_once(timeout_sec=0.05)
         time.sleep(0.2)  # let the pong subscription match on the echo's side too
         for i in range(warmup + count):
@@ -340,15 +397,21 @@ def _roundtrip(domain: int, count: int, warmup: int, timeout_s: float) -> dict:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
     samples.sort()
-    return {'median_us': statistics.median(samples),
-            'p90_us': samples[min(len(samples) - 1, int(0.9 * len(samples)))],
-            'min_us': samples[0], 'count': len(samples)}
+    return {
+        'median_us': statistics.median(samples),
+        'p90_us': samples[min(len(samples) - 1, int(0.9 * len(samples)))],
+        'min_us': samples[0],
+        'count': len(samples),
+    }
 
 
 # -- FE ----------------------------------------------------------------------------------
-def bench_fe(n_elements_targets: Sequence[int], free_targets: Sequence[int] = (),
-             solver: str = 'auto', say: Callable[[str], None] | None = None
-             ) -> tuple[dict | None, str]:
+def bench_fe(
+    n_elements_targets: Sequence[int],
+    free_targets: Sequence[int] = (),
+    solver: str = 'auto',
+    say: Callable[[str], None] | None = None,
+) -> tuple[dict | None, str]:
     """The parametric arm's modal solve, mesh to frequencies (``fe_params.solid.bench_modal``):
     clamped at the base with 6 modes at ``n_elements_targets``, free-free (rigid-body modes
     deflated) with 10 modes at ``free_targets``; ``(None, reason)`` when FE is missing."""
@@ -364,15 +427,35 @@ def bench_fe(n_elements_targets: Sequence[int], free_targets: Sequence[int] = ()
 # -- the table ---------------------------------------------------------------------------
 # Simulated seconds per timed run: long enough that a free machine still takes >= 50 ms of
 # wall time (the default plant runs at ~50x real time, the in-process loop at ~20x).
-FULL = {'plant_s': 10.0, 'accurate_s': 1.0, 'mujoco_s': 1.0, 'inprocess_s': 5.0, 'graph_s': 5.0,
-        'roundtrips': 2000, 'fe_targets': (12_000, 50_000, 100_000),
-        'fe_free_targets': (100_000,), 'repeats': 5}
-QUICK = {'plant_s': 5.0, 'accurate_s': 0.3, 'mujoco_s': 0.3, 'inprocess_s': 2.0, 'graph_s': 0.5,
-         'roundtrips': 100, 'fe_targets': (2000, 3000), 'fe_free_targets': (2000,),
-         'repeats': 3}
+FULL = {
+    'plant_s': 10.0,
+    'accurate_s': 1.0,
+    'mujoco_s': 1.0,
+    'inprocess_s': 5.0,
+    'graph_s': 5.0,
+    'roundtrips': 2000,
+    'fe_targets': (12_000, 50_000, 100_000),
+    'fe_free_targets': (100_000,),
+    'repeats': 5,
+}
+QUICK = {
+    'plant_s': 5.0,
+    'accurate_s': 0.3,
+    'mujoco_s': 0.3,
+    'inprocess_s': 2.0,
+    'graph_s': 0.5,
+    'roundtrips': 100,
+    'fe_targets': (2000, 3000),
+    'fe_free_targets': (2000,),
+    'repeats': 3,
+}
 #: ``--quick``: one method on one short closed-loop run (a smoke run of the study).
-QUICK_STUDY = {'methods': (('rosenbrock_w', 1),), 'free_s': 0.05, 'closed_s': 0.2,
-               'runs': (('no_load', 'regression'),)}
+QUICK_STUDY = {
+    'methods': (('rosenbrock_w', 1),),
+    'free_s': 0.05,
+    'closed_s': 0.2,
+    'runs': (('no_load', 'regression'),),
+}
 
 
 def _attempt(name: str, notes: dict, errors: list, func: Callable[[], dict], say) -> dict | None:
@@ -397,8 +480,12 @@ def _accurate_files() -> list[Path]:
     return scenario_files(None, 'no_load', [accurate_param_file()])
 
 
-def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
-              params: dict | None = None, fe_solver: str = 'auto') -> dict:
+def run_bench(
+    quick: bool = False,
+    say: Callable[[str], None] = lambda _s: None,
+    params: dict | None = None,
+    fe_solver: str = 'auto',
+) -> dict:
     """Every layer in one run; keys as the module docstring, plus ``details`` (every
     layer's figures with their spread), ``notes`` (reasons for ``None`` values), ``errors``
     (measurements below their resolution) and ``machine``. ``params`` overrides
@@ -416,24 +503,41 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
         return _attempt(name, notes, errors, func, say)
 
     plant = attempt('plant', lambda: bench_plant_layer(p['plant_s'], repeats=repeats))
-    plant_accurate = attempt('plant_accurate', lambda: bench_plant_layer(
-        p['accurate_s'], [*default_param_files(), accurate_param_file()], repeats=repeats,
-        layer='plant_accurate'))
-    mujoco = attempt('mujoco', lambda: bench_mujoco(
-        p['mujoco_s'], repeats=repeats, check_s=0.02 if quick else 0.2))
-    inprocess = attempt('inprocess', lambda: bench_inprocess(p['inprocess_s'],
-                                                             repeats=repeats))
-    inprocess_accurate = attempt('inprocess_accurate', lambda: bench_inprocess(
-        p['accurate_s'], _accurate_files(), repeats=1 if quick else 2,
-        layer='inprocess_accurate'))
+    plant_accurate = attempt(
+        'plant_accurate',
+        lambda: bench_plant_layer(
+            p['accurate_s'],
+            [*default_param_files(), accurate_param_file()],
+            repeats=repeats,
+            layer='plant_accurate',
+        ),
+    )
+    mujoco = attempt(
+        'mujoco',
+        lambda: bench_mujoco(p['mujoco_s'], repeats=repeats, check_s=0.02 if quick else 0.2),
+    )
+    inprocess = attempt('inprocess', lambda: bench_inprocess(p['inprocess_s'], repeats=repeats))
+    inprocess_accurate = attempt(
+        'inprocess_accurate',
+        lambda: bench_inprocess(
+            p['accurate_s'],
+            _accurate_files(),
+            repeats=1 if quick else 2,
+            layer='inprocess_accurate',
+        ),
+    )
     graph = attempt('graph', lambda: bench_graph(p['graph_s'], record=False))
     graph_rec = attempt('graph_recording', lambda: bench_graph(p['graph_s'], record=True))
-    graph_rec_separate = attempt('graph_recording_separate', lambda: bench_graph(
-        p['graph_s'], record=True, processes='separate'))
-    roundtrip = attempt('rclpy_roundtrip', lambda: bench_roundtrip(
-        p['roundtrips'], warmup=20 if quick else 100))
-    study = attempt('integrator_study', lambda: run_study(say=say, **(
-        QUICK_STUDY if quick else {})))
+    graph_rec_separate = attempt(
+        'graph_recording_separate',
+        lambda: bench_graph(p['graph_s'], record=True, processes='separate'),
+    )
+    roundtrip = attempt(
+        'rclpy_roundtrip', lambda: bench_roundtrip(p['roundtrips'], warmup=20 if quick else 100)
+    )
+    study = attempt(
+        'integrator_study', lambda: run_study(say=say, **(QUICK_STUDY if quick else {}))
+    )
     fe, fe_notes = run_fe(p['fe_targets'], p['fe_free_targets'], fe_solver, say)
     notes.update(fe_notes)
 
@@ -446,32 +550,45 @@ def run_bench(quick: bool = False, say: Callable[[str], None] = lambda _s: None,
         'mujoco_rtf': get(mujoco, 'rtf'),
         'plant_us_per_period': get(plant, 'us_per_period'),
         'mujoco_us_per_period': get(mujoco, 'us_per_period'),
-        'plant_cost_vs_mujoco': None if plant is None or mujoco is None
+        'plant_cost_vs_mujoco': None
+        if plant is None or mujoco is None
         else plant['us_per_period'] / mujoco['us_per_period'],
         'inprocess_rtf': get(inprocess, 'rtf'),
         'inprocess_rtf_accurate': get(inprocess_accurate, 'rtf'),
         'graph_rtf': get(graph, 'rtf'),
         'graph_rtf_recording': get(graph_rec, 'rtf'),
         'graph_rtf_recording_separate': get(graph_rec_separate, 'rtf'),
-        'rclpy_roundtrip_us': None if roundtrip is None else {
-            'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
+        'rclpy_roundtrip_us': None
+        if roundtrip is None
+        else {'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
         'fe_modal_s': _fe_seconds(fe, 'clamped'),
         'fe_modal_free_s': _fe_seconds(fe, 'free'),
         'integrator_study': study,
         'quick': quick,
-        'details': {'plant': plant, 'plant_accurate': plant_accurate, 'mujoco': mujoco,
-                    'inprocess': inprocess, 'inprocess_accurate': inprocess_accurate,
-                    'graph': graph, 'graph_recording': graph_rec,
-                    'graph_recording_separate': graph_rec_separate,
-                    'rclpy_roundtrip': roundtrip, 'fe_modal': fe},
+        'details': {
+            'plant': plant,
+            'plant_accurate': plant_accurate,
+            'mujoco': mujoco,
+            'inprocess': inprocess,
+            'inprocess_accurate': inprocess_accurate,
+            'graph': graph,
+            'graph_recording': graph_rec,
+            'graph_recording_separate': graph_rec_separate,
+            'rclpy_roundtrip': roundtrip,
+            'fe_modal': fe,
+        },
         'notes': notes,
         'errors': errors,
         'machine': machine(),
     }
 
 
-def run_fe(targets: Sequence[int], free_targets: Sequence[int] = (), solver: str = 'auto',
-           say: Callable[[str], None] = lambda _s: None) -> tuple[dict | None, dict]:
+def run_fe(
+    targets: Sequence[int],
+    free_targets: Sequence[int] = (),
+    solver: str = 'auto',
+    say: Callable[[str], None] = lambda _s: None,
+) -> tuple[dict | None, dict]:
     """``bench_fe`` with a failure turned into a note: ``(fe or None, notes)``."""
     say('[twin bench] fe_modal ...')
     try:
@@ -496,12 +613,16 @@ def fe_rows(fe: dict | None, notes: dict) -> list[tuple[str, str, str]]:
     for boundary in ('clamped', 'free'):
         for row in fe[boundary]:
             st = row['stages_s']
-            rows.append((f'FE modal {row["n_elements"]} tets, {boundary}, {row["n_modes"]} '
-                         f'modes [s]', f'{row["total_s"]:.1f}',
-                         f'{row["solver"]}, {row["n_dofs"]} DOFs; mesh {st["mesh"]:.1f}, '
-                         f'assemble {st["assemble"]:.1f}, factor {st["factor"]:.1f}, iterate '
-                         f'{st["iterate"]:.1f} s; CPU {row["cpu_s"]:.0f} s; peak RSS '
-                         f'{row["peak_rss_gb"]:.1f} GB; load {row["load_average"][0]:.1f}'))
+            rows.append(
+                (
+                    f'FE modal {row["n_elements"]} tets, {boundary}, {row["n_modes"]} modes [s]',
+                    f'{row["total_s"]:.1f}',
+                    f'{row["solver"]}, {row["n_dofs"]} DOFs; mesh {st["mesh"]:.1f}, '
+                    f'assemble {st["assemble"]:.1f}, factor {st["factor"]:.1f}, iterate '
+                    f'{st["iterate"]:.1f} s; CPU {row["cpu_s"]:.0f} s; peak RSS '
+                    f'{row["peak_rss_gb"]:.1f} GB; load {row["load_average"][0]:.1f}',
+                )
+            )
     return rows
 
 
@@ -512,11 +633,12 @@ def format_fe_table(fe: dict | None, notes: dict, machine_info: dict) -> str:
 
 def _table(rows: list[tuple[str, str, str]], m: dict, errors: Sequence[str] = ()) -> str:
     width = max(len(r[0]) for r in rows)
-    lines = [f'{"quantity":<{width}}  {"value":>8}  notes',
-             f'{"-" * width}  {"-" * 8}  -----']
+    lines = [f'{"quantity":<{width}}  {"value":>8}  notes', f'{"-" * width}  {"-" * 8}  -----']
     lines += [f'{a:<{width}}  {b:>8}  {c}' for a, b, c in rows]
-    lines.append(f'(real-time factors = sim s / wall s, medians; {m["nproc"]} CPUs, '
-                 f'{m["cpu_model"]}, load average {m["load_average"]})')
+    lines.append(
+        f'(real-time factors = sim s / wall s, medians; {m["nproc"]} CPUs, '
+        f'{m["cpu_model"]}, load average {m["load_average"]})'
+    )
     lines += [f'ERROR: {error}' for error in errors]
     return '\n'.join(lines)
 
@@ -536,47 +658,95 @@ def format_table(result: dict) -> str:
         return 'null' if x is None else fmt.format(x)
 
     rows = []
-    for key, name, label in (('plant', 'plant_rtf', 'plant alone (default integrator)'),
-                             ('plant_accurate', 'plant_rtf_accurate',
-                              'plant alone (accurate RK4)')):
+    for key, name, label in (
+        ('plant', 'plant_rtf', 'plant alone (default integrator)'),
+        ('plant_accurate', 'plant_rtf_accurate', 'plant alone (accurate RK4)'),
+    ):
         pl = d[key]
-        rows.append((label, num(result[name]), notes.get(key) or
-                     f'{pl["integrator"]}, {pl["substeps"]} sub-steps of '
-                     f'{pl["substep_s"] * 1e6:.4g} us, {pl["us_per_period"]:.0f} us/period, '
-                     f'CPU RTF {pl["rtf_cpu"]:.2f}{_range(pl)}'))
+        rows.append(
+            (
+                label,
+                num(result[name]),
+                notes.get(key)
+                or f'{pl["integrator"]}, {pl["substeps"]} sub-steps of '
+                f'{pl["substep_s"] * 1e6:.4g} us, {pl["us_per_period"]:.0f} us/period, '
+                f'CPU RTF {pl["rtf_cpu"]:.2f}{_range(pl)}',
+            )
+        )
     mj = d['mujoco']
-    rows.append(('MuJoCo, equivalent MJCF (RK4)', num(result['mujoco_rtf']),
-                 notes.get('mujoco') or f'{mj["substeps"]} sub-steps, '
-                 f'{mj["us_per_period"]:.0f} us/period, CPU RTF {mj["rtf_cpu"]:.2f}; '
-                 f'max |q_mj - q_plant| = {mj["max_abs_dq_vs_plant_rad"]:.2g} rad over '
-                 f'{mj["check_s"]:g} s (motion {mj["motion_rad"]:.2g} rad){_range(mj)}'))
-    rows.append(('  default plant cost / MuJoCo cost', num(result['plant_cost_vs_mujoco']),
-                 'per control period'))
-    for key, name, label in (('inprocess', 'inprocess_rtf', 'in-process closed loop (no DDS)'),
-                             ('inprocess_accurate', 'inprocess_rtf_accurate',
-                              'in-process closed loop, accurate RK4')):
+    rows.append(
+        (
+            'MuJoCo, equivalent MJCF (RK4)',
+            num(result['mujoco_rtf']),
+            notes.get('mujoco')
+            or f'{mj["substeps"]} sub-steps, '
+            f'{mj["us_per_period"]:.0f} us/period, CPU RTF {mj["rtf_cpu"]:.2f}; '
+            f'max |q_mj - q_plant| = {mj["max_abs_dq_vs_plant_rad"]:.2g} rad over '
+            f'{mj["check_s"]:g} s (motion {mj["motion_rad"]:.2g} rad){_range(mj)}',
+        )
+    )
+    rows.append(
+        (
+            '  default plant cost / MuJoCo cost',
+            num(result['plant_cost_vs_mujoco']),
+            'per control period',
+        )
+    )
+    for key, name, label in (
+        ('inprocess', 'inprocess_rtf', 'in-process closed loop (no DDS)'),
+        ('inprocess_accurate', 'inprocess_rtf_accurate', 'in-process closed loop, accurate RK4'),
+    ):
         ip = d[key]
-        rows.append((label, num(result[name]), notes.get(key) or
-                     f'{ip["us_per_tick"]:.0f} us/tick, CPU RTF {ip["rtf_cpu"]:.2f}, '
-                     f'{ip["scenario"]}, {ip["mode"]}{_range(ip)}'))
-    for key, name, label in (('graph', 'graph_rtf', 'lockstep graph, 1 kHz, one process'),
-                             ('graph_recording', 'graph_rtf_recording',
-                              'lockstep graph, 1 kHz, recording, one process'),
-                             ('graph_recording_separate', 'graph_rtf_recording_separate',
-                              'lockstep graph, recording, separate processes')):
+        rows.append(
+            (
+                label,
+                num(result[name]),
+                notes.get(key)
+                or f'{ip["us_per_tick"]:.0f} us/tick, CPU RTF {ip["rtf_cpu"]:.2f}, '
+                f'{ip["scenario"]}, {ip["mode"]}{_range(ip)}',
+            )
+        )
+    for key, name, label in (
+        ('graph', 'graph_rtf', 'lockstep graph, 1 kHz, one process'),
+        (
+            'graph_recording',
+            'graph_rtf_recording',
+            'lockstep graph, 1 kHz, recording, one process',
+        ),
+        (
+            'graph_recording_separate',
+            'graph_rtf_recording_separate',
+            'lockstep graph, recording, separate processes',
+        ),
+    ):
         g = d[key]
-        rows.append((label, num(result[name]), notes.get(key) or
-                     f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick'))
+        rows.append(
+            (
+                label,
+                num(result[name]),
+                notes.get(key)
+                or f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick',
+            )
+        )
     rt = result['rclpy_roundtrip_us']
-    rows.append(('rclpy round trip, 2 processes [us]',
-                 'null' if rt is None else f'{rt["median"]:.0f}',
-                 notes.get('rclpy_roundtrip') or f'median; p90 {rt["p90"]:.0f} us, '
-                 f'{d["rclpy_roundtrip"]["count"]} pings'))
+    rows.append(
+        (
+            'rclpy round trip, 2 processes [us]',
+            'null' if rt is None else f'{rt["median"]:.0f}',
+            notes.get('rclpy_roundtrip')
+            or f'median; p90 {rt["p90"]:.0f} us, {d["rclpy_roundtrip"]["count"]} pings',
+        )
+    )
     study = result['integrator_study']
-    rows.append(('integrator study: default by budget', 'null' if study is None else
-                 str(study['default']), notes.get('integrator_study') or
-                 f'{len(study["methods"])} methods, {len(study["runs"])} closed-loop runs of '
-                 f'{study["closed_s"]:g} s; strict budget: {study["default_strict"]}'))
+    rows.append(
+        (
+            'integrator study: default by budget',
+            'null' if study is None else str(study['default']),
+            notes.get('integrator_study')
+            or f'{len(study["methods"])} methods, {len(study["runs"])} closed-loop runs of '
+            f'{study["closed_s"]:g} s; strict budget: {study["default_strict"]}',
+        )
+    )
     rows += fe_rows(d['fe_modal'], notes)
     return _table(rows, result['machine'], result.get('errors', ()))
 

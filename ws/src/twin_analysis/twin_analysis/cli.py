@@ -52,8 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a file the user named: missing, unwritable, a directory...
         if exc.filename is None:
             raise
-        print(f'twin {args.command}: error: {exc.filename}: {exc.strerror or exc}',
-              file=sys.stderr)
+        print(
+            f'twin {args.command}: error: {exc.filename}: {exc.strerror or exc}', file=sys.stderr
+        )
         return 2
 
 

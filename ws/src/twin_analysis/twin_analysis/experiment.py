@@ -52,8 +52,9 @@ class RunSpec:
         return f'{self.parameter_set}-{self.scenario}-{self.controller}'
 
 
-def plan_runs(scenarios=PAPER_SCENARIOS, sets=PARAMETER_SETS,
-              controllers=CONTROLLERS) -> list[RunSpec]:
+def plan_runs(
+    scenarios=PAPER_SCENARIOS, sets=PARAMETER_SETS, controllers=CONTROLLERS
+) -> list[RunSpec]:
     """The runs, parameter set outermost, then scenario, then controller.
 
     Raises
@@ -63,15 +64,16 @@ def plan_runs(scenarios=PAPER_SCENARIOS, sets=PARAMETER_SETS,
     """
     from twin_bringup.scenarios import scenario_names
 
-    for what, chosen, known in (('--scenarios', scenarios, scenario_names()),
-                                ('--sets', sets, PARAMETER_SETS),
-                                ('--controllers', controllers, CONTROLLERS)):
+    for what, chosen, known in (
+        ('--scenarios', scenarios, scenario_names()),
+        ('--sets', sets, PARAMETER_SETS),
+        ('--controllers', controllers, CONTROLLERS),
+    ):
         if not chosen:
             raise ExperimentError(f'{what}: expected at least one of {list(known)}, found none')
         unknown = [c for c in chosen if c not in known]
         if unknown:
-            raise ExperimentError(f'{what}: expected names from {list(known)}, found '
-                                  f'{unknown}')
+            raise ExperimentError(f'{what}: expected names from {list(known)}, found {unknown}')
     return [RunSpec(s, sc, c) for s in sets for sc in scenarios for c in controllers]
 
 
@@ -85,8 +87,10 @@ def check_outputs(out: Path, runs: list[RunSpec], force: bool) -> None:
         path = run_dir(out, spec)
         if path.exists() and any(path.iterdir()):
             if not force:
-                raise ExperimentError(f'{path}: expected an empty or new run directory, found '
-                                      f'an existing run (use --force to replace it)')
+                raise ExperimentError(
+                    f'{path}: expected an empty or new run directory, found '
+                    f'an existing run (use --force to replace it)'
+                )
             shutil.rmtree(path)
 
 
@@ -130,8 +134,9 @@ def run_settings(files: list[Path]) -> dict:
         'control_period_s': float(plant.get('plant.control_period_s', 1e-3)),
         'plant_substeps': int(plant.get('plant.substeps', 0)),
         'payload_mass_kg': float(plant.get('plant.payload.mass_kg', 0.0)),
-        'controller_params': {k: v for k, v in sorted(controller.items())
-                       if k.startswith('controller.')},
+        'controller_params': {
+            k: v for k, v in sorted(controller.items()) if k.startswith('controller.')
+        },
     }
 
 
@@ -143,45 +148,66 @@ def run_one(out: Path, spec: RunSpec, duration_s: float, index: int, total: int)
     directory.mkdir(parents=True, exist_ok=True)
     files = param_files(spec.parameter_set, spec.scenario)
     bag = directory / 'bag'
-    record = {'run': spec.name, 'bag': 'bag', 'scenario': spec.scenario,
-              'controller': spec.controller, 'parameter_set': spec.parameter_set,
-              'structure_file': str(structure_file(spec.parameter_set)),
-              'files': [str(f) for f in files], 'duration_s': duration_s,
-              **run_settings(files)}
+    record = {
+        'run': spec.name,
+        'bag': 'bag',
+        'scenario': spec.scenario,
+        'controller': spec.controller,
+        'parameter_set': spec.parameter_set,
+        'structure_file': str(structure_file(spec.parameter_set)),
+        'files': [str(f) for f in files],
+        'duration_s': duration_s,
+        **run_settings(files),
+    }
     _write_json(directory / 'run.json', {**record, 'status': 'running'})
     prefix = f'[{index}/{total} {spec.name}] '
     started = time.monotonic()
     with _prefixed_stderr(prefix):
         launcher = GraphLauncher(LaunchOptions(files, spec.controller, duration_s, bag))
         result = launcher.run()
-    record.update({'exit_code': result.exit_code, 'ticks': result.ticks,
-                   'sim_s': result.sim_s, 'loop_wall_s': result.wall_s,
-                   'total_wall_s': time.monotonic() - started,
-                   'real_time_factor': result.rtf, 'recorder': result.recorder})
+    record.update(
+        {
+            'exit_code': result.exit_code,
+            'ticks': result.ticks,
+            'sim_s': result.sim_s,
+            'loop_wall_s': result.wall_s,
+            'total_wall_s': time.monotonic() - started,
+            'real_time_factor': result.rtf,
+            'recorder': result.recorder,
+        }
+    )
     divergence = (result.plant or {}).get('divergence')
     if result.exit_code == 0:
         record['status'] = 'complete'
     elif divergence is not None:
-        record.update(status='diverged', diverged_at_s=divergence['time_s'],
-                      message=divergence['message'])
+        record.update(
+            status='diverged', diverged_at_s=divergence['time_s'], message=divergence['message']
+        )
     else:
         lines = (result.message or f'exit code {result.exit_code}').splitlines()
         # the node's own last error line says most ("... Couldn't parse params file ...")
-        detail = next((line.strip()[:400] for line in reversed(lines[1:])
-                       if 'error' in line.lower()), '')
+        detail = next(
+            (line.strip()[:400] for line in reversed(lines[1:]) if 'error' in line.lower()), ''
+        )
         record.update(status='failed', message=lines[0] + (f': {detail}' if detail else ''))
     _write_json(directory / 'run.json', record)
     if result.exit_code >= 128:  # SIGINT / SIGTERM of the launcher: stop the experiment
         raise KeyboardInterrupt
-    status = record['status'] + (f' at t = {record["diverged_at_s"]:.3f} s'
-                                 if 'diverged_at_s' in record else '')
-    print(f'{prefix}{status}: {result.sim_s:.3f} s sim in {record["total_wall_s"]:.1f} s wall '
-          f'(loop real-time factor {result.rtf:.2f})', file=sys.stderr, flush=True)
+    status = record['status'] + (
+        f' at t = {record["diverged_at_s"]:.3f} s' if 'diverged_at_s' in record else ''
+    )
+    print(
+        f'{prefix}{status}: {result.sim_s:.3f} s sim in {record["total_wall_s"]:.1f} s wall '
+        f'(loop real-time factor {result.rtf:.2f})',
+        file=sys.stderr,
+        flush=True,
+    )
     return record
 
 
-def run_experiment(out: Path, runs: list[RunSpec], duration_s: float,
-                   force: bool = False) -> list[dict]:
+def run_experiment(
+    out: Path, runs: list[RunSpec], duration_s: float, force: bool = False
+) -> list[dict]:
     """Every run in order; each run's record (``run.json``)."""
     out = Path(out)
     if not duration_s > 0:
@@ -194,8 +220,11 @@ def run_experiment(out: Path, runs: list[RunSpec], duration_s: float,
             # A graph failure that is not the physics (e.g. a stall of the recorder on a
             # loaded machine): one more attempt, and the report says so.
             first = record.get('message', '')
-            print(f'[{i}/{len(runs)} {spec.name}] retrying once after: {first}',
-                  file=sys.stderr, flush=True)
+            print(
+                f'[{i}/{len(runs)} {spec.name}] retrying once after: {first}',
+                file=sys.stderr,
+                flush=True,
+            )
             shutil.rmtree(run_dir(out, spec))
             record = run_one(out, spec, duration_s, i, len(runs))
             record['first_attempt'] = first

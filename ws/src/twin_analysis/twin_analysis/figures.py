@@ -64,12 +64,21 @@ def _bounded_limits(bounded: list[np.ndarray], plotted: list[np.ndarray]):
 
 
 def _mark_times(ax, run, legend: bool) -> None:
-    ax.axvline(run.motion_end_s, color='0.5', lw=0.9, ls=':',
-               label=f'motion end t_m = {run.motion_end_s:.2f} s' if legend else None)
+    ax.axvline(
+        run.motion_end_s,
+        color='0.5',
+        lw=0.9,
+        ls=':',
+        label=f'motion end t_m = {run.motion_end_s:.2f} s' if legend else None,
+    )
     if run.disturbance_start_s is not None:
-        ax.axvline(run.disturbance_start_s, color='tab:red', lw=0.9, ls=':',
-                   label=f'disturbance start t_d = {run.disturbance_start_s:.2f} s'
-                   if legend else None)
+        ax.axvline(
+            run.disturbance_start_s,
+            color='tab:red',
+            lw=0.9,
+            ls=':',
+            label=f'disturbance start t_d = {run.disturbance_start_s:.2f} s' if legend else None,
+        )
 
 
 def _grid(title: str):
@@ -80,8 +89,15 @@ def _grid(title: str):
 
 def _finish(fig, axes, handles_from, path: Path) -> Path:
     handles, labels = handles_from.get_legend_handles_labels()
-    fig.legend(handles, labels, loc='lower center', ncol=min(len(labels), 6), fontsize=9,
-               frameon=False, bbox_to_anchor=(0.5, -0.005))
+    fig.legend(
+        handles,
+        labels,
+        loc='lower center',
+        ncol=min(len(labels), 6),
+        fontsize=9,
+        frameon=False,
+        bbox_to_anchor=(0.5, -0.005),
+    )
     fig.get_layout_engine().set(rect=(0, 0.045, 1, 0.955))
     for ax in axes[3:]:
         ax.set_xlabel('t [s]')
@@ -123,8 +139,14 @@ def tracking_figure(runs: dict, kind: str, title: str, path: Path) -> Path:
         bounded = list(plotted)
         for mode, run in runs.items():
             y = _series(run, kind)[:, j]
-            ax.plot(run.t, y, color=COLORS.get(mode, None), lw=1.1, label=run.label,
-                    zorder=1.5 if run.diverged else 2.5)  # the bounded run drawn on top
+            ax.plot(
+                run.t,
+                y,
+                color=COLORS.get(mode, None),
+                lw=1.1,
+                label=run.label,
+                zorder=1.5 if run.diverged else 2.5,
+            )  # the bounded run drawn on top
             plotted.append(y)
             if not run.diverged:
                 bounded.append(y)
@@ -151,8 +173,9 @@ def disturbance_text(run) -> str:
     return f'{run.disturbance[k, j]:g} N m on joint {j + 1}'
 
 
-def disturbance_figure(disturbed, undisturbed, title: str, path: Path,
-                       before_s: float = 0.5) -> Path:
+def disturbance_figure(
+    disturbed, undisturbed, title: str, path: Path, before_s: float = 0.5
+) -> Path:
     """Joint positions about the target with and without the disturbance (paper Fig. 11).
 
     Draws q − q_f over [t_d − 0.5 s, t_end] of the disturbed run and of the undisturbed
@@ -164,20 +187,35 @@ def disturbance_figure(disturbed, undisturbed, title: str, path: Path,
     t_from = (t_d if t_d is not None else disturbed.motion_end_s) - before_s
     for j, ax in enumerate(axes):
         plotted = []
-        for run, label, color in ((undisturbed, 'without disturbance', 'tab:gray'),
-                                  (disturbed, f'with {disturbance_text(disturbed)} from t_d',
-                                   'tab:red')):
+        for run, label, color in (
+            (undisturbed, 'without disturbance', 'tab:gray'),
+            (disturbed, f'with {disturbance_text(disturbed)} from t_d', 'tab:red'),
+        ):
             if run is None:
                 continue
             keep = run.t >= t_from
             y = run.q[keep, j] - run.q_des[-1, j]
-            ax.plot(run.t[keep], y, color=color, lw=1.1, label=label + (
-                f' (diverged at t = {run.meta["diverged_at_s"]:.3f} s)' if run.diverged and
-                run.meta.get('diverged_at_s') is not None else ''))
+            ax.plot(
+                run.t[keep],
+                y,
+                color=color,
+                lw=1.1,
+                label=label
+                + (
+                    f' (diverged at t = {run.meta["diverged_at_s"]:.3f} s)'
+                    if run.diverged and run.meta.get('diverged_at_s') is not None
+                    else ''
+                ),
+            )
             plotted.append(y)
         if t_d is not None:
-            ax.axvline(t_d, color='tab:red', lw=0.9, ls=':',
-                       label=f'disturbance start t_d = {t_d:.2f} s' if j == 0 else None)
+            ax.axvline(
+                t_d,
+                color='tab:red',
+                lw=0.9,
+                ls=':',
+                label=f'disturbance start t_d = {t_d:.2f} s' if j == 0 else None,
+            )
         limits = _robust_limits(plotted)
         ax.set_title(f'Joint {j + 1}' + (' (clipped)' if limits else ''), fontsize=10)
         if limits:
@@ -188,8 +226,14 @@ def disturbance_figure(disturbed, undisturbed, title: str, path: Path,
     return _finish(fig, axes, axes[0], path)
 
 
-PAPER_DISTURBANCE_RAD = ((0.0, 0.01), (0.02, 0.04), (0.01, 0.03), (0.01, 0.03), (0.0, 0.01),
-                         (0.0, 0.01))
+PAPER_DISTURBANCE_RAD = (
+    (0.0, 0.01),
+    (0.02, 0.04),
+    (0.01, 0.03),
+    (0.01, 0.03),
+    (0.0, 0.01),
+    (0.0, 0.01),
+)
 
 
 def disturbance_metrics_figure(runs: dict, title: str, path: Path) -> Path:
@@ -200,11 +244,14 @@ def disturbance_metrics_figure(runs: dict, title: str, path: Path) -> Path:
     """
     from twin_analysis.analysis import run_metrics
 
-    kinds = (('disturbance_peak_deviation_rad', 'peak deviation'),
-             ('disturbance_last_second_amplitude_rad', 'last-second ± amplitude'),
-             ('disturbance_end_offset_rad', '|end offset of e|'))
-    fig, axes = plt.subplots(1, len(runs), figsize=(6.0 * len(runs), 4.6), squeeze=False,
-                             constrained_layout=True)
+    kinds = (
+        ('disturbance_peak_deviation_rad', 'peak deviation'),
+        ('disturbance_last_second_amplitude_rad', 'last-second ± amplitude'),
+        ('disturbance_end_offset_rad', '|end offset of e|'),
+    )
+    fig, axes = plt.subplots(
+        1, len(runs), figsize=(6.0 * len(runs), 4.6), squeeze=False, constrained_layout=True
+    )
     x = np.arange(6)
     width = 0.26
     for ax, run in zip(axes[0], runs.values(), strict=True):
@@ -213,8 +260,15 @@ def disturbance_metrics_figure(runs: dict, title: str, path: Path) -> Path:
             values = np.abs(np.asarray(metrics[key], dtype=float))
             ax.bar(x + (i - 1) * width, np.maximum(values, 1e-7), width, label=label)
         for j, (lo, hi) in enumerate(PAPER_DISTURBANCE_RAD):
-            ax.fill_between([j - 0.45, j + 0.45], max(lo, 1e-7), hi, color='0.6', alpha=0.3,
-                            lw=0, label="paper's ± range" if j == 0 else None)
+            ax.fill_between(
+                [j - 0.45, j + 0.45],
+                max(lo, 1e-7),
+                hi,
+                color='0.6',
+                alpha=0.3,
+                lw=0,
+                label="paper's ± range" if j == 0 else None,
+            )
         ax.set_yscale('log')
         ax.set_ylim(1e-6, 1.0)
         ax.set_xticks(x, [f'J{j + 1}' for j in range(6)])
@@ -251,16 +305,34 @@ def experiment_figures(runs: list, directory: Path) -> list[tuple[str, str, Path
         where = f'{scenario}, {pset}' if pset != 'bag' else scenario
         for kind, (_label, what) in KINDS.items():
             title = f'{what}: {where}'
-            written.append((base, title, tracking_figure(order, kind, title,
-                                                         directory / f'{base}-{kind}.png')))
+            written.append(
+                (
+                    base,
+                    title,
+                    tracking_figure(order, kind, title, directory / f'{base}-{kind}.png'),
+                )
+            )
         if scenario.startswith('disturbance'):
             title = f'disturbance metrics: {where}'
-            written.append((base, title, disturbance_metrics_figure(
-                order, title, directory / f'{base}-disturbance_metrics.png')))
+            written.append(
+                (
+                    base,
+                    title,
+                    disturbance_metrics_figure(
+                        order, title, directory / f'{base}-disturbance_metrics.png'
+                    ),
+                )
+            )
             for mode, run in order.items():
                 undisturbed = groups.get((pset, 'no_load'), {}).get(mode)
-                title = (f'disturbance response, {mode}: {disturbance_text(run)} from t_d '
-                         f'({pset})')
-                written.append((base, title, disturbance_figure(
-                    run, undisturbed, title, directory / f'{base}-{mode}-response.png')))
+                title = f'disturbance response, {mode}: {disturbance_text(run)} from t_d ({pset})'
+                written.append(
+                    (
+                        base,
+                        title,
+                        disturbance_figure(
+                            run, undisturbed, title, directory / f'{base}-{mode}-response.png'
+                        ),
+                    )
+                )
     return written

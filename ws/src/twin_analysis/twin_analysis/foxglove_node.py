@@ -52,4 +52,3 @@ class FoxgloveBridgeNode(Node):
             publish(topic, data)
 
         return callback
-

@@ -18,16 +18,16 @@ Notation (all per joint i, sampled at t_k):
 
 import numpy as np
 
-SETTLING_BAND = 0.02             # 2 % of |Δ| around q_f
-TRANSIENT_MARGIN_S = 0.5         # transient window [t_0, t_m + 0.5 s]
-STEADY_DELAY_S = 1.0             # steady window starts 1 s after the motion ends
-VELOCITY_EARLY_S = 1.0           # "within the first 1 s" of the run
-CONVERGENCE_FRACTION = 0.1       # |e| below 10 % of its transient peak ...
-CONVERGENCE_FLOOR_RAD = 1e-3     # ... but never below 1 mrad
-BAND_FRACTION = 0.1              # disturbance band: 10 % of the peak deviation ...
-BAND_FLOOR_RAD = 1e-3            # ... but never below 1 mrad
-LAST_WINDOW_S = 1.0              # "post-transient": the last second of the run
-END_WINDOW_S = 0.1               # the end offset: mean over the last 0.1 s
+SETTLING_BAND = 0.02  # 2 % of |Δ| around q_f
+TRANSIENT_MARGIN_S = 0.5  # transient window [t_0, t_m + 0.5 s]
+STEADY_DELAY_S = 1.0  # steady window starts 1 s after the motion ends
+VELOCITY_EARLY_S = 1.0  # "within the first 1 s" of the run
+CONVERGENCE_FRACTION = 0.1  # |e| below 10 % of its transient peak ...
+CONVERGENCE_FLOOR_RAD = 1e-3  # ... but never below 1 mrad
+BAND_FRACTION = 0.1  # disturbance band: 10 % of the peak deviation ...
+BAND_FLOOR_RAD = 1e-3  # ... but never below 1 mrad
+LAST_WINDOW_S = 1.0  # "post-transient": the last second of the run
+END_WINDOW_S = 0.1  # the end offset: mean over the last 0.1 s
 
 METRIC_UNITS = {
     'settling_time_s': 's',
@@ -56,11 +56,11 @@ class MetricsError(ValueError):
 def _check(t, q, q_des, qd, qd_des):
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 2:
-        raise MetricsError(f't: expected a 1-D array of at least 2 samples, found shape '
-                           f'{t.shape}')
+        raise MetricsError(f't: expected a 1-D array of at least 2 samples, found shape {t.shape}')
     if not np.all(np.diff(t) > 0):
-        raise MetricsError('t: expected strictly increasing sample times, found a '
-                           'non-increasing step')
+        raise MetricsError(
+            't: expected strictly increasing sample times, found a non-increasing step'
+        )
     arrays = []
     for name, a in (('q', q), ('q_des', q_des), ('qd', qd), ('qd_des', qd_des)):
         a = np.asarray(a, dtype=float)
@@ -101,9 +101,17 @@ def default_steady_window(motion_end_s: float, t_end_s: float) -> tuple[float, f
     return min(motion_end_s + STEADY_DELAY_S, 0.5 * (motion_end_s + t_end_s)), t_end_s
 
 
-def joint_metrics(t, q, q_des, qd, qd_des, *, motion_end_s: float,
-                  disturbance_start_s: float | None = None,
-                  steady_window_s: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+def joint_metrics(
+    t,
+    q,
+    q_des,
+    qd,
+    qd_des,
+    *,
+    motion_end_s: float,
+    disturbance_start_s: float | None = None,
+    steady_window_s: tuple[float, float] | None = None,
+) -> dict[str, np.ndarray]:
     """Tracking metrics per joint of one run.
 
     Parameters
@@ -189,8 +197,7 @@ def joint_metrics(t, q, q_des, qd, qd_des, *, motion_end_s: float,
     ed = qd_des - qd
     q_0, q_f = q[0], q_des[-1]
     step = q_f - q_0
-    span = np.ones(t.size, dtype=bool) if disturbance_start_s is None else \
-        t < disturbance_start_s
+    span = np.ones(t.size, dtype=bool) if disturbance_start_s is None else t < disturbance_start_s
     if np.count_nonzero(span) < 2:
         span = np.ones(t.size, dtype=bool)
     ts, qs, es = t[span], q[span], e[span]
@@ -221,13 +228,16 @@ def joint_metrics(t, q, q_des, qd, qd_des, *, motion_end_s: float,
         'velocity_error_peak_1s_rad_s': _window_max(np.abs(ed), early),
         'steady_velocity_error_amplitude_rad_s': _window_max(np.abs(ed), steady),
         'convergence_time_s': convergence - t[0],
-        'steady_offset_rad': np.mean(e[steady], axis=0) if np.any(steady) else
-        np.full(6, np.nan),
+        'steady_offset_rad': np.mean(e[steady], axis=0) if np.any(steady) else np.full(6, np.nan),
     }
     nan6 = np.full(6, np.nan)
-    names = ('disturbance_response_rad', 'disturbance_peak_deviation_rad',
-             'disturbance_band_reentry_s', 'disturbance_last_second_amplitude_rad',
-             'disturbance_end_offset_rad')
+    names = (
+        'disturbance_response_rad',
+        'disturbance_peak_deviation_rad',
+        'disturbance_band_reentry_s',
+        'disturbance_last_second_amplitude_rad',
+        'disturbance_end_offset_rad',
+    )
     for name in names:
         metrics[name] = nan6.copy()
     if disturbance_start_s is not None:
@@ -240,8 +250,9 @@ def joint_metrics(t, q, q_des, qd, qd_des, *, motion_end_s: float,
             metrics['disturbance_peak_deviation_rad'] = peak
             band = np.maximum(BAND_FRACTION * peak, BAND_FLOOR_RAD)
             t_after = t[after]
-            metrics['disturbance_band_reentry_s'] = _last_exit_time(
-                t_after, deviation > band) - t_after[0]
+            metrics['disturbance_band_reentry_s'] = (
+                _last_exit_time(t_after, deviation > band) - t_after[0]
+            )
         last = after & (t >= t_end - LAST_WINDOW_S)
         metrics['disturbance_last_second_amplitude_rad'] = 0.5 * _window_pp(q, last)
         end = after & (t >= t_end - END_WINDOW_S)

@@ -5,12 +5,19 @@ from twin_description.arm import ElasticArm, RobotFiles, robot_files
 
 
 def add_robot_arguments(parser) -> None:
-    parser.add_argument('--robot', default=None, metavar='URDF|NAME',
-                        help='any serial arm: a URDF (with --joints) or a shipped arm '
-                        '(panda); default: the paper arm of --params')
-    parser.add_argument('--joints', default=None, metavar='JOINTS.yaml',
-                        help="the arm's joints file: per joint K, D, J, friction, limits "
-                        '(twin_description.arm)')
+    parser.add_argument(
+        '--robot',
+        default=None,
+        metavar='URDF|NAME',
+        help='any serial arm: a URDF (with --joints) or a shipped arm '
+        '(panda); default: the paper arm of --params',
+    )
+    parser.add_argument(
+        '--joints',
+        default=None,
+        metavar='JOINTS.yaml',
+        help="the arm's joints file: per joint K, D, J, friction, limits (twin_description.arm)",
+    )
 
 
 def robot_from_args(args) -> tuple[RobotFiles, ElasticArm] | None:

@@ -35,8 +35,9 @@ def storage_file(path: Path) -> tuple[Path, bool]:
         raise BagError(f'{path}: no such bag')
     if path.is_file():
         if path.suffix not in ('.mcap', '.db3'):
-            raise BagError(f'{path}: not a rosbag2 bag (expected a bag directory, or its '
-                           '.mcap or .db3 file)')
+            raise BagError(
+                f'{path}: not a rosbag2 bag (expected a bag directory, or its .mcap or .db3 file)'
+            )
         return path, False
     closed = (path / 'metadata.yaml').exists()
     files = sorted(p for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
@@ -55,8 +56,9 @@ def open_bag(path: str | Path) -> tuple[Reader, bool]:
     """An opened ``rosbags`` reader and whether the bag was closed cleanly."""
     storage, closed = storage_file(Path(path))
     if not closed and storage.suffix == '.mcap':
-        raise BagError(f'{path}: unclosed MCAP bag (recorder killed?): run '
-                       f'`twin bag recover {path}` first')
+        raise BagError(
+            f'{path}: unclosed MCAP bag (recorder killed?): run `twin bag recover {path}` first'
+        )
     reader = Reader(path if closed else storage)
     try:
         reader.open()
@@ -109,8 +111,12 @@ def scan_mcap(path: str | Path) -> McapScan:
         elif isinstance(record, Channel):
             schema = schemas.get(record.schema_id)
             scan.connections[record.id] = RawConnection(
-                record.id, record.topic, schema.name if schema else '',
-                schema.data.decode(errors='replace') if schema else '', dict(record.metadata))
+                record.id,
+                record.topic,
+                schema.name if schema else '',
+                schema.data.decode(errors='replace') if schema else '',
+                dict(record.metadata),
+            )
         elif isinstance(record, Message):
             scan.messages.append((record.channel_id, record.log_time, record.data))
 
@@ -146,8 +152,9 @@ def _check_scan(path, scan: McapScan) -> None:
         raise BagError(f'{path}: corrupted ({scan.bad_chunks[0]}); see `twin bag verify`')
 
 
-def raw_messages(path: str | Path, topics: list[str] | None = None
-                 ) -> Iterator[tuple[str, str, int, bytes]]:
+def raw_messages(
+    path: str | Path, topics: list[str] | None = None
+) -> Iterator[tuple[str, str, int, bytes]]:
     """Yield ``(topic, msgtype, bag_time_ns, cdr)`` of a bag in storage order.
 
     Closed bags and sqlite3 files through ``rosbags``; an unclosed MCAP file through
@@ -238,8 +245,9 @@ def bag_info(path: str | Path) -> BagInfo:
         counts[topic] += 1
         start = timestamp if start is None else min(start, timestamp)
         end = timestamp if end is None else max(end, timestamp)
-    topics = tuple(TopicInfo(topic, msgtype, counts.get(topic, 0))
-                   for topic, msgtype in _connections(path))
+    topics = tuple(
+        TopicInfo(topic, msgtype, counts.get(topic, 0)) for topic, msgtype in _connections(path)
+    )
     storage = 'mcap' if storage.suffix == '.mcap' else 'sqlite3'
     custom = {}
     if closed:
@@ -254,10 +262,17 @@ def format_info(info: BagInfo) -> str:
     width = max([len(t.name) for t in info.topics] + [5])
     lines = [
         f'Files:             {info.path}',
-        f'Storage id:        {info.storage}' + ('' if info.closed else (
-            f'  (unclosed, {info.message_count} messages recoverable: '
-            f'twin bag recover {info.path})' if info.storage == 'mcap' else
-            '  (unclosed: no metadata.yaml; read from storage)')),
+        f'Storage id:        {info.storage}'
+        + (
+            ''
+            if info.closed
+            else (
+                f'  (unclosed, {info.message_count} messages recoverable: '
+                f'twin bag recover {info.path})'
+                if info.storage == 'mcap'
+                else '  (unclosed: no metadata.yaml; read from storage)'
+            )
+        ),
         f'Duration:          {info.duration_s:.9f}s',
         f'Start:             {info.start_ns / 1e9:.9f}',
         f'End:               {info.end_ns / 1e9:.9f}',
@@ -265,8 +280,10 @@ def format_info(info: BagInfo) -> str:
         'Topic information: ' + ('' if info.topics else '(none)'),
     ]
     for topic in info.topics:
-        lines.append(f'  Topic: {topic.name:<{width}} | Type: {topic.msgtype} | '
-                     f'Count: {topic.count} | Serialization Format: cdr')
+        lines.append(
+            f'  Topic: {topic.name:<{width}} | Type: {topic.msgtype} | '
+            f'Count: {topic.count} | Serialization Format: cdr'
+        )
     return '\n'.join(lines)
 
 
@@ -280,8 +297,10 @@ def read_messages(path: str | Path, topics: list[str] | None = None):
         try:
             message = TYPESTORE.deserialize_cdr(data, msgtype)
         except Exception as exc:  # a damaged payload in a bag without checksums
-            raise BagError(f'{path}: topic {topic!r}: message at {timestamp} ns does not '
-                           f'deserialise as {msgtype} ({type(exc).__name__})') from None
+            raise BagError(
+                f'{path}: topic {topic!r}: message at {timestamp} ns does not '
+                f'deserialise as {msgtype} ({type(exc).__name__})'
+            ) from None
         yield topic, timestamp, message
 
 
@@ -301,7 +320,7 @@ def _stack(rows: list, width: int) -> np.ndarray:
     out = np.full((len(rows), width), np.nan)
     for i, row in enumerate(rows):
         if len(row):
-            out[i, :len(row)] = row
+            out[i, : len(row)] = row
     return out
 
 
@@ -318,8 +337,9 @@ def read_topics(path: str | Path, topics: list[str]) -> dict[str, JointSeries]:
         if hasattr(msg, 'points'):
             point = msg.points[0] if msg.points else None
             names.setdefault(topic, tuple(msg.joint_names))
-            values = (point.positions, point.velocities, point.accelerations) if point else \
-                ([], [], [])
+            values = (
+                (point.positions, point.velocities, point.accelerations) if point else ([], [], [])
+            )
         else:
             names.setdefault(topic, tuple(msg.name))
             values = (msg.position, msg.velocity, msg.effort)
@@ -333,7 +353,12 @@ def read_topics(path: str | Path, topics: list[str]) -> dict[str, JointSeries]:
             raise BagError(f'{path}: topic {topic!r} has no messages')
         width = max(len(v) for key in ('position', 'velocity', 'effort') for v in r[key])
         stamps = np.asarray(r['stamp'], dtype=np.int64)
-        out[topic] = JointSeries(stamps / 1e9, stamps, names.get(topic, ()),
-                                 _stack(r['position'], width), _stack(r['velocity'], width),
-                                 _stack(r['effort'], width))
+        out[topic] = JointSeries(
+            stamps / 1e9,
+            stamps,
+            names.get(topic, ()),
+            _stack(r['position'], width),
+            _stack(r['velocity'], width),
+            _stack(r['effort'], width),
+        )
     return out

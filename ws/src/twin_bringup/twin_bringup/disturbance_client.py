@@ -15,18 +15,30 @@ SERVICE = '/set_disturbance'
 
 
 def _double(name: str, value: float) -> Parameter:
-    return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                     double_value=float(value)))
+    return Parameter(
+        name=name,
+        value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value)),
+    )
 
 
-def disturbance_request(joint: int | None = None, torque_nm: float | None = None,
-                        start_s: float | None = None, duration_s: float | None = None,
-                        clear: bool = False) -> SetParameters.Request:
+def disturbance_request(
+    joint: int | None = None,
+    torque_nm: float | None = None,
+    start_s: float | None = None,
+    duration_s: float | None = None,
+    clear: bool = False,
+) -> SetParameters.Request:
     """Build the request; unset fields are left out (the plant applies its defaults)."""
     params = []
     if joint is not None:
-        params.append(Parameter(name='joint', value=ParameterValue(
-            type=ParameterType.PARAMETER_INTEGER, integer_value=int(joint))))
+        params.append(
+            Parameter(
+                name='joint',
+                value=ParameterValue(
+                    type=ParameterType.PARAMETER_INTEGER, integer_value=int(joint)
+                ),
+            )
+        )
     if torque_nm is not None:
         params.append(_double('torque_nm', torque_nm))
     if start_s is not None:
@@ -34,13 +46,18 @@ def disturbance_request(joint: int | None = None, torque_nm: float | None = None
     if duration_s is not None and not (math.isinf(duration_s) and duration_s > 0):
         params.append(_double('duration_s', duration_s))
     if clear:
-        params.append(Parameter(name='clear', value=ParameterValue(
-            type=ParameterType.PARAMETER_BOOL, bool_value=True)))
+        params.append(
+            Parameter(
+                name='clear',
+                value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True),
+            )
+        )
     return SetParameters.Request(parameters=params)
 
 
-def call_disturbance(node: Node, request: SetParameters.Request, timeout_s: float,
-                     spin_once, retry_s: float = 5.0) -> tuple[bool, str]:
+def call_disturbance(
+    node: Node, request: SetParameters.Request, timeout_s: float, spin_once, retry_s: float = 5.0
+) -> tuple[bool, str]:
     """Call the service; ``spin_once(timeout)`` spins the caller's executor.
 
     A reply can be lost while DDS is still matching the client's response reader, so the

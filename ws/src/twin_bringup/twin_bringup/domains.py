@@ -90,8 +90,7 @@ def parse_domain(value: str | int, what: str) -> int:
     return domain
 
 
-def pinned_domain(explicit: int | None = None, env: Mapping[str, str] | None = None
-                  ) -> int | None:
+def pinned_domain(explicit: int | None = None, env: Mapping[str, str] | None = None) -> int | None:
     """The domain the user pinned: ``explicit`` (``--domain``), else ``ROS_DOMAIN_ID``."""
     if explicit is not None:
         return parse_domain(explicit, '--domain')
@@ -132,9 +131,11 @@ def hold_domain(pinned: int | None, command: str) -> Iterator[int]:
         taken = {e.domain: e for e in running_graphs()}
         if pinned is not None:
             if pinned in taken:
-                raise DomainError(f'ROS domain {pinned}: another twin graph runs there '
-                                  f'({taken[pinned].describe()}); leave the domain unpinned '
-                                  '(unset ROS_DOMAIN_ID) or pin a free one')
+                raise DomainError(
+                    f'ROS domain {pinned}: another twin graph runs there '
+                    f'({taken[pinned].describe()}); leave the domain unpinned '
+                    '(unset ROS_DOMAIN_ID) or pin a free one'
+                )
             domain = pinned
             lock = _try_lock(lock_dir() / f'{domain}.lock')  # held by the pinner (a test)?
         else:
@@ -145,8 +146,14 @@ def hold_domain(pinned: int | None, command: str) -> Iterator[int]:
                         break
             else:
                 raise DomainError(f'no free ROS domain in {DOMAIN_IDS[0]}..{DOMAIN_IDS[-1]}')
-        entry = GraphEntry(domain, os.getpid(), _start_ticks(os.getpid()) or 0,
-                           time.strftime('%H:%M:%S'), command, pinned is not None)
+        entry = GraphEntry(
+            domain,
+            os.getpid(),
+            _start_ticks(os.getpid()) or 0,
+            time.strftime('%H:%M:%S'),
+            command,
+            pinned is not None,
+        )
         path = lock_dir() / 'graphs' / f'{domain}-{os.getpid()}.json'
         tmp = path.with_suffix('.tmp')
         tmp.write_text(json.dumps(asdict(entry)))
@@ -179,8 +186,9 @@ def reserve_domain(ids: range = range(1, 101)) -> Iterator[int]:
     raise DomainError(f'no free ROS domain in {ids.start}..{ids.stop - 1}')
 
 
-def graph_domain(explicit: int | None = None, env: Mapping[str, str] | None = None
-                 ) -> tuple[int, str]:
+def graph_domain(
+    explicit: int | None = None, env: Mapping[str, str] | None = None
+) -> tuple[int, str]:
     """The domain a tool joins, and how it was found: pinned (``--domain``,
     ``ROS_DOMAIN_ID``), else the only running graph of the registry.
 
@@ -196,7 +204,12 @@ def graph_domain(explicit: int | None = None, env: Mapping[str, str] | None = No
     if len(graphs) == 1:
         return graphs[0].domain, f'the running graph: {graphs[0].describe()}'
     if not graphs:
-        raise DomainError('no twin graph is running (start `twin launch`), or give its '
-                          'domain: --domain N or ROS_DOMAIN_ID')
-    raise DomainError(f'{len(graphs)} twin graphs are running ('
-                      + '; '.join(g.describe() for g in graphs) + '): give --domain N')
+        raise DomainError(
+            'no twin graph is running (start `twin launch`), or give its '
+            'domain: --domain N or ROS_DOMAIN_ID'
+        )
+    raise DomainError(
+        f'{len(graphs)} twin graphs are running ('
+        + '; '.join(g.describe() for g in graphs)
+        + '): give --domain N'
+    )

@@ -104,8 +104,9 @@ class InprocessCores:
     plan: LaunchPlan
 
 
-def build_cores(param_files: Iterable[str | Path], controller_mode: str | None = None
-                ) -> InprocessCores:
+def build_cores(
+    param_files: Iterable[str | Path], controller_mode: str | None = None
+) -> InprocessCores:
     """Build plant, reference generator and controller from the params files.
 
     Parameters
@@ -125,30 +126,44 @@ def build_cores(param_files: Iterable[str | Path], controller_mode: str | None =
     files = [Path(p) for p in param_files]
     origin = ', '.join(str(p) for p in files)
     plant_config = PlantConfig.from_params(read_node_params(files, 'plant_node'), origin)
-    reference_config = ReferenceConfig.from_params(read_node_params(files, 'reference_node'),
-                                                   origin)
+    reference_config = ReferenceConfig.from_params(
+        read_node_params(files, 'reference_node'), origin
+    )
     flat = read_node_params(files, 'controller_node')
     if controller_mode is not None:
         flat['controller.mode'] = controller_mode
     structure = arm_from_params(flat, origin)
     controller_config = ControllerConfig.from_params(flat, structure, origin)
     if plant_config.period_ns != round(controller_config.control_period_s * 1e9):
-        raise ParamsError(f"{origin}: key controller.control_period_s: expected the plant's "
-                          f'period {plant_config.control_period_s!r} s, found '
-                          f'{controller_config.control_period_s!r} s')
+        raise ParamsError(
+            f"{origin}: key controller.control_period_s: expected the plant's "
+            f'period {plant_config.control_period_s!r} s, found '
+            f'{controller_config.control_period_s!r} s'
+        )
     plan = LaunchPlan.from_files(files)
-    if plan.disturbance is not None \
-            and not abs(plan.disturbance.torque_nm) <= plant_config.max_disturbance_nm:
-        raise ParamsError(f'{origin}: key launch.disturbance.torque_nm: expected |torque| <= '
-                          f'{plant_config.max_disturbance_nm:g} N m (plant.max_disturbance_nm), '
-                          f'found {plan.disturbance.torque_nm!r}')
-    return InprocessCores(FlexibleJointPlant(plant_config), ReferenceGenerator(reference_config),
-                          ComputedTorqueController(controller_config, structure), plan)
+    if (
+        plan.disturbance is not None
+        and not abs(plan.disturbance.torque_nm) <= plant_config.max_disturbance_nm
+    ):
+        raise ParamsError(
+            f'{origin}: key launch.disturbance.torque_nm: expected |torque| <= '
+            f'{plant_config.max_disturbance_nm:g} N m (plant.max_disturbance_nm), '
+            f'found {plan.disturbance.torque_nm!r}'
+        )
+    return InprocessCores(
+        FlexibleJointPlant(plant_config),
+        ReferenceGenerator(reference_config),
+        ComputedTorqueController(controller_config, structure),
+        plan,
+    )
 
 
-def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = None,
-                  controller_mode: str | None = None,
-                  disturbance: Disturbance | bool | None = None) -> InprocessResult:
+def run_inprocess(
+    param_files: Iterable[str | Path],
+    duration_s: float | None = None,
+    controller_mode: str | None = None,
+    disturbance: Disturbance | bool | None = None,
+) -> InprocessResult:
     """Run the closed loop for ``duration_s`` in one process, tick by tick as the graph.
 
     Parameters
@@ -181,25 +196,73 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
     duration = cores.plan.duration_s if duration_s is None else float(duration_s)
     n_float = duration * 1e9 / period_ns
     if not (math.isfinite(n_float) and n_float >= 1 and abs(n_float - round(n_float)) < 1e-6):
-        raise ParamsError(f'duration_s: expected a positive whole number of control periods '
-                          f'({period_ns / 1e9:g} s), found {duration_s!r}')
+        raise ParamsError(
+            f'duration_s: expected a positive whole number of control periods '
+            f'({period_ns / 1e9:g} s), found {duration_s!r}'
+        )
     n = round(n_float)
     if disturbance is None or disturbance is True:
         disturbance = cores.plan.disturbance
     if isinstance(disturbance, Disturbance):
-        plant.set_disturbance(disturbance.joint - 1, disturbance.torque_nm, disturbance.start_s,
-                              disturbance.duration_s)
-    arrays = {name: np.zeros((n, len(plant.joint_names))) for name in (
-        'q', 'qd', 'joint_torque', 'theta', 'thetad', 'q_des', 'qd_des', 'qdd_des', 'tau_cmd',
-        'disturbance', 'theta_norm', 'adapting', 'tau_reg')}
+        plant.set_disturbance(
+            disturbance.joint - 1,
+            disturbance.torque_nm,
+            disturbance.start_s,
+            disturbance.duration_s,
+        )
+    arrays = {
+        name: np.zeros((n, len(plant.joint_names)))
+        for name in (
+            'q',
+            'qd',
+            'joint_torque',
+            'theta',
+            'thetad',
+            'q_des',
+            'qd_des',
+            'qdd_des',
+            'tau_cmd',
+            'disturbance',
+            'theta_norm',
+            'adapting',
+            'tau_reg',
+        )
+    }
     t = np.zeros(n)
     a = arrays
     table = ReferenceTable(reference, period_ns)
-    (q_rows, qd_rows, torque_rows, theta_rows, thetad_rows, q_des_rows, qd_des_rows,
-     qdd_des_rows, tau_rows, disturbance_rows, norm_rows, adapting_rows, reg_rows) = (
-        a[name] for name in ('q', 'qd', 'joint_torque', 'theta', 'thetad', 'q_des', 'qd_des',
-                             'qdd_des', 'tau_cmd', 'disturbance', 'theta_norm', 'adapting',
-                             'tau_reg'))
+    (
+        q_rows,
+        qd_rows,
+        torque_rows,
+        theta_rows,
+        thetad_rows,
+        q_des_rows,
+        qd_des_rows,
+        qdd_des_rows,
+        tau_rows,
+        disturbance_rows,
+        norm_rows,
+        adapting_rows,
+        reg_rows,
+    ) = (
+        a[name]
+        for name in (
+            'q',
+            'qd',
+            'joint_torque',
+            'theta',
+            'thetad',
+            'q_des',
+            'qd_des',
+            'qdd_des',
+            'tau_cmd',
+            'disturbance',
+            'theta_norm',
+            'adapting',
+            'tau_reg',
+        )
+    )
     # The plant node's tick protocol, driven by function calls instead of messages.
     protocol = TickProtocol(period_ns, n, 'lockstep', period_ns)
     protocol.start()
@@ -211,11 +274,15 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
         q, qd = plant.q, plant.qd
         q_rows[k], qd_rows[k] = q, qd
         torque_rows[k], theta_rows[k], thetad_rows[k] = (
-            plant.joint_torque, plant.theta, plant.thetad)
+            plant.joint_torque,
+            plant.theta,
+            plant.thetad,
+        )
         q_des, qd_des, qdd_des = table.sample_tick(k)
         q_des_rows[k], qd_des_rows[k], qdd_des_rows[k] = q_des, qd_des, qdd_des
-        tau = controller.command(t_k, q, qd, q_des, qd_des, qdd_des, out=tau_rows[k],
-                                 thetad=thetad_rows[k])
+        tau = controller.command(
+            t_k, q, qd, q_des, qd_des, qdd_des, out=tau_rows[k], thetad=thetad_rows[k]
+        )
         controller.theta_norms(out=norm_rows[k])
         adapting_rows[k] = controller.adapting
         reg_rows[k] = controller.tau_reg
@@ -229,7 +296,12 @@ def run_inprocess(param_files: Iterable[str | Path], duration_s: float | None = 
     loop_wall, loop_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     for array in (t, *arrays.values()):
         array.setflags(write=False)
-    return InprocessResult(t=t, **arrays, mode=controller.config.mode,
-                           parameter_set=plant.config.structure.parameter_set,
-                           files=tuple(str(f) for f in files), loop_wall_s=loop_wall,
-                           loop_cpu_s=loop_cpu)
+    return InprocessResult(
+        t=t,
+        **arrays,
+        mode=controller.config.mode,
+        parameter_set=plant.config.structure.parameter_set,
+        files=tuple(str(f) for f in files),
+        loop_wall_s=loop_wall,
+        loop_cpu_s=loop_cpu,
+    )

@@ -138,18 +138,24 @@ class GraphLauncher:
         self.period_s = cores.plant.config.control_period_s
         self.n_ticks = int(round(self.duration_s / self.period_s))
         if self.n_ticks < 1:
-            raise ValueError(f'--duration {self.duration_s}: expected at least one control '
-                             f'period ({self.period_s} s)')
+            raise ValueError(
+                f'--duration {self.duration_s}: expected at least one control '
+                f'period ({self.period_s} s)'
+            )
         stamp = time.strftime('%Y%m%d-%H%M%S')
         self.log_dir = options.log_dir or (
-            options.record.parent / f'{options.record.name}.logs' if options.record
-            else Path(os.environ.get('TMPDIR', '/tmp')) / f'twin-launch-{stamp}-{os.getpid()}')
+            options.record.parent / f'{options.record.name}.logs'
+            if options.record
+            else Path(os.environ.get('TMPDIR', '/tmp')) / f'twin-launch-{stamp}-{os.getpid()}'
+        )
         self.plant_record_path = self.log_dir / 'plant_run.json'
         plant = read_node_params(options.files, 'plant_node')
-        self.joint_names = tuple(arm_from_params(plant, ', '.join(
-            str(f) for f in options.files)).joint_names)
-        self._controller_exe = (resolve_executable(options.controller_node)
-                                if options.controller_node else None)
+        self.joint_names = tuple(
+            arm_from_params(plant, ', '.join(str(f) for f in options.files)).joint_names
+        )
+        self._controller_exe = (
+            resolve_executable(options.controller_node) if options.controller_node else None
+        )
         self._contract_problem: str | None = None
         self._checked_commands = 0
         self._clock_stamps: set[int] = set()
@@ -166,15 +172,27 @@ class GraphLauncher:
         with the shipped controller. The real-time plant keeps its own process (its tick
         timer needs the executor every period, which the shared hot loop of the composed
         process gives only every 10 ms), and so does a user's controller executable."""
-        return (self.options.processes == 'one' and not self.options.realtime
-                and self._controller_exe is None)
+        return (
+            self.options.processes == 'one'
+            and not self.options.realtime
+            and self._controller_exe is None
+        )
 
     # -- processes -------------------------------------------------------------------
-    def _node(self, package: str, name: str, overrides: Path,
-              pre_args: list[str] = (), path: Path | None = None,
-              before: list[Path] = ()) -> NodeProcess:
-        command = [str(path or executable(package, name)), *pre_args,
-                   *_ros_args([*self.options.files, *before, overrides], {})]
+    def _node(
+        self,
+        package: str,
+        name: str,
+        overrides: Path,
+        pre_args: list[str] = (),
+        path: Path | None = None,
+        before: list[Path] = (),
+    ) -> NodeProcess:
+        command = [
+            str(path or executable(package, name)),
+            *pre_args,
+            *_ros_args([*self.options.files, *before, overrides], {}),
+        ]
         if path is not None:  # a user's controller: it runs under the contract's node name
             command += ['-r', f'__node:={name}']
         return NodeProcess(name, command, self.log_dir / f'{name}.log')
@@ -191,28 +209,44 @@ class GraphLauncher:
             controller['controller.mode'] = self.options.controller_mode
         path = self.log_dir / 'launch_overrides.yaml'
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        write_params_file(path, {'controller_node': controller,
-                                 'reference_node': sim, 'recorder_node': sim,
-                                 'description_node': {}},
-                          header='Written by twin launch: its settings for this run.')
+        write_params_file(
+            path,
+            {
+                'controller_node': controller,
+                'reference_node': sim,
+                'recorder_node': sim,
+                'description_node': {},
+            },
+            header='Written by twin launch: its settings for this run.',
+        )
         return path
 
     def _plant_node(self, node) -> NodeProcess:
         """The plant, told how many subscriptions to see matched before tick 0: all that the
         launcher sees on the graph now (every other node is up), but its own."""
+
         def others(topic):
-            return sum(1 for e in node.get_subscriptions_info_by_topic(topic)
-                       if e.node_name != node.get_name())
-        plant = {'plant.mode': 'realtime' if self.options.realtime else 'lockstep',
-                 'plant.end_time_s': self.n_ticks * self.period_s,
-                 'plant.wait_for_subscribers': others('/joint_states'),
-                 'plant.wait_for_clock_subscribers': others('/clock'),
-                 'plant.wait_for_start': True,
-                 'plant.run_record_file': str(self.plant_record_path),
-                 **self.options.extra_args}
+            return sum(
+                1
+                for e in node.get_subscriptions_info_by_topic(topic)
+                if e.node_name != node.get_name()
+            )
+
+        plant = {
+            'plant.mode': 'realtime' if self.options.realtime else 'lockstep',
+            'plant.end_time_s': self.n_ticks * self.period_s,
+            'plant.wait_for_subscribers': others('/joint_states'),
+            'plant.wait_for_clock_subscribers': others('/clock'),
+            'plant.wait_for_start': True,
+            'plant.run_record_file': str(self.plant_record_path),
+            **self.options.extra_args,
+        }
         path = self.log_dir / 'plant_overrides.yaml'
-        write_params_file(path, {'plant_node': plant},
-                          header='Written by twin launch: the plant settings of this run.')
+        write_params_file(
+            path,
+            {'plant_node': plant},
+            header='Written by twin launch: the plant settings of this run.',
+        )
         return self._node('twin_plant', 'plant_node', path)
 
     def _composed_node(self, node) -> NodeProcess:
@@ -221,45 +255,68 @@ class GraphLauncher:
         sees now plus those of its neighbours in the process (one DDS participant: they
         match as soon as they exist)."""
         recording = self.options.record is not None
+
         def others(topic):
             return sum(1 for e in node.get_subscriptions_info_by_topic(topic))
+
         # /joint_states: controller (+ recorder); /clock: every sim-time node of the
         # process (reference, controller, + recorder).
-        plant = {'plant.mode': 'realtime' if self.options.realtime else 'lockstep',
-                 'plant.end_time_s': self.n_ticks * self.period_s,
-                 'plant.wait_for_subscribers': others('/joint_states') + 1 + recording,
-                 'plant.wait_for_clock_subscribers': others('/clock') + 2 + recording,
-                 'plant.wait_for_start': True,
-                 'plant.run_record_file': str(self.plant_record_path),
-                 **self.options.extra_args}
+        plant = {
+            'plant.mode': 'realtime' if self.options.realtime else 'lockstep',
+            'plant.end_time_s': self.n_ticks * self.period_s,
+            'plant.wait_for_subscribers': others('/joint_states') + 1 + recording,
+            'plant.wait_for_clock_subscribers': others('/clock') + 2 + recording,
+            'plant.wait_for_start': True,
+            'plant.run_record_file': str(self.plant_record_path),
+            **self.options.extra_args,
+        }
         path = self.log_dir / 'plant_overrides.yaml'
-        write_params_file(path, {'plant_node': plant},
-                          header='Written by twin launch: the plant settings of this run.')
-        record = ([] if not recording else
-                  ['--record', str(self.options.record), '--storage', self.options.storage])
-        return self._node('twin_bringup', 'composed_node', path, record,
-                          before=[self.log_dir / 'launch_overrides.yaml'])
+        write_params_file(
+            path,
+            {'plant_node': plant},
+            header='Written by twin launch: the plant settings of this run.',
+        )
+        record = (
+            []
+            if not recording
+            else ['--record', str(self.options.record), '--storage', self.options.storage]
+        )
+        return self._node(
+            'twin_bringup',
+            'composed_node',
+            path,
+            record,
+            before=[self.log_dir / 'launch_overrides.yaml'],
+        )
 
     def _build_nodes(self) -> list[NodeProcess]:
         overrides = self._write_overrides()
         if self.composed:
             return [self._node('twin_description', 'description_node', overrides)]
-        first = [self._node('twin_description', 'description_node', overrides),
-                 self._node('trajectory', 'reference_node', overrides),
-                 self._node('twin_controller', 'controller_node', overrides,
-                            path=self._controller_exe)]
+        first = [
+            self._node('twin_description', 'description_node', overrides),
+            self._node('trajectory', 'reference_node', overrides),
+            self._node('twin_controller', 'controller_node', overrides, path=self._controller_exe),
+        ]
         if self.options.record is not None:
-            first.append(self._node('twin_bringup', 'recorder_node', overrides,
-                                    [str(self.options.record), '--storage',
-                                     self.options.storage]))
+            first.append(
+                self._node(
+                    'twin_bringup',
+                    'recorder_node',
+                    overrides,
+                    [str(self.options.record), '--storage', self.options.storage],
+                )
+            )
         return first
 
     def _fail(self, message: str) -> LaunchError:
         lines = [message]
         for node in self.nodes:
             if node.failed:
-                lines.append(f'--- {node.name} exited with code {node.returncode}; last lines '
-                             f'of {node.log_path}:')
+                lines.append(
+                    f'--- {node.name} exited with code {node.returncode}; last lines '
+                    f'of {node.log_path}:'
+                )
                 lines.append(node.tail().rstrip())
         return LaunchError('\n'.join(lines))
 
@@ -267,13 +324,14 @@ class GraphLauncher:
         for node in self.nodes:
             if node.returncode == EXIT_PARAMS:
                 prefix = f'{node.name}: error:'
-                line = next((ln for ln in reversed(node.tail(40).splitlines())
-                             if ln.startswith(prefix)), None)
+                line = next(
+                    (ln for ln in reversed(node.tail(40).splitlines()) if ln.startswith(prefix)),
+                    None,
+                )
                 if line is not None:  # the node refused its parameters: its one line
                     raise _ParamsRefusedError(line)
             if node.returncode is not None:
-                raise self._fail(f'node {node.name} exited unexpectedly '
-                                 f'(code {node.returncode})')
+                raise self._fail(f'node {node.name} exited unexpectedly (code {node.returncode})')
 
     # -- graph ----------------------------------------------------------------------
     def _on_signal(self, signum, _frame) -> None:
@@ -296,10 +354,15 @@ class GraphLauncher:
             self.domain = domain
             if self.options.on_domain is not None:
                 self.options.on_domain(domain)
-            self._say(f'[twin launch] ROS domain {domain} ('
-                      + ('pinned' if pinned is not None else
-                         'a free one, held for this run; pin one with --domain')
-                      + '; twin disturb, view and record find it)')
+            self._say(
+                f'[twin launch] ROS domain {domain} ('
+                + (
+                    'pinned'
+                    if pinned is not None
+                    else 'a free one, held for this run; pin one with --domain'
+                )
+                + '; twin disturb, view and record find it)'
+            )
             return self._run_in_domain()
 
     def _run_in_domain(self) -> LaunchResult:
@@ -315,13 +378,24 @@ class GraphLauncher:
         try:
             result = self._run(node, executor, env, start_wall)
         except _InterruptedError:
-            result = LaunchResult(128 + self._interrupted, self._ticks(), self._ticks() *
-                                  self.period_s, time.monotonic() - start_wall, None,
-                                  'interrupted')
+            result = LaunchResult(
+                128 + self._interrupted,
+                self._ticks(),
+                self._ticks() * self.period_s,
+                time.monotonic() - start_wall,
+                None,
+                'interrupted',
+            )
         except LaunchError as exc:
             code = EXIT_PARAMS if isinstance(exc, _ParamsRefusedError) else 1
-            result = LaunchResult(code, self._ticks(), self._ticks() * self.period_s,
-                                  time.monotonic() - start_wall, None, str(exc))
+            result = LaunchResult(
+                code,
+                self._ticks(),
+                self._ticks() * self.period_s,
+                time.monotonic() - start_wall,
+                None,
+                str(exc),
+            )
         finally:
             recorder = self._shutdown()
             if result is not None:
@@ -349,8 +423,10 @@ class GraphLauncher:
             return
         if record.get('ticks', 0) < self.n_ticks:
             result.exit_code = 1
-            result.message = (f'the plant published {record.get("ticks", 0)} of '
-                              f'{self.n_ticks} ticks (status {record.get("status")})')
+            result.message = (
+                f'the plant published {record.get("ticks", 0)} of '
+                f'{self.n_ticks} ticks (status {record.get("status")})'
+            )
             return
         degraded = degraded_message(record, self.n_ticks, self.options.max_degraded_fraction)
         if degraded:
@@ -386,25 +462,35 @@ class GraphLauncher:
         options = self.options
         first = self._build_nodes()
         recording = options.record is not None
-        self._say(f'[twin launch] {self.plan.scenario}: {self.n_ticks} ticks of '
-                  f'{self.period_s * 1e3:g} ms, '
-                  f'{"real time" if options.realtime else "lockstep"}'
-                  + (f', recording {options.record} ({options.storage})' if recording else '')
-                  + f'; logs in {self.log_dir}')
+        self._say(
+            f'[twin launch] {self.plan.scenario}: {self.n_ticks} ticks of '
+            f'{self.period_s * 1e3:g} ms, '
+            f'{"real time" if options.realtime else "lockstep"}'
+            + (f', recording {options.record} ({options.storage})' if recording else '')
+            + f'; logs in {self.log_dir}'
+        )
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         if recording:
+
             def on_status(msg):
                 status = json.loads(msg.data)
-                recorder = next((p for p in self.nodes
-                                 if p.name in ('recorder_node', 'composed_node')), None)
+                recorder = next(
+                    (p for p in self.nodes if p.name in ('recorder_node', 'composed_node')), None
+                )
                 # Only this launch's recorder: another graph's in the domain is not progress.
-                if recorder is not None and recorder.process is not None \
-                        and status.get('pid') == recorder.process.pid:
+                if (
+                    recorder is not None
+                    and recorder.process is not None
+                    and status.get('pid') == recorder.process.pid
+                ):
                     self._recorder_status = status
+
             node.create_subscription(String, RECORDER_STATUS_TOPIC, on_status, 10)
         else:
+
             def on_clock(_msg):
                 self._clock_ticks += 1
+
             node.create_subscription(Clock, '/clock', on_clock, qos)
         self._watch_contract(node, qos)
         for proc in first:
@@ -417,18 +503,23 @@ class GraphLauncher:
             self.nodes.append(plant)
             plant.start(env)
         recorder = {'recorder_node'} if recording else set()
-        self._wait_for(executor, 'reference, controller and recorder endpoints', lambda: (
-            _endpoint_nodes(node.get_subscriptions_info_by_topic('/clock'))
-            >= {'reference_node'} | recorder
-            and _endpoint_nodes(node.get_subscriptions_info_by_topic('/joint_states'))
-            >= {'controller_node'} | recorder
-            and _endpoint_nodes(node.get_subscriptions_info_by_topic('/effort_command'))
-            >= recorder
-            and _endpoint_nodes(node.get_publishers_info_by_topic('/reference'))
-            >= {'reference_node'}
-            and _endpoint_nodes(node.get_publishers_info_by_topic('/effort_command'))
-            >= {'controller_node'}
-            and (not recording or node.count_publishers(RECORDER_STATUS_TOPIC) >= 1)))
+        self._wait_for(
+            executor,
+            'reference, controller and recorder endpoints',
+            lambda: (
+                _endpoint_nodes(node.get_subscriptions_info_by_topic('/clock'))
+                >= {'reference_node'} | recorder
+                and _endpoint_nodes(node.get_subscriptions_info_by_topic('/joint_states'))
+                >= {'controller_node'} | recorder
+                and _endpoint_nodes(node.get_subscriptions_info_by_topic('/effort_command'))
+                >= recorder
+                and _endpoint_nodes(node.get_publishers_info_by_topic('/reference'))
+                >= {'reference_node'}
+                and _endpoint_nodes(node.get_publishers_info_by_topic('/effort_command'))
+                >= {'controller_node'}
+                and (not recording or node.count_publishers(RECORDER_STATUS_TOPIC) >= 1)
+            ),
+        )
         if not composed:
             self._refuse_second_clock(node)
             plant = self._plant_node(node)
@@ -437,8 +528,11 @@ class GraphLauncher:
         if self.plan.disturbance is not None:
             d = self.plan.disturbance
             accepted, reason = call_disturbance(
-                node, disturbance_request(d.joint, d.torque_nm, d.start_s, d.duration_s),
-                60.0, lambda t: self._spin(executor, t))
+                node,
+                disturbance_request(d.joint, d.torque_nm, d.start_s, d.duration_s),
+                60.0,
+                lambda t: self._spin(executor, t),
+            )
             self._say(f'[twin launch] /set_disturbance: {reason}')
             if not accepted:
                 raise self._fail(f'the plant rejected the scenario disturbance: {reason}')
@@ -460,17 +554,23 @@ class GraphLauncher:
             if ticks != last_ticks:
                 last_ticks, last_change = ticks, now
             elif now - last_change > STALL_TIMEOUT_S:
-                raise self._fail(f'the graph stalled at tick {ticks} of {self.n_ticks} '
-                                 f'(no progress for {STALL_TIMEOUT_S:g} s)')
+                raise self._fail(
+                    f'the graph stalled at tick {ticks} of {self.n_ticks} '
+                    f'(no progress for {STALL_TIMEOUT_S:g} s)'
+                )
             if now - last_progress >= 1.0:
                 last_progress = now
                 if node.count_publishers('/clock') > 1:
-                    raise self._fail(f'ROS domain {self.domain}: a second /clock publisher '
-                                     'joined during the run (another graph?): its ticks '
-                                     "would count as this run's")
+                    raise self._fail(
+                        f'ROS domain {self.domain}: a second /clock publisher '
+                        'joined during the run (another graph?): its ticks '
+                        "would count as this run's"
+                    )
                 sim = ticks * self.period_s
-                self._say(f'[twin launch] sim t = {sim:7.3f} s / {self.duration_s:g} s, '
-                          f'real-time factor {sim / max(now - start_wall, 1e-9):.2f}')
+                self._say(
+                    f'[twin launch] sim t = {sim:7.3f} s / {self.duration_s:g} s, '
+                    f'real-time factor {sim / max(now - start_wall, 1e-9):.2f}'
+                )
             if ticks >= self.n_ticks and self._all_recorded():
                 break
         wall = time.monotonic() - start_wall
@@ -494,24 +594,33 @@ class GraphLauncher:
             self._checked_commands += 1
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if sorted(msg.name) != names:
-                self._contract_problem = (f'/effort_command names {list(msg.name)}, expected '
-                                          f'each of {list(self.joint_names)} once')
+                self._contract_problem = (
+                    f'/effort_command names {list(msg.name)}, expected '
+                    f'each of {list(self.joint_names)} once'
+                )
             elif len(msg.effort) != len(names):
-                self._contract_problem = (f'/effort_command has {len(msg.effort)} efforts for '
-                                          f'{len(names)} joints')
+                self._contract_problem = (
+                    f'/effort_command has {len(msg.effort)} efforts for {len(names)} joints'
+                )
             elif not self.options.realtime and stamp not in self._clock_stamps:
-                self._contract_problem = (f'/effort_command stamped {stamp / 1e9:.6f} s, not '
-                                          'the stamp of a tick the plant published')
+                self._contract_problem = (
+                    f'/effort_command stamped {stamp / 1e9:.6f} s, not '
+                    'the stamp of a tick the plant published'
+                )
+
         self._contract_subscriptions = [
             node.create_subscription(Clock, '/clock', on_clock, qos),
-            node.create_subscription(JointState, '/effort_command', on_command, qos)]
+            node.create_subscription(JointState, '/effort_command', on_command, qos),
+        ]
 
     def _refuse_second_clock(self, node) -> None:
         clocks = node.get_publishers_info_by_topic('/clock')
         if clocks:
-            raise self._fail(f'ROS domain {self.domain}: /clock is published already (by '
-                             f'{", ".join(sorted(_endpoint_nodes(clocks)))}): another graph '
-                             'or replay runs in this domain; not starting a second plant')
+            raise self._fail(
+                f'ROS domain {self.domain}: /clock is published already (by '
+                f'{", ".join(sorted(_endpoint_nodes(clocks)))}): another graph '
+                'or replay runs in this domain; not starting a second plant'
+            )
 
     def _start_plant(self, node, executor) -> None:
         """Call ``/start``; repeat it while neither a reply nor ticks came back (a service
@@ -536,8 +645,11 @@ class GraphLauncher:
         if self._recorder_status is None:
             return True
         received = self._recorder_status['received']
-        return all(received.get(t, self.n_ticks) >= self.n_ticks for t in TICK_TOPICS
-                   if t in self._published_topics)
+        return all(
+            received.get(t, self.n_ticks) >= self.n_ticks
+            for t in TICK_TOPICS
+            if t in self._published_topics
+        )
 
     def _shutdown(self) -> dict | None:
         """Stop the nodes in order; the recorder last (in one process: its own shutdown
@@ -557,21 +669,24 @@ class GraphLauncher:
         return recorder_counts
 
 
-def degraded_message(record: dict, n_ticks: int, max_fraction: float = DEGRADED_FRACTION
-                     ) -> str:
+def degraded_message(record: dict, n_ticks: int, max_fraction: float = DEGRADED_FRACTION) -> str:
     """Why a completed run did not control its plant ('' if it did), from the plant's run
     record: real time, safe-mode plus late periods over ``max_fraction`` of the ticks;
     lockstep, any rejected command (every tick's command is exactly the awaited one)."""
     if record.get('mode') == 'realtime':
         bad = int(record.get('safe_periods', 0)) + int(record.get('late_periods', 0))
         if bad > max_fraction * n_ticks:
-            return (f'real-time run degraded: {record.get("safe_periods", 0)} safe-mode and '
-                    f'{record.get("late_periods", 0)} late periods of {n_ticks} (more than '
-                    f'{max_fraction:.0%}): the controller did not keep up')
+            return (
+                f'real-time run degraded: {record.get("safe_periods", 0)} safe-mode and '
+                f'{record.get("late_periods", 0)} late periods of {n_ticks} (more than '
+                f'{max_fraction:.0%}): the controller did not keep up'
+            )
         return ''
     rejected = int(record.get('rejected_commands', 0))
     if rejected:
         first = record.get('first_rejection', '')
-        return (f'the plant rejected {rejected} commands in lockstep (a second controller '
-                'in the ROS domain, or a broken one)' + (f': {first}' if first else ''))
+        return (
+            f'the plant rejected {rejected} commands in lockstep (a second controller '
+            'in the ROS domain, or a broken one)' + (f': {first}' if first else '')
+        )
     return ''

@@ -39,8 +39,9 @@ def executable(package: str, name: str) -> Path:
     try:
         prefix = get_package_prefix(package)
     except PackageNotFoundError:
-        raise LaunchError(f'package {package!r} not installed (run scripts/setup and source '
-                          'scripts/_env.sh)') from None
+        raise LaunchError(
+            f'package {package!r} not installed (run scripts/setup and source scripts/_env.sh)'
+        ) from None
     path = Path(prefix) / 'lib' / package / name
     if not path.exists():
         raise LaunchError(f'{path}: not installed (run scripts/setup)')
@@ -62,8 +63,10 @@ def resolve_executable(spec: str) -> Path:
         candidate = Path(prefix) / 'lib' / package / spec
         if candidate.is_file() and os.access(candidate, os.X_OK):
             return candidate
-    raise ValueError(f'--controller-node {spec}: no such executable (a path, a command on '
-                      'PATH, or a console script of an installed package)')
+    raise ValueError(
+        f'--controller-node {spec}: no such executable (a path, a command on '
+        'PATH, or a console script of an installed package)'
+    )
 
 
 def die_with_parent(parent_pid: int | None = None):
@@ -75,6 +78,7 @@ def die_with_parent(parent_pid: int | None = None):
         _prctl(PR_SET_PDEATHSIG, int(DEATH_SIGNAL), 0, 0, 0)
         if os.getppid() != parent_pid:  # the parent died before prctl took effect
             os.kill(os.getpid(), DEATH_SIGNAL)
+
     return preexec
 
 
@@ -92,9 +96,14 @@ class NodeProcess:
     def start(self, env: dict[str, str]) -> None:
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = self.log_path.open('w')
-        self.process = subprocess.Popen(self.command, stdout=self._log, stderr=subprocess.STDOUT,
-                                        env=env, start_new_session=True,
-                                        preexec_fn=die_with_parent())
+        self.process = subprocess.Popen(
+            self.command,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+            preexec_fn=die_with_parent(),
+        )
 
     @property
     def returncode(self) -> int | None:
@@ -103,8 +112,9 @@ class NodeProcess:
     @property
     def failed(self) -> bool:
         code = self.returncode
-        return code is not None and not (code == 0 or (self.stopped_by_us and code in (
-            -signal.SIGINT, 130, -signal.SIGTERM)))
+        return code is not None and not (
+            code == 0 or (self.stopped_by_us and code in (-signal.SIGINT, 130, -signal.SIGTERM))
+        )
 
     def signal(self, signum: int) -> None:
         if self.process is not None and self.process.poll() is None:
@@ -116,8 +126,11 @@ class NodeProcess:
 
     def stop(self, timeout_s: float = 10.0) -> int | None:
         """SIGINT, then SIGTERM, then SIGKILL, each after ``timeout_s`` / 2."""
-        for signum, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, timeout_s / 2),
-                             (signal.SIGKILL, timeout_s / 2)):
+        for signum, wait in (
+            (signal.SIGINT, timeout_s),
+            (signal.SIGTERM, timeout_s / 2),
+            (signal.SIGKILL, timeout_s / 2),
+        ):
             if self.returncode is not None:
                 break
             self.signal(signum)

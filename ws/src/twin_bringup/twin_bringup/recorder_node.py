@@ -68,8 +68,9 @@ def message_class(msgtype: str):
 class RecorderNode(Node):
     """Subscribes raw to ``topics`` ({name: type}) and writes every message to ``bag``."""
 
-    def __init__(self, bag: Path, storage: str, topics: dict[str, str],
-                 flush_period_s: float = 0.25):
+    def __init__(
+        self, bag: Path, storage: str, topics: dict[str, str], flush_period_s: float = 0.25
+    ):
         super().__init__('recorder_node')
         if storage not in _PLUGINS:
             raise ValueError(f'storage: expected one of {sorted(_PLUGINS)}, found {storage!r}')
@@ -87,20 +88,29 @@ class RecorderNode(Node):
             self._tf_pending = []
             for topic in (TF_TOPIC, TF_STATIC_TOPIC):
                 self._connections[topic] = self._writer.add_connection(
-                    topic, TF_TYPE, typestore=TYPESTORE)
+                    topic, TF_TYPE, typestore=TYPESTORE
+                )
                 self._written[topic] = 0
         for topic, msgtype in topics.items():
             self._connections[topic] = self._writer.add_connection(
-                topic, msgtype, typestore=TYPESTORE)
+                topic, msgtype, typestore=TYPESTORE
+            )
             # Raw subscriptions, taken by the hot loop of run_node (rclpy's EventsExecutor
             # of 7.1.6 hung with them); the executor serves the flush timer.
-            self.hot_subscriptions.append(self.create_subscription(
-                message_class(msgtype), topic, self._make_callback(topic), topic_qos(topic),
-                raw=True))
+            self.hot_subscriptions.append(
+                self.create_subscription(
+                    message_class(msgtype),
+                    topic,
+                    self._make_callback(topic),
+                    topic_qos(topic),
+                    raw=True,
+                )
+            )
         self._status = self.create_publisher(String, RECORDER_STATUS_TOPIC, 10)
         # Wall-clock (steady) timer: under use_sim_time a ROS-time timer stops with /clock.
-        self.create_timer(flush_period_s, self._flush,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(
+            flush_period_s, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         self.get_logger().info(f'recording {len(topics)} topics to {bag} ({storage})')
 
     def _make_callback(self, topic: str):
@@ -112,9 +122,9 @@ class RecorderNode(Node):
 
         def callback(data: bytes) -> None:
             received[topic] += 1
-            write(connection, header_stamp_ns(data) if stamped else clock.now().nanoseconds,
-                  data)
+            write(connection, header_stamp_ns(data) if stamped else clock.now().nanoseconds, data)
             written[topic] += 1
+
         if self._tf_pending is None or topic not in ('/joint_states', '/robot_description'):
             return callback
 
@@ -126,6 +136,7 @@ class RecorderNode(Node):
                 self._write_tf(data)
             else:
                 self._tf_pending.append(data)
+
         return with_tf
 
     def _on_description(self, data: bytes) -> None:
@@ -155,8 +166,13 @@ class RecorderNode(Node):
             if storage.chunk.bio.tell():
                 storage.close_chunk()
             storage.bio.flush()
-        self._status.publish(String(data=json.dumps(
-            {'pid': os.getpid(), 'received': self._received, 'written': self._written})))
+        self._status.publish(
+            String(
+                data=json.dumps(
+                    {'pid': os.getpid(), 'received': self._received, 'written': self._written}
+                )
+            )
+        )
 
     def close(self) -> dict:
         """Close the bag (metadata.yaml written) and return the counts."""
@@ -170,8 +186,9 @@ class RecorderNode(Node):
         counts = self.close()
         lost = {t: counts['received'][t] - counts['written'][t] for t in counts['received']}
         if self._tf_pending:
-            self.get_logger().warning(f'{len(self._tf_pending)} joint states without /tf '
-                                      '(no /robot_description arrived)')
+            self.get_logger().warning(
+                f'{len(self._tf_pending)} joint states without /tf (no /robot_description arrived)'
+            )
         print(json.dumps({'bag': str(self._bag), **counts, 'lost': lost}), flush=True)
 
 
@@ -181,16 +198,21 @@ def _parse(argv: list[str]) -> tuple[Path, str, dict[str, str]]:
     parser = argparse.ArgumentParser(prog='recorder_node', description=__doc__.split('\n')[0])
     parser.add_argument('bag', type=Path)
     parser.add_argument('--storage', choices=sorted(_PLUGINS), default='mcap')
-    parser.add_argument('topics', nargs='*', help='topics (default: every graph topic); '
-                        'a topic outside the graph needs NAME:pkg/msg/Type')
+    parser.add_argument(
+        'topics',
+        nargs='*',
+        help='topics (default: every graph topic); '
+        'a topic outside the graph needs NAME:pkg/msg/Type',
+    )
     args = parser.parse_intermixed_args(argv)
     topics: dict[str, str] = {}
     for spec in args.topics or list(GRAPH_TOPICS):
         name, _, msgtype = spec.partition(':')
         msgtype = msgtype or GRAPH_TOPICS.get(name, '')
         if not msgtype:
-            parser.error(f'topic {name!r}: not a graph topic; give its type as '
-                         f'{name}:pkg/msg/Type')
+            parser.error(
+                f'topic {name!r}: not a graph topic; give its type as {name}:pkg/msg/Type'
+            )
         try:
             message_class(msgtype)
         except (ImportError, AttributeError, ValueError):

@@ -23,8 +23,7 @@ from twin_bringup.recorder_node import message_class
 class ReplayNode(Node):
     """Publishes every topic of ``bag``; :meth:`play` runs one pass."""
 
-    def __init__(self, bag, rate: float = 1.0, topics: list[str] | None = None,
-                 context=None):
+    def __init__(self, bag, rate: float = 1.0, topics: list[str] | None = None, context=None):
         super().__init__('replay_node', context=context)
         if not rate > 0:
             raise ValueError(f'--rate: expected > 0, found {rate}')
@@ -41,18 +40,23 @@ class ReplayNode(Node):
             else:
                 self._connections.append(c)
         if self.skipped:
-            self.get_logger().info(f'not replayed (message types not installed): '
-                                   f'{", ".join(self.skipped)}')
+            self.get_logger().info(
+                f'not replayed (message types not installed): {", ".join(self.skipped)}'
+            )
         self._topic_publishers = {}
         for c in self._connections:
             # KEEP_ALL + reliable: a slow subscriber slows the replay down instead of losing
             # samples (KEEP_LAST would overwrite unacknowledged ones).
-            qos = QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL
-                             if c.topic == '/robot_description' else DurabilityPolicy.VOLATILE)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_ALL,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL
+                if c.topic == '/robot_description'
+                else DurabilityPolicy.VOLATILE,
+            )
             self._topic_publishers[c.topic] = self.create_publisher(
-                message_class(c.msgtype), c.topic, qos)
+                message_class(c.msgtype), c.topic, qos
+            )
         self._clock_publisher = None
         if '/clock' not in self._topic_publishers:
             self._clock_publisher = self.create_publisher(Clock, '/clock', 10)
@@ -93,8 +97,10 @@ class ReplayNode(Node):
         """Block until every subscriber acknowledged every message (reliable QoS)."""
         from rclpy.duration import Duration
 
-        return all(p.wait_for_all_acked(Duration(seconds=timeout_s))
-                   for p in self._topic_publishers.values())
+        return all(
+            p.wait_for_all_acked(Duration(seconds=timeout_s))
+            for p in self._topic_publishers.values()
+        )
 
 
 def main(args=None) -> None:
@@ -109,15 +115,18 @@ def main(args=None) -> None:
 
     def play(node: ReplayNode, executor) -> int:
         if options.wait_subscribers:
-            node.wait_for_subscribers(options.wait_subscribers, 30.0,
-                                      lambda t: executor.spin_once(timeout_sec=t))
+            node.wait_for_subscribers(
+                options.wait_subscribers, 30.0, lambda t: executor.spin_once(timeout_sec=t)
+            )
         while True:
             node.play(should_stop=lambda: not rclpy.ok())
             if not options.loop or not rclpy.ok():
                 break
         node.wait_for_acknowledgements()  # hand the last messages over before exiting
-        print(f'[twin replay] published {node.published} messages from {options.bag}',
-              file=sys.stderr)
+        print(
+            f'[twin replay] published {node.published} messages from {options.bag}',
+            file=sys.stderr,
+        )
         return 0
 
     run_node('replay_node', lambda: ReplayNode(options.bag, options.rate), args, run=play)

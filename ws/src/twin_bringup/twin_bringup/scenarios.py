@@ -55,8 +55,9 @@ def scenario_file(name: str) -> Path:
         return path
     candidate = scenario_dir() / f'{name}.yaml'
     if not candidate.exists():
-        raise ParamsError(f'--scenario {name!r}: expected one of {scenario_names()} or a '
-                          f'.yaml file')
+        raise ParamsError(
+            f'--scenario {name!r}: expected one of {scenario_names()} or a .yaml file'
+        )
     return candidate
 
 
@@ -68,25 +69,35 @@ def robot_set_file(robot: RobotFiles, arm: ElasticArm) -> Path:
     ``robot.joints_file``; the plant's friction from the joints file). Written once per
     content to the temporary directory (its name is the content's hash)."""
     sections = {
-        '/**': {'robot.urdf_file': str(Path(robot.urdf).resolve()),
-                'robot.joints_file': str(Path(robot.joints).resolve())},
+        '/**': {
+            'robot.urdf_file': str(Path(robot.urdf).resolve()),
+            'robot.joints_file': str(Path(robot.joints).resolve()),
+        },
         'plant_node': {
             'plant.friction.viscous_nms_per_rad': arm.friction_viscous_nms_per_rad.tolist(),
-            'plant.friction.coulomb_nm': arm.friction_coulomb_nm.tolist()},
+            'plant.friction.coulomb_nm': arm.friction_coulomb_nm.tolist(),
+        },
     }
     digest = hashlib.sha256(repr(sections).encode()).hexdigest()[:16]
     path = Path(tempfile.gettempdir()) / f'twin-robot-{arm.robot}-{digest}.yaml'
     if not path.exists():
         tmp = path.with_suffix(f'.{digest}.tmp')
-        write_params_file(tmp, sections, header=f'Written by twin: the arm {arm.robot} '
-                          f'({robot.urdf}, {robot.joints}) for every node.')
+        write_params_file(
+            tmp,
+            sections,
+            header=f'Written by twin: the arm {arm.robot} '
+            f'({robot.urdf}, {robot.joints}) for every node.',
+        )
         tmp.replace(path)
     return path
 
 
-def param_files(params: str | Path | None = None, scenario: str | None = 'no_load',
-                extra: list[Path] | tuple = (),
-                robot: tuple[RobotFiles, ElasticArm] | None = None) -> list[Path]:
+def param_files(
+    params: str | Path | None = None,
+    scenario: str | None = 'no_load',
+    extra: list[Path] | tuple = (),
+    robot: tuple[RobotFiles, ElasticArm] | None = None,
+) -> list[Path]:
     """The ordered params files of a run: structure, package defaults, the set's plant
     integrator (:data:`SET_PLANT_FILES`) and controller mode (:data:`SET_CONTROLLER_FILES`),
     scenario, extra. With ``robot`` (any arm): no
@@ -96,10 +107,12 @@ def param_files(params: str | Path | None = None, scenario: str | None = 'no_loa
         raise ParamsError('--params and --robot: give one arm, not both')
     files = [] if robot is not None else [structure_file(params)]
     files += [share_file(pkg, 'config', name) for pkg, name in DEFAULTS]
-    files += [share_file(pkg, 'config', name)
-              for pkg, name in SET_PLANT_FILES.get(str(params), ())]
-    files += [share_file(pkg, 'config', name)
-              for pkg, name in SET_CONTROLLER_FILES.get(str(params), ())]
+    files += [
+        share_file(pkg, 'config', name) for pkg, name in SET_PLANT_FILES.get(str(params), ())
+    ]
+    files += [
+        share_file(pkg, 'config', name) for pkg, name in SET_CONTROLLER_FILES.get(str(params), ())
+    ]
     if robot is not None:
         files.append(robot_set_file(*robot))
         if robot[0].params is not None:
@@ -114,16 +127,16 @@ def _integer(flat: dict, key: str) -> int:
     """``flat[key]`` as an integer, never coerced (2.7 or true is not joint 2 or 1)."""
     value = flat[key]
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ParamsError(f'key {key}: expected an integer, found {type(value).__name__} '
-                          f'{value!r}')
+        raise ParamsError(
+            f'key {key}: expected an integer, found {type(value).__name__} {value!r}'
+        )
     return value
 
 
 def _real(flat: dict, key: str, default: float) -> float:
     value = flat.get(key, default)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParamsError(f'key {key}: expected a number, found {type(value).__name__} '
-                          f'{value!r}')
+        raise ParamsError(f'key {key}: expected a number, found {type(value).__name__} {value!r}')
     return float(value)
 
 
@@ -141,13 +154,15 @@ class Disturbance:
         if not 1 <= self.joint:
             raise ParamsError(f'launch.disturbance.joint: expected >= 1, found {self.joint}')
         if not math.isfinite(self.torque_nm):
-            raise ParamsError(f'launch.disturbance.torque_nm: expected a finite value, found '
-                              f'{self.torque_nm}')
+            raise ParamsError(
+                f'launch.disturbance.torque_nm: expected a finite value, found {self.torque_nm}'
+            )
         if not (math.isfinite(self.start_s) and self.start_s >= 0):
             raise ParamsError(f'launch.disturbance.start_s: expected >= 0, found {self.start_s}')
         if not self.duration_s > 0:
-            raise ParamsError(f'launch.disturbance.duration_s: expected > 0, found '
-                              f'{self.duration_s}')
+            raise ParamsError(
+                f'launch.disturbance.duration_s: expected > 0, found {self.duration_s}'
+            )
 
 
 @dataclass(frozen=True)
@@ -172,7 +187,8 @@ class LaunchPlan:
                     _integer(flat, 'launch.disturbance.joint'),
                     _real(flat, 'launch.disturbance.torque_nm', 0.0),
                     _real(flat, 'launch.disturbance.start_s', 0.0),
-                    _real(flat, 'launch.disturbance.duration_s', math.inf))
+                    _real(flat, 'launch.disturbance.duration_s', math.inf),
+                )
             except ParamsError as exc:
                 raise ParamsError(f'{origin}: {exc}') from None
         return cls(str(flat.get('launch.scenario', 'custom')), duration, disturbance)

@@ -14,8 +14,7 @@ from typing import Any
 from twin_common.params_file import ParamsError
 
 
-def atomic_write(path: str | Path, write: Callable[[Path], None], parents: bool = False
-                 ) -> Path:
+def atomic_write(path: str | Path, write: Callable[[Path], None], parents: bool = False) -> Path:
     """Call ``write(tmp)`` for a temporary file in ``path``'s directory, then rename it.
 
     ``parents`` creates a missing output directory first.
@@ -31,8 +30,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None], parents: bool 
         directory.mkdir(parents=True, exist_ok=True)
     if not directory.is_dir():
         raise ParamsError(f'{path}: output directory {directory} does not exist')
-    fd, tmp = tempfile.mkstemp(prefix=f'.{path.stem}.', suffix=f'.tmp{path.suffix}',
-                               dir=directory)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.stem}.', suffix=f'.tmp{path.suffix}', dir=directory)
     os.close(fd)
     try:
         write(Path(tmp))
@@ -43,14 +41,21 @@ def atomic_write(path: str | Path, write: Callable[[Path], None], parents: bool 
     return path
 
 
-def write_json_atomic(path: str | Path, payload: Mapping[str, Any], indent: int = 1,
-                      parents: bool = False, default: Any = None) -> Path:
+def write_json_atomic(
+    path: str | Path,
+    payload: Mapping[str, Any],
+    indent: int = 1,
+    parents: bool = False,
+    default: Any = None,
+) -> Path:
     """``payload`` as JSON (one trailing newline) to ``path``, atomically; ``default`` as in
     ``json.dump`` (e.g. ``float`` for numpy scalars)."""
+
     def write(tmp: Path) -> None:
         with tmp.open('w') as handle:
             json.dump(payload, handle, indent=indent, default=default)
             handle.write('\n')
             handle.flush()
             os.fsync(handle.fileno())
+
     return atomic_write(path, write, parents)

@@ -18,13 +18,23 @@ class ParamsError(ValueError):
     """A parameter file or value is missing or malformed; the message names file and key."""
 
 
-_NEEDS = {'positive': 'a finite value > 0', 'nonnegative': 'a finite value >= 0',
-          'any': 'a finite value'}
+_NEEDS = {
+    'positive': 'a finite value > 0',
+    'nonnegative': 'a finite value >= 0',
+    'any': 'a finite value',
+}
 
 
-def checked_vector(value: Any, name: str, origin: str, size: int | None, rule: str = 'any', *,
-                   broadcast: bool = False, error: type[ValueError] = ParamsError
-                   ) -> np.ndarray:
+def checked_vector(
+    value: Any,
+    name: str,
+    origin: str,
+    size: int | None,
+    rule: str = 'any',
+    *,
+    broadcast: bool = False,
+    error: type[ValueError] = ParamsError,
+) -> np.ndarray:
     """One parameter as a read-only float vector, checked for length, finiteness and sign.
 
     Parameters
@@ -62,8 +72,7 @@ def checked_vector(value: Any, name: str, origin: str, size: int | None, rule: s
         bad |= ~(values >= 0)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise error(f'{origin}: key {name!r}[{i}]: expected {_NEEDS[rule]}, found '
-                    f'{values[i]!r}')
+        raise error(f'{origin}: key {name!r}[{i}]: expected {_NEEDS[rule]}, found {values[i]!r}')
     values.setflags(write=False)
     return values
 
@@ -149,12 +158,17 @@ class _QuotingDumper(yaml.SafeDumper):
 
 
 _RCL_BOOLEANS = {'y', 'n', 'yes', 'no', 'on', 'off', 'true', 'false'}
-_QuotingDumper.add_representer(str, lambda dumper, text: dumper.represent_scalar(
-    'tag:yaml.org,2002:str', text, style="'" if text.lower() in _RCL_BOOLEANS else None))
+_QuotingDumper.add_representer(
+    str,
+    lambda dumper, text: dumper.represent_scalar(
+        'tag:yaml.org,2002:str', text, style="'" if text.lower() in _RCL_BOOLEANS else None
+    ),
+)
 
 
-def write_params_file(path: str | Path, sections: Mapping[str, Mapping[str, Any]],
-                      header: str = '') -> None:
+def write_params_file(
+    path: str | Path, sections: Mapping[str, Mapping[str, Any]], header: str = ''
+) -> None:
     """Write ``{node_pattern: flat_params}`` as a ROS 2 params file (dotted names nested)."""
     doc: dict[str, Any] = {}
     for pattern, flat in sections.items():
@@ -167,5 +181,6 @@ def write_params_file(path: str | Path, sections: Mapping[str, Mapping[str, Any]
             node[leaf] = value
         doc[pattern] = {'ros__parameters': tree}
     text = ''.join(f'# {line}\n' if line else '#\n' for line in header.splitlines())
-    Path(path).write_text(text + yaml.dump(doc, Dumper=_QuotingDumper, sort_keys=False,
-                                           default_flow_style=None))
+    Path(path).write_text(
+        text + yaml.dump(doc, Dumper=_QuotingDumper, sort_keys=False, default_flow_style=None)
+    )

@@ -50,18 +50,25 @@ class Param:
 
     def __post_init__(self):
         if self.kind not in KINDS:
-            raise ValueError(f'parameter {self.name}: kind: expected one of {KINDS}, found '
-                             f'{self.kind!r}')
+            raise ValueError(
+                f'parameter {self.name}: kind: expected one of {KINDS}, found {self.kind!r}'
+            )
         if self.rule not in RULES:
-            raise ValueError(f'parameter {self.name}: rule: expected one of {RULES}, found '
-                             f'{self.rule!r}')
+            raise ValueError(
+                f'parameter {self.name}: rule: expected one of {RULES}, found {self.rule!r}'
+            )
 
     def size_for(self, n_joints: int | None) -> int | None:
         """The expected number of values, with :data:`JOINTS` resolved."""
         return n_joints if self.size == JOINTS else self.size
 
-    def check(self, value: Any, origin: str, error: type[ValueError] = ParamsError,
-              n_joints: int | None = None) -> Any:
+    def check(
+        self,
+        value: Any,
+        origin: str,
+        error: type[ValueError] = ParamsError,
+        n_joints: int | None = None,
+    ) -> Any:
         """Validate and convert one value (float, int, bool, str, read-only float vector or
         tuple of str).
 
@@ -86,8 +93,11 @@ class Param:
                 raise fail('one of ' + '|'.join(self.choices))
             return value
         if kind == 'string_array':
-            if isinstance(value, str) or not isinstance(value, (list, tuple)) \
-                    or not all(isinstance(v, str) for v in value):
+            if (
+                isinstance(value, str)
+                or not isinstance(value, (list, tuple))
+                or not all(isinstance(v, str) for v in value)
+            ):
                 raise fail('a list of strings')
             size = self.size_for(n_joints)
             if size is not None and len(value) != size:
@@ -98,26 +108,40 @@ class Param:
         if kind == 'int':
             if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
                 raise fail('an integer')
-            low = self.minimum if self.minimum is not None else {
-                'positive': 1, 'nonnegative': 0}.get(self.rule)
+            low = (
+                self.minimum
+                if self.minimum is not None
+                else {'positive': 1, 'nonnegative': 0}.get(self.rule)
+            )
             if low is not None and value < low:
                 raise fail(f'an integer >= {low}')
             return int(value)
         if kind == 'double':
             if isinstance(value, (bool, np.bool_)) or not isinstance(
-                    value, (int, float, np.integer, np.floating)):
+                value, (int, float, np.integer, np.floating)
+            ):
                 raise fail('a number')
             return float(checked_vector([value], name, origin, 1, self.rule, error=error)[0])
         if isinstance(value, (str, bool)) or value is None:
             raise fail('a list of numbers')
-        return checked_vector(value, name, origin, self.size_for(n_joints), self.rule,
-                              broadcast=self.broadcast, error=error)
+        return checked_vector(
+            value,
+            name,
+            origin,
+            self.size_for(n_joints),
+            self.rule,
+            broadcast=self.broadcast,
+            error=error,
+        )
 
     def markdown_row(self) -> str:
         size = {JOINTS: 'per joint', None: ''}.get(self.size, str(self.size))
         what = ' '.join(x for x in (self.kind.replace('_', ' '), size) if x)
-        limits = (', '.join(self.choices) if self.choices else
-                  {'positive': '> 0', 'nonnegative': '>= 0'}.get(self.rule, ''))
+        limits = (
+            ', '.join(self.choices)
+            if self.choices
+            else {'positive': '> 0', 'nonnegative': '>= 0'}.get(self.rule, '')
+        )
         return f'| `{self.name}` | {what} | {self.unit} | {limits} | {self.description} |'
 
 
@@ -159,7 +183,7 @@ class Schema:
 
     def field_of(self, param: Param) -> str:
         """The config attribute of ``param``."""
-        return param.field or param.name[len(self.prefix):].replace('.', '_')
+        return param.field or param.name[len(self.prefix) :].replace('.', '_')
 
     def closest(self, name: str) -> str | None:
         """The declared name nearest to a misspelt one, or ``None``."""
@@ -172,9 +196,13 @@ class Schema:
         hint = f' (did you mean {near!r}?)' if near else ''
         return f'{origin}: key {name!r}: unknown {self.title} parameter{hint}'
 
-    def select(self, params: Mapping[str, Any], origin: str,
-               error: type[ValueError] = ParamsError, optional: Iterable[str] = ()
-               ) -> dict[str, Any]:
+    def select(
+        self,
+        params: Mapping[str, Any],
+        origin: str,
+        error: type[ValueError] = ParamsError,
+        optional: Iterable[str] = (),
+    ) -> dict[str, Any]:
         """The raw values of this schema's names, keyed by config attribute.
 
         Raises
@@ -188,14 +216,19 @@ class Schema:
             unknown = sorted(k for k in params if k.startswith(self.prefix) and k not in self)
             if unknown:
                 raise error(self.unknown_message(unknown[0], origin))
-        missing = [p.name for p in self.params if p.name not in params
-                   and p.name not in optional]
+        missing = [p.name for p in self.params if p.name not in params and p.name not in optional]
         if missing:
             raise error(f'{origin}: key {missing[0]!r}: missing')
         return {self.field_of(p): params[p.name] for p in self.params if p.name in params}
 
-    def check_fields(self, config: Any, origin: str, error: type[ValueError] = ParamsError,
-                     n_joints: int | None = None, skip: Iterable[str] = ()) -> None:
+    def check_fields(
+        self,
+        config: Any,
+        origin: str,
+        error: type[ValueError] = ParamsError,
+        n_joints: int | None = None,
+        skip: Iterable[str] = (),
+    ) -> None:
         """Validate every schema attribute of a frozen dataclass in place (its
         ``__post_init__``), converting values as :meth:`Param.check` does."""
         skip = set(skip)
@@ -220,7 +253,10 @@ class Schema:
 
     def markdown(self) -> str:
         """The docs table of this schema."""
-        lines = [f'### {self.title}', '', '| name | type | unit | range | description |',
-                 '|---|---|---|---|---|']
+        lines = [
+            f'### {self.title}',
+            '',
+            '| name | type | unit | range | description |',
+            '|---|---|---|---|---|',
+        ]
         return '\n'.join(lines + [p.markdown_row() for p in self.params]) + '\n'
-

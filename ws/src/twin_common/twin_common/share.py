@@ -23,8 +23,10 @@ def share_path(package: str, *parts: str) -> Path:
     try:
         base = get_package_share_directory(package)
     except PackageNotFoundError:
-        raise ParamsError(f'package {package!r} is not installed: build ws/ with colcon and '
-                          'source ws/install/setup.bash') from None
+        raise ParamsError(
+            f'package {package!r} is not installed: build ws/ with colcon and '
+            'source ws/install/setup.bash'
+        ) from None
     return Path(base, *parts)
 
 

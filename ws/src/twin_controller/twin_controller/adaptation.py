@@ -28,12 +28,26 @@ The core is pure numpy and allocates nothing per tick (all results go to ``out``
 import numpy as np
 
 N_REGRESSORS = 7
-REGRESSOR_LABELS = ('qdd_des', 'ed', 'e', 'omega1^2 e', 'omega2^2 e', '2 zeta omega1 ed',
-                    '2 zeta omega2 ed')
+REGRESSOR_LABELS = (
+    'qdd_des',
+    'ed',
+    'e',
+    'omega1^2 e',
+    'omega2^2 e',
+    '2 zeta omega1 ed',
+    '2 zeta omega2 ed',
+)
 
 
-def regressor(qdd_des: np.ndarray, e: np.ndarray, ed: np.ndarray, omega1: float,
-              omega2: float, zeta: float, out: np.ndarray | None = None) -> np.ndarray:
+def regressor(
+    qdd_des: np.ndarray,
+    e: np.ndarray,
+    ed: np.ndarray,
+    omega1: float,
+    omega2: float,
+    zeta: float,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """Regression vectors of all joints, one row per joint (paper eq. 20).
 
     ``phi_i = [qdd_des_i, ed_i, e_i, omega1^2 e_i, omega2^2 e_i, 2 zeta omega1 ed_i,
@@ -69,8 +83,9 @@ def regressor(qdd_des: np.ndarray, e: np.ndarray, ed: np.ndarray, omega1: float,
     return out
 
 
-def regression_torque(phi: np.ndarray, theta_hat: np.ndarray,
-                      out: np.ndarray | None = None) -> np.ndarray:
+def regression_torque(
+    phi: np.ndarray, theta_hat: np.ndarray, out: np.ndarray | None = None
+) -> np.ndarray:
     """Compensation torque ``tau_reg_i = phi_i^T theta_hat_i`` per joint (paper eq. 21).
 
     Parameters
@@ -88,11 +103,18 @@ def regression_torque(phi: np.ndarray, theta_hat: np.ndarray,
     return np.einsum('ij,ij->i', phi, theta_hat, out=out)
 
 
-def sigma_dead_zone_step(theta_hat: np.ndarray, phi: np.ndarray, e: np.ndarray,
-                         gamma: np.ndarray | float, sigma: float, dead_zone_rad: float,
-                         period_s: float, out: np.ndarray | None = None,
-                         adapting: np.ndarray | None = None,
-                         work: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def sigma_dead_zone_step(
+    theta_hat: np.ndarray,
+    phi: np.ndarray,
+    e: np.ndarray,
+    gamma: np.ndarray | float,
+    sigma: float,
+    dead_zone_rad: float,
+    period_s: float,
+    out: np.ndarray | None = None,
+    adapting: np.ndarray | None = None,
+    work: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """One step of the sigma-modification law with dead zone (paper eq. 23).
 
     ``theta_hat_i(k+1) = (1 - Ts sigma) theta_hat_i(k) + Ts Gamma phi_i(k) e_i(k)`` if
@@ -145,8 +167,9 @@ def sigma_dead_zone_step(theta_hat: np.ndarray, phi: np.ndarray, e: np.ndarray,
     return out
 
 
-def update_fixed_point(phi: np.ndarray, e: np.ndarray, gamma: np.ndarray | float,
-                       sigma: float) -> np.ndarray:
+def update_fixed_point(
+    phi: np.ndarray, e: np.ndarray, gamma: np.ndarray | float, sigma: float
+) -> np.ndarray:
     """Fixed point of eq. (23) for a constant ``phi`` (n, 7) and ``e`` (n,) outside the
     dead zone.
 

@@ -58,43 +58,129 @@ from twin_controller.adaptation import (
 MODES = ('conventional', 'regression')
 _INPUT_NAMES = ('q', 'qd', 'q_des', 'qd_des', 'qdd_des')
 PREFIX = 'controller.'
-CONTROLLER_SCHEMA = Schema('controller', PREFIX, (
-    Param('controller.mode', 'string', '-',
-          'conventional (alpha_reg = 0, no adaptation) or regression (eq. 24)', choices=MODES),
-    Param('controller.control_period_s', 'double', 's', 'sampling period Ts of eqs. (17), (23)',
-          'positive'),
-    Param('controller.kp', 'double_array', '1/s^2', 'proportional gains Kp per joint (eq. 18)',
-          'positive', size=JOINTS),
-    Param('controller.kv', 'double_array', '1/s', 'derivative gains Kv per joint (eq. 18)',
-          'positive', size=JOINTS),
-    Param('controller.ki', 'double_array', '1/s^3', 'integral gains Ki per joint (eq. 18)',
-          'nonnegative', size=JOINTS),
-    Param('controller.gamma', 'double_array', '-',
-          'learning rates, diagonal of Gamma (1 or 7 values) (eq. 23)', 'nonnegative',
-          size=N_REGRESSORS, broadcast=True),
-    Param('controller.gamma_joint_scale', 'double_array', '-',
-          'per-joint factor s_i of the learning rates, Gamma_i = s_i Gamma', 'nonnegative',
-          size=JOINTS),
-    Param('controller.sigma', 'double', '1/s', 'sigma-modification leakage (eq. 23)',
-          'nonnegative'),
-    Param('controller.dead_zone_rad', 'double', 'rad', 'dead-zone threshold delta on |e_i| '
-          '(eq. 23)', 'nonnegative'),
-    Param('controller.alpha_reg', 'double', '-', 'weight of the regression torque (eq. 24)',
-          'nonnegative'),
-    Param('controller.torque_limit_nm', 'double_array', 'N m',
-          'motor torque limit per joint (symmetric)', 'positive', size=JOINTS),
-    Param('controller.integral_limit', 'double_array', 'rad s',
-          'clamp of the integrated error per joint (anti-windup)', 'positive', size=JOINTS,
-          field='integral_limit_rad_s'),
-    Param('controller.rotor_inertia_in_model', 'bool', '-',
-          'add the rotor inertias J to M(q) (rigid limit of the elastic joint)'),
-    Param('controller.motor_damping', 'double_array', 'N m s/rad',
-          'collocated motor-side damping B_c per joint, tau -= B_c (thd - qd) (beyond the '
-          'paper; 0 = its law)', 'nonnegative', size=JOINTS, field='motor_damping_nms_per_rad'),
-    Param('controller.payload_mass_kg', 'double', 'kg',
-          "point mass at tool0 in the controller's model (a payload known to the controller); "
-          '0 = none', 'nonnegative'),
-))
+CONTROLLER_SCHEMA = Schema(
+    'controller',
+    PREFIX,
+    (
+        Param(
+            'controller.mode',
+            'string',
+            '-',
+            'conventional (alpha_reg = 0, no adaptation) or regression (eq. 24)',
+            choices=MODES,
+        ),
+        Param(
+            'controller.control_period_s',
+            'double',
+            's',
+            'sampling period Ts of eqs. (17), (23)',
+            'positive',
+        ),
+        Param(
+            'controller.kp',
+            'double_array',
+            '1/s^2',
+            'proportional gains Kp per joint (eq. 18)',
+            'positive',
+            size=JOINTS,
+        ),
+        Param(
+            'controller.kv',
+            'double_array',
+            '1/s',
+            'derivative gains Kv per joint (eq. 18)',
+            'positive',
+            size=JOINTS,
+        ),
+        Param(
+            'controller.ki',
+            'double_array',
+            '1/s^3',
+            'integral gains Ki per joint (eq. 18)',
+            'nonnegative',
+            size=JOINTS,
+        ),
+        Param(
+            'controller.gamma',
+            'double_array',
+            '-',
+            'learning rates, diagonal of Gamma (1 or 7 values) (eq. 23)',
+            'nonnegative',
+            size=N_REGRESSORS,
+            broadcast=True,
+        ),
+        Param(
+            'controller.gamma_joint_scale',
+            'double_array',
+            '-',
+            'per-joint factor s_i of the learning rates, Gamma_i = s_i Gamma',
+            'nonnegative',
+            size=JOINTS,
+        ),
+        Param(
+            'controller.sigma',
+            'double',
+            '1/s',
+            'sigma-modification leakage (eq. 23)',
+            'nonnegative',
+        ),
+        Param(
+            'controller.dead_zone_rad',
+            'double',
+            'rad',
+            'dead-zone threshold delta on |e_i| (eq. 23)',
+            'nonnegative',
+        ),
+        Param(
+            'controller.alpha_reg',
+            'double',
+            '-',
+            'weight of the regression torque (eq. 24)',
+            'nonnegative',
+        ),
+        Param(
+            'controller.torque_limit_nm',
+            'double_array',
+            'N m',
+            'motor torque limit per joint (symmetric)',
+            'positive',
+            size=JOINTS,
+        ),
+        Param(
+            'controller.integral_limit',
+            'double_array',
+            'rad s',
+            'clamp of the integrated error per joint (anti-windup)',
+            'positive',
+            size=JOINTS,
+            field='integral_limit_rad_s',
+        ),
+        Param(
+            'controller.rotor_inertia_in_model',
+            'bool',
+            '-',
+            'add the rotor inertias J to M(q) (rigid limit of the elastic joint)',
+        ),
+        Param(
+            'controller.motor_damping',
+            'double_array',
+            'N m s/rad',
+            'collocated motor-side damping B_c per joint, tau -= B_c (thd - qd) (beyond the '
+            'paper; 0 = its law)',
+            'nonnegative',
+            size=JOINTS,
+            field='motor_damping_nms_per_rad',
+        ),
+        Param(
+            'controller.payload_mass_kg',
+            'double',
+            'kg',
+            "point mass at tool0 in the controller's model (a payload known to the controller); "
+            '0 = none',
+            'nonnegative',
+        ),
+    ),
+)
 
 
 class ControllerConfigError(ParamsError):
@@ -177,11 +263,24 @@ class ControllerConfig:
         if self.control_period_s * self.sigma > 1.0:
             raise ControllerConfigError(
                 f"{o}: key '{PREFIX}sigma': expected Ts*sigma <= 1 (leakage factor 1 - "
-                f'Ts*sigma in [0, 1]), found Ts*sigma = {self.control_period_s * self.sigma!r}')
-        omega = checked_vector(self.modal_omega_rad_s, 'modal.omega_rad_s', o, 2, 'positive',
-                               error=ControllerConfigError)
-        zeta = checked_vector([self.modal_damping_ratio], 'modal.damping_ratio', o, 1,
-                              'nonnegative', error=ControllerConfigError)
+                f'Ts*sigma in [0, 1]), found Ts*sigma = {self.control_period_s * self.sigma!r}'
+            )
+        omega = checked_vector(
+            self.modal_omega_rad_s,
+            'modal.omega_rad_s',
+            o,
+            2,
+            'positive',
+            error=ControllerConfigError,
+        )
+        zeta = checked_vector(
+            [self.modal_damping_ratio],
+            'modal.damping_ratio',
+            o,
+            1,
+            'nonnegative',
+            error=ControllerConfigError,
+        )
         object.__setattr__(self, 'modal_omega_rad_s', tuple(float(w) for w in omega))
         object.__setattr__(self, 'modal_damping_ratio', float(zeta[0]))
 
@@ -209,16 +308,21 @@ class ControllerConfig:
     def error_dynamics_poles(self) -> np.ndarray:
         """Roots of ``s^3 + Kv s^2 + Kp s + Ki`` per joint, shape (6, 3) [1/s]: the nominal
         closed loop (rigid plant equal to the model, no saturation)."""
-        return np.array([np.roots([1.0, kv, kp, ki])
-                         for kp, kv, ki in zip(self.kp, self.kv, self.ki, strict=True)])
+        return np.array(
+            [
+                np.roots([1.0, kv, kp, ki])
+                for kp, kv, ki in zip(self.kp, self.kv, self.ki, strict=True)
+            ]
+        )
 
     def with_mode(self, mode: str) -> 'ControllerConfig':
         """The same gains in another mode (for the paper's same-gains comparison)."""
         return ControllerConfig(**{**self.__dict__, 'mode': mode})
 
     @classmethod
-    def from_params(cls, params: Mapping[str, Any], structure: StructuralParams,
-                    origin: str = '<params>') -> 'ControllerConfig':
+    def from_params(
+        cls, params: Mapping[str, Any], structure: StructuralParams, origin: str = '<params>'
+    ) -> 'ControllerConfig':
         """Build from a flat parameter dictionary (names ``controller.*``).
 
         Parameters
@@ -237,9 +341,13 @@ class ControllerConfig:
             A key is missing or its value is invalid; the message names origin and key.
         """
         values = CONTROLLER_SCHEMA.select(params, origin, ControllerConfigError)
-        return cls(**values, modal_omega_rad_s=tuple(structure.modal_omega_rad_s[:2]),
-                   modal_damping_ratio=float(structure.modal_damping_ratio[0]), origin=origin,
-                   n_joints=len(structure.joint_names))
+        return cls(
+            **values,
+            modal_omega_rad_s=tuple(structure.modal_omega_rad_s[:2]),
+            modal_damping_ratio=float(structure.modal_damping_ratio[0]),
+            origin=origin,
+            n_joints=len(structure.joint_names),
+        )
 
 
 @dataclass(frozen=True)
@@ -283,30 +391,44 @@ class ComputedTorqueController:
         (:meth:`command_reference`). Both give the same numbers to round-off.
     """
 
-    def __init__(self, config: ControllerConfig, structure: StructuralParams,
-                 compiled: bool = True):
+    def __init__(
+        self, config: ControllerConfig, structure: StructuralParams, compiled: bool = True
+    ):
         import pinocchio as pin
 
         self._pin = pin
         self.config = config
         self.joint_names = tuple(structure.joint_names)
-        self.model = build_model(structure, Payload(mass_kg=config.payload_mass_kg)
-                                 if config.payload_mass_kg > 0 else None)
+        self.model = build_model(
+            structure,
+            Payload(mass_kg=config.payload_mass_kg) if config.payload_mass_kg > 0 else None,
+        )
         if config.rotor_inertia_in_model:
             self.model.armature = np.array(structure.rotor_inertia_kgm2, dtype=float)
         self.data = self.model.createData()
         n = self._n = len(self.joint_names)
         if config.n_joints != n:
-            raise ControllerConfigError(f'{config.origin}: expected gains for the {n} joints '
-                                        f'{list(self.joint_names)}, found {config.n_joints}')
+            raise ControllerConfigError(
+                f'{config.origin}: expected gains for the {n} joints '
+                f'{list(self.joint_names)}, found {config.n_joints}'
+            )
         self._alpha = config.effective_alpha_reg
         self._motor_term = config.uses_motor_state
         self._gamma = config.gamma_matrix
         self.compiled = bool(compiled)
         # Packed state of the kernel (law_kernel.ROWS); the named arrays are its rows.
         self._vectors = np.zeros((len(law_kernel.ROWS), n))
-        (self._e, self._ed, self._e_int, self._a_eq, self._tau_base, self._tau_reg,
-         self._tau_unsat, self._tau_cmd, self._tau_gravity) = self._vectors
+        (
+            self._e,
+            self._ed,
+            self._e_int,
+            self._a_eq,
+            self._tau_base,
+            self._tau_reg,
+            self._tau_unsat,
+            self._tau_cmd,
+            self._tau_gravity,
+        ) = self._vectors
         self._masks = np.zeros((3, n), dtype=bool)
         self._saturated, self._integrating, self._adapting = self._masks
         self._tmp = np.zeros(n)
@@ -315,9 +437,18 @@ class ComputedTorqueController:
         self._gains = np.array([config.kp, config.kv, config.ki])
         self._limits = np.array([config.integral_limit_rad_s, config.torque_limit_nm])
         omega1, omega2 = config.modal_omega_rad_s
-        self._scalars = np.array([config.control_period_s, self._alpha, omega1, omega2,
-                                  config.modal_damping_ratio, config.sigma,
-                                  config.dead_zone_rad, 1.0 if config.adapts else 0.0])
+        self._scalars = np.array(
+            [
+                config.control_period_s,
+                self._alpha,
+                omega1,
+                omega2,
+                config.modal_damping_ratio,
+                config.sigma,
+                config.dead_zone_rad,
+                1.0 if config.adapts else 0.0,
+            ]
+        )
         self._tau_offset = np.zeros(n)
         self._blocked = np.zeros(n, dtype=bool)
         self._work = (np.zeros(n), np.zeros((n, N_REGRESSORS)))
@@ -325,9 +456,19 @@ class ComputedTorqueController:
 
     def reset(self) -> None:
         """Zero the integral and the estimates; forget the last tick."""
-        for array in (self._e, self._ed, self._a_eq, self._e_int, self._tau_base,
-                      self._tau_reg, self._tau_unsat, self._tau_cmd, self._tau_gravity,
-                      self._phi, self._theta_hat):
+        for array in (
+            self._e,
+            self._ed,
+            self._a_eq,
+            self._e_int,
+            self._tau_base,
+            self._tau_reg,
+            self._tau_unsat,
+            self._tau_cmd,
+            self._tau_gravity,
+            self._phi,
+            self._theta_hat,
+        ):
             array.fill(0.0)
         for mask in (self._saturated, self._integrating, self._adapting):
             mask.fill(False)
@@ -361,21 +502,33 @@ class ComputedTorqueController:
         if not np.isfinite(t):
             raise ControllerInputError(f't: expected a finite time, found {t!r}')
         if self._t_last is not None and not t > self._t_last:
-            raise StaleInputError(f't: expected a time after the last computed tick '
-                                  f'{self._t_last!r} s, found {t!r} s')
+            raise StaleInputError(
+                f't: expected a time after the last computed tick '
+                f'{self._t_last!r} s, found {t!r} s'
+            )
         for name, value in arrays.items():
             if np.shape(value) != (self._n,):
-                raise ControllerInputError(f'{name}: expected shape ({self._n},), found '
-                                           f'{np.shape(value)}')
+                raise ControllerInputError(
+                    f'{name}: expected shape ({self._n},), found {np.shape(value)}'
+                )
             finite = np.isfinite(value)
             if not finite.all():
                 i = int(np.flatnonzero(~finite)[0])
-                raise ControllerInputError(f'{name}[{i}]: expected a finite value, found '
-                                           f'{float(value[i])}')
+                raise ControllerInputError(
+                    f'{name}[{i}]: expected a finite value, found {float(value[i])}'
+                )
 
-    def command(self, t: float, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray,
-                qd_des: np.ndarray, qdd_des: np.ndarray,
-                out: np.ndarray | None = None, thetad: np.ndarray | None = None) -> np.ndarray:
+    def command(
+        self,
+        t: float,
+        q: np.ndarray,
+        qd: np.ndarray,
+        q_des: np.ndarray,
+        qd_des: np.ndarray,
+        qdd_des: np.ndarray,
+        out: np.ndarray | None = None,
+        thetad: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Motor torque command of one tick (eqs. 16-24), then the update of eq. (23).
 
         The compiled path (:mod:`twin_controller.law_kernel`) of :meth:`command_reference`;
@@ -389,26 +542,47 @@ class ComputedTorqueController:
         inputs = (q, qd, q_des, qd_des, qdd_des)
         if self._motor_term:  # -B_c (thd - qd) enters the kernel as its torque offset
             if thetad is None:
-                raise ControllerInputError('thetad: expected the motor velocity (controller.'
-                                           'motor_damping is non-zero), found none')
+                raise ControllerInputError(
+                    'thetad: expected the motor velocity (controller.'
+                    'motor_damping is non-zero), found none'
+                )
             thetad = np.asarray(thetad, dtype=float)
             self._check(t, {**dict(zip(_INPUT_NAMES, inputs, strict=True)), 'thetad': thetad})
             offset = self._tau_offset
             np.subtract(thetad, qd, out=offset)
             offset *= self.config.motor_damping_nms_per_rad
             np.negative(offset, out=offset)
-        elif not (q.shape == qd.shape == q_des.shape == qd_des.shape == qdd_des.shape
-                  == (N_JOINTS,)) or not math.isfinite(t) or (
-                      self._t_last is not None and not t > self._t_last):
+        elif (
+            not (
+                q.shape == qd.shape == q_des.shape == qd_des.shape == qdd_des.shape == (N_JOINTS,)
+            )
+            or not math.isfinite(t)
+            or (self._t_last is not None and not t > self._t_last)
+        ):
             self._check(t, dict(zip(_INPUT_NAMES, inputs, strict=True)))
         pin, model, data = self._pin, self.model, self.data
         pin.crba(model, data, q)
         pin.computeCoriolisMatrix(model, data, q, qd)
         pin.computeGeneralizedGravity(model, data, q)
-        bad = law_kernel.law(q, qd, q_des, qd_des, qdd_des, data.M, data.C, data.g,
-                             self._gains, self._limits, self._scalars, self._vectors,
-                             self._masks, self._phi, self._theta_hat, self._gamma,
-                             self._tau_offset)
+        bad = law_kernel.law(
+            q,
+            qd,
+            q_des,
+            qd_des,
+            qdd_des,
+            data.M,
+            data.C,
+            data.g,
+            self._gains,
+            self._limits,
+            self._scalars,
+            self._vectors,
+            self._masks,
+            self._phi,
+            self._theta_hat,
+            self._gamma,
+            self._tau_offset,
+        )
         if bad >= 0:
             self._check(t, dict(zip(_INPUT_NAMES, inputs, strict=True)))
         self._t_last = float(t)
@@ -417,10 +591,17 @@ class ComputedTorqueController:
         out[:] = self._tau_cmd
         return out
 
-    def command_reference(self, t: float, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray,
-                          qd_des: np.ndarray, qdd_des: np.ndarray,
-                          out: np.ndarray | None = None,
-                          thetad: np.ndarray | None = None) -> np.ndarray:
+    def command_reference(
+        self,
+        t: float,
+        q: np.ndarray,
+        qd: np.ndarray,
+        q_des: np.ndarray,
+        qd_des: np.ndarray,
+        qdd_des: np.ndarray,
+        out: np.ndarray | None = None,
+        thetad: np.ndarray | None = None,
+    ) -> np.ndarray:
         """Motor torque command of one tick (eqs. 16-24), then the update of eq. (23):
         the readable numpy reference of the compiled :meth:`command`.
 
@@ -458,8 +639,10 @@ class ComputedTorqueController:
         motor_term = self._motor_term
         if motor_term:
             if thetad is None:
-                raise ControllerInputError('thetad: expected the motor velocity (controller.'
-                                           'motor_damping is non-zero), found none')
+                raise ControllerInputError(
+                    'thetad: expected the motor velocity (controller.'
+                    'motor_damping is non-zero), found none'
+                )
             thetad = inputs['thetad'] = np.asarray(thetad, dtype=float)
         self._check(t, inputs)
         cfg, pin, model, data = self.config, self._pin, self.model, self.data
@@ -508,9 +691,18 @@ class ComputedTorqueController:
         np.greater(tmp, cfg.torque_limit_nm, out=self._saturated)
         # Eq. (23): theta_hat(k) -> theta_hat(k+1) from phi(k), e(k).
         if cfg.adapts:
-            sigma_dead_zone_step(self._theta_hat, self._phi, e, self._gamma, cfg.sigma,
-                                 cfg.dead_zone_rad, ts, out=self._theta_hat,
-                                 adapting=self._adapting, work=self._work)
+            sigma_dead_zone_step(
+                self._theta_hat,
+                self._phi,
+                e,
+                self._gamma,
+                cfg.sigma,
+                cfg.dead_zone_rad,
+                ts,
+                out=self._theta_hat,
+                adapting=self._adapting,
+                work=self._work,
+            )
         self._t_last = float(t)
         if out is None:
             return self._tau_cmd.copy()
@@ -522,13 +714,21 @@ class ComputedTorqueController:
         """Snapshot of the last computed tick (see :class:`ControllerDiagnostics`)."""
         return ControllerDiagnostics(
             t=self._t_last if self._t_last is not None else float('nan'),
-            e=self._e.copy(), ed=self._ed.copy(), e_int=self._e_int.copy(),
-            a_eq=self._a_eq.copy(), tau_base=self._tau_base.copy(),
-            tau_reg=self._tau_reg.copy(), tau_gravity=self._tau_gravity.copy(),
-            tau_unsat=self._tau_unsat.copy(), tau_cmd=self._tau_cmd.copy(),
-            saturated=self._saturated.copy(), integrating=self._integrating.copy(),
-            adapting=self._adapting.copy(), theta_hat=self._theta_hat.copy(),
-            theta_norm=self.theta_norms())
+            e=self._e.copy(),
+            ed=self._ed.copy(),
+            e_int=self._e_int.copy(),
+            a_eq=self._a_eq.copy(),
+            tau_base=self._tau_base.copy(),
+            tau_reg=self._tau_reg.copy(),
+            tau_gravity=self._tau_gravity.copy(),
+            tau_unsat=self._tau_unsat.copy(),
+            tau_cmd=self._tau_cmd.copy(),
+            saturated=self._saturated.copy(),
+            integrating=self._integrating.copy(),
+            adapting=self._adapting.copy(),
+            theta_hat=self._theta_hat.copy(),
+            theta_norm=self.theta_norms(),
+        )
 
     def theta_norms(self, out: np.ndarray | None = None) -> np.ndarray:
         """``||theta_hat_i||`` per joint, shape (6,); the one formula the node and the

@@ -57,14 +57,16 @@ class _Burst:
 
     def bad(self, reason: str) -> None:
         if self.count == 0:
-            self._logger.warning(f'{reason}; not used (further bad messages of this burst '
-                                 f'are not logged)')
+            self._logger.warning(
+                f'{reason}; not used (further bad messages of this burst are not logged)'
+            )
         self.count += 1
 
     def good(self, t: float) -> None:
         if self.count:
-            self._logger.info(f'valid input again at t = {t:.6f} s after {self.count} bad '
-                              f'message(s)')
+            self._logger.info(
+                f'valid input again at t = {t:.6f} s after {self.count} bad message(s)'
+            )
             self.count = 0
 
 
@@ -88,25 +90,37 @@ class ControllerNode(Node):
         self._safe_tau = np.zeros(len(self._names))
         self._safe_tau_reg = np.zeros(len(self._names))
         self._burst = _Burst(self.get_logger())
-        self._command_pub = self.create_publisher(JointState, '/effort_command',
-                                                  topic_qos('/effort_command'))
-        self._adaptation_pub = self.create_publisher(JointState, '/controller/adaptation',
-                                                     topic_qos('/controller/adaptation'))
+        self._command_pub = self.create_publisher(
+            JointState, '/effort_command', topic_qos('/effort_command')
+        )
+        self._adaptation_pub = self.create_publisher(
+            JointState, '/controller/adaptation', topic_qos('/controller/adaptation')
+        )
         # /motor_states first: the plant starts once every subscription it sees is matched,
         # and the launcher waits for this node's /joint_states subscription.
-        motor = () if self._motors is None else (
-            self.create_subscription(JointState, '/motor_states', self._on_motor,
-                                     topic_qos('/motor_states')),)
+        motor = (
+            ()
+            if self._motors is None
+            else (
+                self.create_subscription(
+                    JointState, '/motor_states', self._on_motor, topic_qos('/motor_states')
+                ),
+            )
+        )
         self.hot_subscriptions = motor + (
-            self.create_subscription(JointState, '/joint_states', self._on_state,
-                                     topic_qos('/joint_states')),
-            self.create_subscription(JointTrajectory, '/reference', self._on_reference,
-                                     topic_qos('/reference')))
+            self.create_subscription(
+                JointState, '/joint_states', self._on_state, topic_qos('/joint_states')
+            ),
+            self.create_subscription(
+                JointTrajectory, '/reference', self._on_reference, topic_qos('/reference')
+            ),
+        )
         poles = config.error_dynamics_poles
         self.get_logger().info(
             f'mode {config.mode}, Ts = {config.control_period_s} s, parameter set '
             f'{structure.parameter_set!r}; nominal error poles (joint 1) '
-            f'{np.round(np.sort_complex(poles[0]), 3).tolist()} 1/s')
+            f'{np.round(np.sort_complex(poles[0]), 3).tolist()} 1/s'
+        )
 
     # -- message -> arrays ----------------------------------------------------------------
     def _order(self, names) -> list[int] | str:
@@ -136,7 +150,8 @@ class ControllerNode(Node):
         if self._stale(stamp, 'joint state'):
             return
         self._states[stamp] = self._vectors(
-            'joint state', msg.name, ('position', msg.position), ('velocity', msg.velocity))
+            'joint state', msg.name, ('position', msg.position), ('velocity', msg.velocity)
+        )
         self._try_tick(stamp)
 
     def _on_motor(self, msg: JointState) -> None:
@@ -155,21 +170,29 @@ class ControllerNode(Node):
         else:
             point = msg.points[0]
             self._references[stamp] = self._vectors(
-                'reference', msg.joint_names, ('positions', point.positions),
-                ('velocities', point.velocities), ('accelerations', point.accelerations))
+                'reference',
+                msg.joint_names,
+                ('positions', point.positions),
+                ('velocities', point.velocities),
+                ('accelerations', point.accelerations),
+            )
         self._try_tick(stamp)
 
     def _stale(self, stamp: int, what: str) -> bool:
         if stamp > self._last_ns:
             return False
-        self._burst.bad(f'{what} stamped {stamp / 1e9:.6f} s is stale (last tick '
-                        f'{self._last_ns / 1e9:.6f} s)')
+        self._burst.bad(
+            f'{what} stamped {stamp / 1e9:.6f} s is stale (last tick {self._last_ns / 1e9:.6f} s)'
+        )
         return True
 
     # -- one tick -------------------------------------------------------------------------
     def _try_tick(self, stamp: int) -> None:
-        if stamp not in self._states or stamp not in self._references or (
-                self._motors is not None and stamp not in self._motors):
+        if (
+            stamp not in self._states
+            or stamp not in self._references
+            or (self._motors is not None and stamp not in self._motors)
+        ):
             return
         state, reference = self._states.pop(stamp), self._references.pop(stamp)
         motor = None if self._motors is None else self._motors.pop(stamp)
@@ -178,8 +201,9 @@ class ControllerNode(Node):
         reason = next((r for r in (state, reference, motor) if isinstance(r, str)), None)
         if reason is None:
             try:
-                tau = self._core.command(t, *state, *reference,
-                                         thetad=None if motor is None else motor[0])
+                tau = self._core.command(
+                    t, *state, *reference, thetad=None if motor is None else motor[0]
+                )
             except ControllerInputError as exc:
                 reason = str(exc)
             else:
@@ -198,10 +222,13 @@ class ControllerNode(Node):
         command.header.stamp = header_stamp
         self._command_pub.publish(command)
         adaptation = JointState(
-            name=self._names, position=self._core.theta_norms().tolist(),
-            velocity=(np.zeros(len(self._names)) if adapting is None
-                      else adapting.astype(float)).tolist(),
-            effort=self._safe_tau_reg.tolist())
+            name=self._names,
+            position=self._core.theta_norms().tolist(),
+            velocity=(
+                np.zeros(len(self._names)) if adapting is None else adapting.astype(float)
+            ).tolist(),
+            effort=self._safe_tau_reg.tolist(),
+        )
         adaptation.header.stamp = header_stamp
         self._adaptation_pub.publish(adaptation)
 

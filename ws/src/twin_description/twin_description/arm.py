@@ -67,12 +67,24 @@ class ArmError(ValueError):
 
 # Every node receives these through /** (``twin launch --robot``); unset or empty: the arm is
 # the paper's, built from the structural parameter set.
-ROBOT_SCHEMA = Schema('robot', 'robot.', (
-    Param('robot.urdf_file', 'string', '-', "the arm's URDF (any serial arm); empty: the "
-          'paper arm of the structural set'),
-    Param('robot.joints_file', 'string', '-', "the arm's joints file: per joint K, D, J, "
-          'friction, limits (twin_description.arm)'),
-))
+ROBOT_SCHEMA = Schema(
+    'robot',
+    'robot.',
+    (
+        Param(
+            'robot.urdf_file',
+            'string',
+            '-',
+            "the arm's URDF (any serial arm); empty: the paper arm of the structural set",
+        ),
+        Param(
+            'robot.joints_file',
+            'string',
+            '-',
+            "the arm's joints file: per joint K, D, J, friction, limits (twin_description.arm)",
+        ),
+    ),
+)
 
 
 def arm_from_params(params: Mapping, origin: str = '<params>'):
@@ -86,8 +98,10 @@ def arm_from_params(params: Mapping, origin: str = '<params>'):
         return StructuralParams.from_params(params, origin)
     joints = params.get('robot.joints_file') or ''
     if not joints:
-        raise ArmError(f"{origin}: key 'robot.joints_file': missing (robot.urdf_file {urdf} "
-                       'needs its joints file)')
+        raise ArmError(
+            f"{origin}: key 'robot.joints_file': missing (robot.urdf_file {urdf} "
+            'needs its joints file)'
+        )
     return ElasticArm.from_files(urdf, joints)
 
 
@@ -120,9 +134,11 @@ def robot_files(robot: str, joints: str | Path | None = None) -> RobotFiles:
     if not (folder / f'{robot}.urdf').is_file():
         raise ArmError(f'--robot {robot!r}: expected a URDF file or a shipped arm (panda)')
     params = folder / f'{robot}_params.yaml'
-    return RobotFiles(folder / f'{robot}.urdf',
-                      Path(joints) if joints is not None else folder / f'{robot}_joints.yaml',
-                      params if params.is_file() else None)
+    return RobotFiles(
+        folder / f'{robot}.urdf',
+        Path(joints) if joints is not None else folder / f'{robot}_joints.yaml',
+        params if params.is_file() else None,
+    )
 
 
 def model_from_urdf(urdf: str, gravity_m_s2: float = 9.81):
@@ -257,8 +273,9 @@ class ElasticArm:
         except yaml.YAMLError as exc:
             raise ArmError(f'{joints_path}: not valid YAML ({exc})') from None
         arm = cls.from_spec(urdf, spec, f'{urdf_path}', f'{joints_path}')
-        return replace(arm, urdf_file=str(urdf_path.resolve()),
-                       joints_file=str(joints_path.resolve()))
+        return replace(
+            arm, urdf_file=str(urdf_path.resolve()), joints_file=str(joints_path.resolve())
+        )
 
     @classmethod
     def from_spec(

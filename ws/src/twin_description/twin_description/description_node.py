@@ -21,10 +21,12 @@ class DescriptionNode(Node):
         super().__init__(NODE_NAME)
         structure = declare_arm(self)
         reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS)
-        self._publisher = self.create_publisher(String, '/robot_description',
-                                                topic_qos('/robot_description'))
-        urdf = structure.urdf if isinstance(structure, ElasticArm) else urdf_from_structure(
-            structure)
+        self._publisher = self.create_publisher(
+            String, '/robot_description', topic_qos('/robot_description')
+        )
+        urdf = (
+            structure.urdf if isinstance(structure, ElasticArm) else urdf_from_structure(structure)
+        )
         self._publisher.publish(String(data=urdf))
         self.get_logger().info(f'robot_description from parameter set {structure.parameter_set!r}')
 

@@ -52,11 +52,14 @@ def mjcf_from_plant(plant) -> str:
     model, s = plant.model, plant.config.structure
     K, D, J = s.stiffness_nm_per_rad, s.damping_nms_per_rad, s.rotor_inertia_kgm2
     g = np.asarray(model.gravity.linear)
-    lines = ['<mujoco model="twin_flexible_arm">',
-             f'  <option timestep="{plant.config.substep_s:.17g}" integrator="RK4" '
-             f'gravity="{_vec(g)}">',
-             '    <flag contact="disable"/>', '  </option>',
-             '  <worldbody>']
+    lines = [
+        '<mujoco model="twin_flexible_arm">',
+        f'  <option timestep="{plant.config.substep_s:.17g}" integrator="RK4" '
+        f'gravity="{_vec(g)}">',
+        '    <flag contact="disable"/>',
+        '  </option>',
+        '  <worldbody>',
+    ]
     depth = {0: 1}
     closers = []
     for i in range(1, model.njoints):
@@ -70,27 +73,32 @@ def mjcf_from_plant(plant) -> str:
         axis = _axis(model.joints[i])
         pos, q = _vec(placement.translation), _vec(quat)
         lines.append(f'{pad}<body name="rotor_{i}" pos="{pos}" quat="{q}">')
-        lines.append(f'{pad}  <joint name="theta_{i}" type="hinge" axis="{axis}" '
-                     f'armature="{J[i - 1]:.17g}"/>')
-        lines.append(f'{pad}  <inertial pos="0 0 0" mass="1e-9" diaginertia="1e-12 1e-12 '
-                     '1e-12"/>')
+        lines.append(
+            f'{pad}  <joint name="theta_{i}" type="hinge" axis="{axis}" '
+            f'armature="{J[i - 1]:.17g}"/>'
+        )
+        lines.append(f'{pad}  <inertial pos="0 0 0" mass="1e-9" diaginertia="1e-12 1e-12 1e-12"/>')
         lines.append(f'{pad}</body>')
         lines.append(f'{pad}<body name="link_{i}" pos="{pos}" quat="{q}">')
         lines.append(f'{pad}  <joint name="q_{i}" type="hinge" axis="{axis}"/>')
         principal, axes = _principal(inertia.inertia)
         # A placeholder that MuJoCo's compiler accepts; set_link_inertias writes the true
         # principal moments into the compiled model (see the docstring).
-        lines.append(f'{pad}  <inertial pos="{_vec(inertia.lever)}" mass="{inertia.mass:.17g}" '
-                     f'quat="{_vec(pin_quat(axes))}" diaginertia="{_vec([principal.mean()] * 3)}"'
-                     '/>')
+        lines.append(
+            f'{pad}  <inertial pos="{_vec(inertia.lever)}" mass="{inertia.mass:.17g}" '
+            f'quat="{_vec(pin_quat(axes))}" diaginertia="{_vec([principal.mean()] * 3)}"'
+            '/>'
+        )
         closers.append(f'{pad}</body>')
         depth[i] = depth[parent] + 1
     lines += reversed(closers)
     lines.append('  </worldbody>')
     lines.append('  <tendon>')
     for i in range(1, model.njoints):
-        lines.append(f'    <fixed name="spring_{i}" stiffness="{K[i - 1]:.17g}" '
-                     f'damping="{D[i - 1]:.17g}" springlength="0">')
+        lines.append(
+            f'    <fixed name="spring_{i}" stiffness="{K[i - 1]:.17g}" '
+            f'damping="{D[i - 1]:.17g}" springlength="0">'
+        )
         lines.append(f'      <joint joint="theta_{i}" coef="1"/>')
         lines.append(f'      <joint joint="q_{i}" coef="-1"/>')
         lines.append('    </fixed>')

@@ -43,22 +43,26 @@ class Payload:
 
     def __post_init__(self):
         if not np.isfinite(self.mass_kg) or self.mass_kg < 0:
-            raise ParamsError(f'payload.mass_kg: expected a finite value >= 0, found '
-                              f'{self.mass_kg!r}')
+            raise ParamsError(
+                f'payload.mass_kg: expected a finite value >= 0, found {self.mass_kg!r}'
+            )
         if len(self.com_m) != 3 or not np.all(np.isfinite(self.com_m)):
             raise ParamsError(f'payload.com_m: expected 3 finite values, found {self.com_m!r}')
         inertia = np.asarray(self.inertia_diag_kgm2, dtype=float)
         if inertia.size != 3 or not np.all(np.isfinite(inertia)) or np.any(inertia < 0):
-            raise ParamsError(f'payload.inertia_diag_kgm2: expected 3 finite values >= 0, '
-                              f'found {self.inertia_diag_kgm2!r}')
+            raise ParamsError(
+                f'payload.inertia_diag_kgm2: expected 3 finite values >= 0, '
+                f'found {self.inertia_diag_kgm2!r}'
+            )
 
 
 def _xyz(v) -> str:
     return ' '.join(f'{float(x):.12g}' for x in v)
 
 
-def urdf_from_structure(structure: StructuralParams, payload: Payload | None = None,
-                        name: str = 'wen2026_arm') -> str:
+def urdf_from_structure(
+    structure: StructuralParams, payload: Payload | None = None, name: str = 'wen2026_arm'
+) -> str:
     """Generate the URDF text of the arm (assumptions 1-5 of this module).
 
     Parameters
@@ -112,22 +116,28 @@ def urdf_from_structure(structure: StructuralParams, payload: Payload | None = N
         parent, offset = link, np.array([0.0, 0.0, size])
     lines += [
         f'  <joint name="{TOOL_FRAME}_joint" type="fixed">',
-        f'    <parent link="{parent}"/>', f'    <child link="{TOOL_FRAME}"/>',
-        f'    <origin xyz="{_xyz(offset)}" rpy="0 0 0"/>', '  </joint>',
+        f'    <parent link="{parent}"/>',
+        f'    <child link="{TOOL_FRAME}"/>',
+        f'    <origin xyz="{_xyz(offset)}" rpy="0 0 0"/>',
+        '  </joint>',
         f'  <link name="{TOOL_FRAME}"/>',
     ]
     if payload is not None and payload.mass_kg > 0:
         ixx, iyy, izz = payload.inertia_diag_kgm2
         lines += [
             '  <joint name="payload_joint" type="fixed">',
-            f'    <parent link="{TOOL_FRAME}"/>', '    <child link="payload"/>',
-            '    <origin xyz="0 0 0" rpy="0 0 0"/>', '  </joint>',
-            '  <link name="payload">', '    <inertial>',
+            f'    <parent link="{TOOL_FRAME}"/>',
+            '    <child link="payload"/>',
+            '    <origin xyz="0 0 0" rpy="0 0 0"/>',
+            '  </joint>',
+            '  <link name="payload">',
+            '    <inertial>',
             f'      <origin xyz="{_xyz(payload.com_m)}" rpy="0 0 0"/>',
             f'      <mass value="{payload.mass_kg:.12g}"/>',
             f'      <inertia ixx="{ixx:.12g}" ixy="0" ixz="0" iyy="{iyy:.12g}" iyz="0" '
             f'izz="{izz:.12g}"/>',
-            '    </inertial>', '  </link>',
+            '    </inertial>',
+            '  </link>',
         ]
     lines.append('</robot>')
     return '\n'.join(lines) + '\n'
@@ -157,8 +167,11 @@ def build_model(structure, payload: Payload | None = None):
         model = structure.build_model()
         if payload is not None and payload.mass_kg > 0:
             frame = model.frames[model.getFrameId(structure.tool_frame)]
-            inertia = pin.Inertia(payload.mass_kg, np.asarray(payload.com_m, dtype=float),
-                                  np.diag(payload.inertia_diag_kgm2))
+            inertia = pin.Inertia(
+                payload.mass_kg,
+                np.asarray(payload.com_m, dtype=float),
+                np.diag(payload.inertia_diag_kgm2),
+            )
             model.appendBodyToJoint(frame.parentJoint, inertia, frame.placement)
         return model
     model = pin.buildModelFromXML(urdf_from_structure(structure, payload))

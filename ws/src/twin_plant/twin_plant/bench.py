@@ -33,8 +33,12 @@ def fast_param_file() -> Path:
     return share_file('twin_plant', 'config', 'fast_plant.yaml')
 
 
-def bench_plant(seconds: float = 1.0, param_files: Sequence[str | Path] | None = None,
-                substeps: int | None = None, repeats: int = 3) -> dict:
+def bench_plant(
+    seconds: float = 1.0,
+    param_files: Sequence[str | Path] | None = None,
+    substeps: int | None = None,
+    repeats: int = 3,
+) -> dict:
     """Simulate ``seconds`` of the plant and time it (best of ``repeats``).
 
     Parameters
@@ -70,11 +74,18 @@ def bench_plant(seconds: float = 1.0, param_files: Sequence[str | Path] | None =
         best = min(best, time.perf_counter() - start)
         best_cpu = min(best_cpu, time.process_time() - start_cpu)
     sim = n * config.control_period_s
-    return {'rtf': sim / best, 'rtf_cpu': sim / best_cpu, 'wall_s_per_sim_s': best / sim,
-            'us_per_period': best / n * 1e6,
-            'us_per_substep': best / (n * config.substeps) * 1e6, 'substeps': config.substeps,
-            'substep_s': config.substep_s, 'sim_s': sim, 'integrator': config.integrator,
-            'parameter_set': config.structure.parameter_set}
+    return {
+        'rtf': sim / best,
+        'rtf_cpu': sim / best_cpu,
+        'wall_s_per_sim_s': best / sim,
+        'us_per_period': best / n * 1e6,
+        'us_per_substep': best / (n * config.substeps) * 1e6,
+        'substeps': config.substeps,
+        'substep_s': config.substep_s,
+        'sim_s': sim,
+        'integrator': config.integrator,
+        'parameter_set': config.structure.parameter_set,
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -82,8 +93,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--seconds', type=float, default=1.0, help='simulated time [s]')
     parser.add_argument('--substeps', type=int, default=None, help='override plant.substeps')
     parser.add_argument('--repeats', type=int, default=3)
-    parser.add_argument('--fast', action='store_true',
-                        help='add config/fast_plant.yaml (exponential RK4, 2 sub-steps)')
+    parser.add_argument(
+        '--fast',
+        action='store_true',
+        help='add config/fast_plant.yaml (exponential RK4, 2 sub-steps)',
+    )
     parser.add_argument('param_files', nargs='*', help='params files (default: shipped)')
     args = parser.parse_args(argv)
     files = list(args.param_files) or default_param_files()

@@ -35,13 +35,14 @@ class CommandParser:
             raise CommandError(f'effort: expected {n} values, found {tau.size}')
         if len(names):
             if len(names) != n:
-                raise CommandError(f'name: expected {n} joint names or none, found '
-                                   f'{len(names)}')
+                raise CommandError(f'name: expected {n} joint names or none, found {len(names)}')
             try:
                 order = [self._index[name] for name in names]
             except KeyError as exc:
-                raise CommandError(f'name: unknown joint {exc.args[0]!r}, expected one of '
-                                   f'{", ".join(self.joint_names)}') from None
+                raise CommandError(
+                    f'name: unknown joint {exc.args[0]!r}, expected one of '
+                    f'{", ".join(self.joint_names)}'
+                ) from None
             if len(set(order)) != n:
                 raise CommandError(f'name: expected distinct joint names, found {list(names)}')
             ordered = np.empty(n)
@@ -49,6 +50,8 @@ class CommandParser:
             tau = ordered
         if not np.all(np.isfinite(tau)):
             i = int(np.flatnonzero(~np.isfinite(tau))[0])
-            raise CommandError(f'effort: expected finite values, found {float(tau[i])!r} for '
-                               f'{self.joint_names[i]}')
+            raise CommandError(
+                f'effort: expected finite values, found {float(tau[i])!r} for '
+                f'{self.joint_names[i]}'
+            )
         return tau

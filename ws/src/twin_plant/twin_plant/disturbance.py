@@ -57,8 +57,9 @@ class DisturbanceSchedule:
     def segments(self) -> tuple[DisturbanceSegment, ...]:
         return tuple(self._segments)
 
-    def set(self, joint_index: int, torque_nm: float, start_s: float,
-            duration_s: float = math.inf) -> DisturbanceSegment:
+    def set(
+        self, joint_index: int, torque_nm: float, start_s: float, duration_s: float = math.inf
+    ) -> DisturbanceSegment:
         """Schedule ``torque_nm`` [N m] on joint ``joint_index`` (0-based) from ``start_s``
         [s] for ``duration_s`` [s] (``inf``: until cleared).
 
@@ -67,18 +68,24 @@ class DisturbanceSchedule:
         DisturbanceRequestError
             Joint out of range, non-finite torque or start, duration not > 0.
         """
-        if isinstance(joint_index, bool) or not isinstance(joint_index, (int, np.integer)) \
-                or not 0 <= joint_index < self._n:
-            raise DisturbanceRequestError(f'joint index: expected 0..{self._n - 1}, found '
-                                          f'{joint_index!r}')
+        if (
+            isinstance(joint_index, bool)
+            or not isinstance(joint_index, (int, np.integer))
+            or not 0 <= joint_index < self._n
+        ):
+            raise DisturbanceRequestError(
+                f'joint index: expected 0..{self._n - 1}, found {joint_index!r}'
+            )
         if not math.isfinite(torque_nm):
-            raise DisturbanceRequestError(f'torque_nm: expected a finite value, found '
-                                          f'{torque_nm!r}')
+            raise DisturbanceRequestError(
+                f'torque_nm: expected a finite value, found {torque_nm!r}'
+            )
         if not math.isfinite(start_s):
             raise DisturbanceRequestError(f'start_s: expected a finite value, found {start_s!r}')
         if math.isnan(duration_s) or duration_s <= 0:
-            raise DisturbanceRequestError(f'duration_s: expected a value > 0 (or inf), found '
-                                          f'{duration_s!r}')
+            raise DisturbanceRequestError(
+                f'duration_s: expected a value > 0 (or inf), found {duration_s!r}'
+            )
         start_ns = seconds_to_ns(start_s)
         end_ns = math.inf if duration_s == math.inf else start_ns + seconds_to_ns(duration_s)
         self._truncate(start_ns, joint_index)
@@ -89,8 +96,11 @@ class DisturbanceSchedule:
     def clear(self, at_s: float | None = None, joint_index: int | None = None) -> None:
         """End the disturbances (of one joint, or all) at ``at_s``; ``None``: drop them."""
         if at_s is None:
-            self._segments = [s for s in self._segments
-                              if joint_index is not None and s.joint_index != joint_index]
+            self._segments = [
+                s
+                for s in self._segments
+                if joint_index is not None and s.joint_index != joint_index
+            ]
         else:
             self._truncate(seconds_to_ns(at_s), joint_index)
 
@@ -130,28 +140,33 @@ class DisturbanceRequest:
         where = 'all joints' if self.joint_index is None else joint_names[self.joint_index]
         if self.clear:
             return f'accepted: cleared the disturbance on {where} from t={self.start_s:.3f} s'
-        return (f'accepted: {self.torque_nm:g} N m on {where} from t={self.start_s:.3f} s '
-                f'for {self.duration_s:g} s')
+        return (
+            f'accepted: {self.torque_nm:g} N m on {where} from t={self.start_s:.3f} s '
+            f'for {self.duration_s:g} s'
+        )
 
 
 def _number(values: Mapping[str, object], name: str) -> float:
     value = values[name]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise DisturbanceRequestError(f'{name}: expected a double, found '
-                                      f'{type(value).__name__} {value!r}')
+        raise DisturbanceRequestError(
+            f'{name}: expected a double, found {type(value).__name__} {value!r}'
+        )
     return float(value)
 
 
 def check_disturbance_torque(torque_nm: float, max_torque_nm: float) -> None:
     """Refuse a torque beyond the plant's bound ``plant.max_disturbance_nm``."""
     if not abs(torque_nm) <= max_torque_nm:
-        raise DisturbanceRequestError(f'torque_nm: expected |torque| <= {max_torque_nm:g} N m '
-                                      f'(plant.max_disturbance_nm), found {torque_nm!r}')
+        raise DisturbanceRequestError(
+            f'torque_nm: expected |torque| <= {max_torque_nm:g} N m '
+            f'(plant.max_disturbance_nm), found {torque_nm!r}'
+        )
 
 
-def parse_disturbance_request(values: Mapping[str, object], now_s: float,
-                              n_joints: int = 6, max_torque_nm: float = math.inf
-                              ) -> DisturbanceRequest:
+def parse_disturbance_request(
+    values: Mapping[str, object], now_s: float, n_joints: int = 6, max_torque_nm: float = math.inf
+) -> DisturbanceRequest:
     """Validate the parameters of a ``/set_disturbance`` request.
 
     Parameters
@@ -178,18 +193,21 @@ def parse_disturbance_request(values: Mapping[str, object], now_s: float,
     """
     unknown = sorted(set(values) - set(REQUEST_NAMES))
     if unknown:
-        raise DisturbanceRequestError(f'unknown parameter {unknown[0]!r}, expected one of '
-                                      f'{", ".join(REQUEST_NAMES)}')
+        raise DisturbanceRequestError(
+            f'unknown parameter {unknown[0]!r}, expected one of {", ".join(REQUEST_NAMES)}'
+        )
     clear = values.get('clear', False)
     if not isinstance(clear, bool):
-        raise DisturbanceRequestError(f'clear: expected a bool, found {type(clear).__name__} '
-                                      f'{clear!r}')
+        raise DisturbanceRequestError(
+            f'clear: expected a bool, found {type(clear).__name__} {clear!r}'
+        )
     joint_index = None
     if 'joint' in values:
         joint = values['joint']
         if isinstance(joint, bool) or not isinstance(joint, int):
-            raise DisturbanceRequestError(f'joint: expected an integer, found '
-                                          f'{type(joint).__name__} {joint!r}')
+            raise DisturbanceRequestError(
+                f'joint: expected an integer, found {type(joint).__name__} {joint!r}'
+            )
         if not 1 <= joint <= n_joints:
             raise DisturbanceRequestError(f'joint {joint} not in 1..{n_joints}')
         joint_index = joint - 1
@@ -212,6 +230,7 @@ def parse_disturbance_request(values: Mapping[str, object], now_s: float,
     check_disturbance_torque(torque, max_torque_nm)
     duration = _number(values, 'duration_s') if 'duration_s' in values else math.inf
     if math.isnan(duration) or duration <= 0:
-        raise DisturbanceRequestError(f'duration_s: expected a value > 0 (or inf), found '
-                                      f'{duration!r}')
+        raise DisturbanceRequestError(
+            f'duration_s: expected a value > 0 (or inf), found {duration!r}'
+        )
     return DisturbanceRequest(False, joint_index, torque, start_s, duration)

@@ -59,11 +59,15 @@ class SubstepError(ValueError):
     """The sub-step does not resolve the plant's fastest mode, or the count is invalid."""
 
 
-def linearised_spectrum(mass_matrix: np.ndarray, stiffness: np.ndarray,
-                        damping: np.ndarray, rotor_inertia: np.ndarray,
-                        gravity_stiffness: np.ndarray | None = None,
-                        link_damping: np.ndarray | None = None,
-                        motor_damping: np.ndarray | None = None) -> np.ndarray:
+def linearised_spectrum(
+    mass_matrix: np.ndarray,
+    stiffness: np.ndarray,
+    damping: np.ndarray,
+    rotor_inertia: np.ndarray,
+    gravity_stiffness: np.ndarray | None = None,
+    link_damping: np.ndarray | None = None,
+    motor_damping: np.ndarray | None = None,
+) -> np.ndarray:
     """Eigenvalues of the linearised two-mass plant about a pose at rest (module docstring).
 
     Parameters
@@ -88,21 +92,28 @@ def linearised_spectrum(mass_matrix: np.ndarray, stiffness: np.ndarray,
     stiff = np.block([[K, -K], [-K, K]])
     if gravity_stiffness is not None:
         stiff[:n, :n] += gravity_stiffness
-    damp = np.block([[D + np.diag(zeros if link_damping is None else link_damping), -D],
-                     [-D, D + np.diag(zeros if motor_damping is None else motor_damping)]])
+    damp = np.block(
+        [
+            [D + np.diag(zeros if link_damping is None else link_damping), -D],
+            [-D, D + np.diag(zeros if motor_damping is None else motor_damping)],
+        ]
+    )
     inertia_inv = np.zeros((2 * n, 2 * n))
     inertia_inv[:n, :n] = np.linalg.inv(mass_matrix)
     inertia_inv[n:, n:] = np.diag(1.0 / np.asarray(rotor_inertia, dtype=float))
-    system = np.block([[np.zeros((2 * n, 2 * n)), np.eye(2 * n)],
-                       [-inertia_inv @ stiff, -inertia_inv @ damp]])
+    system = np.block(
+        [[np.zeros((2 * n, 2 * n)), np.eye(2 * n)], [-inertia_inv @ stiff, -inertia_inv @ damp]]
+    )
     return np.linalg.eigvals(system)
 
 
 def min_substeps(control_period_s: float, eigenvalues: np.ndarray) -> int:
     """Smallest sub-step count per control period that :func:`check_substep` accepts."""
     eigenvalues = np.asarray(eigenvalues)
-    rate = max(float(np.max(np.abs(eigenvalues))) / RK4_STABILITY_RADIUS,
-               float(np.max(np.abs(eigenvalues.imag))) / RK4_PHASE_LIMIT)
+    rate = max(
+        float(np.max(np.abs(eigenvalues))) / RK4_STABILITY_RADIUS,
+        float(np.max(np.abs(eigenvalues.imag))) / RK4_PHASE_LIMIT,
+    )
     return max(1, math.ceil(rate * control_period_s * (1.0 - 1e-12)))
 
 
@@ -132,8 +143,9 @@ def check_substep(control_period_s: float, substeps: int, eigenvalues: np.ndarra
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise SubstepError(f'plant.substeps: expected an integer >= 1, found {substeps!r}')
     if not (math.isfinite(control_period_s) and control_period_s > 0):
-        raise SubstepError(f'plant.control_period_s: expected a finite value > 0, found '
-                           f'{control_period_s!r}')
+        raise SubstepError(
+            f'plant.control_period_s: expected a finite value > 0, found {control_period_s!r}'
+        )
     h = control_period_s / int(substeps)
     eigenvalues = np.asarray(eigenvalues)
     fastest = float(np.max(np.abs(eigenvalues)))
@@ -143,12 +155,14 @@ def check_substep(control_period_s: float, substeps: int, eigenvalues: np.ndarra
         raise SubstepError(
             f'plant.substeps: expected |lambda| h <= {RK4_STABILITY_RADIUS} (RK4 stability) '
             f'for the fastest mode |lambda| = {fastest:.6g} 1/s, found {fastest * h:.4g} with '
-            f'{substeps} sub-steps of {h:.6g} s; use at least {need}')
+            f'{substeps} sub-steps of {h:.6g} s; use at least {need}'
+        )
     if oscillation * h > RK4_PHASE_LIMIT:
         raise SubstepError(
             f'plant.substeps: expected omega h <= {RK4_PHASE_LIMIT} rad (RK4 accuracy) for '
             f'the fastest oscillation omega = {oscillation:.6g} rad/s, found '
-            f'{oscillation * h:.4g} with {substeps} sub-steps of {h:.6g} s; use at least {need}')
+            f'{oscillation * h:.4g} with {substeps} sub-steps of {h:.6g} s; use at least {need}'
+        )
     return h
 
 
@@ -169,7 +183,7 @@ def expm(matrix: np.ndarray) -> np.ndarray:
     a = np.asarray(matrix, dtype=float)
     norm = float(np.abs(a).sum(axis=0).max())
     squarings = max(0, math.ceil(math.log2(norm / EXPM_PADE6_NORM))) if norm > 0 else 0
-    a = a * (0.5 ** squarings)
+    a = a * (0.5**squarings)
     c = _PADE6
     eye = np.eye(a.shape[0])
     a2 = a @ a
@@ -179,26 +193,35 @@ def expm(matrix: np.ndarray) -> np.ndarray:
     v = c[0] * eye + c[2] * a2 + c[4] * a4 + c[6] * a6
     _lu, _pivots, result, info = _dgesv(v - u, v + u)
     if info != 0:
-        raise np.linalg.LinAlgError(f'expm: expected a regular Pade denominator, found LAPACK '
-                                    f'info {info}')
+        raise np.linalg.LinAlgError(
+            f'expm: expected a regular Pade denominator, found LAPACK info {info}'
+        )
     for _ in range(squarings):
         result = result @ result
     return result
 
 
-def _min_phase_substeps(control_period_s: float, eigenvalues: np.ndarray,
-                        phase_limit: float) -> int:
+def _min_phase_substeps(
+    control_period_s: float, eigenvalues: np.ndarray, phase_limit: float
+) -> int:
     oscillation = float(np.max(np.abs(np.asarray(eigenvalues).imag)))
     return max(1, math.ceil(oscillation / phase_limit * control_period_s * (1.0 - 1e-12)))
 
 
-def _check_phase_substep(control_period_s: float, substeps: int, eigenvalues: np.ndarray,
-                         phase_limit: float, method: str, hint: str = '') -> float:
+def _check_phase_substep(
+    control_period_s: float,
+    substeps: int,
+    eigenvalues: np.ndarray,
+    phase_limit: float,
+    method: str,
+    hint: str = '',
+) -> float:
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise SubstepError(f'plant.substeps: expected an integer >= 1, found {substeps!r}')
     if not (math.isfinite(control_period_s) and control_period_s > 0):
-        raise SubstepError(f'plant.control_period_s: expected a finite value > 0, found '
-                           f'{control_period_s!r}')
+        raise SubstepError(
+            f'plant.control_period_s: expected a finite value > 0, found {control_period_s!r}'
+        )
     h = control_period_s / int(substeps)
     oscillation = float(np.max(np.abs(np.asarray(eigenvalues).imag)))
     if oscillation * h > phase_limit:
@@ -207,7 +230,8 @@ def _check_phase_substep(control_period_s: float, substeps: int, eigenvalues: np
             f'plant.substeps: expected omega h <= {phase_limit} rad ({method} '
             f'accuracy) for the fastest oscillation omega = {oscillation:.6g} rad/s, found '
             f'{oscillation * h:.4g} with {substeps} sub-steps of {h:.6g} s; use at least {need}'
-            f'{hint}')
+            f'{hint}'
+        )
     return h
 
 
@@ -216,8 +240,9 @@ def min_exponential_substeps(control_period_s: float, eigenvalues: np.ndarray) -
     return _min_phase_substeps(control_period_s, eigenvalues, RK4_PHASE_LIMIT)
 
 
-def check_exponential_substep(control_period_s: float, substeps: int,
-                              eigenvalues: np.ndarray) -> float:
+def check_exponential_substep(
+    control_period_s: float, substeps: int, eigenvalues: np.ndarray
+) -> float:
     """Validate the sub-steps of the exponential RK4 (``plant.integrator: exponential_rk4``).
 
     That integrator solves the plant's linear part exactly (the linearised system at the
@@ -238,8 +263,9 @@ def check_exponential_substep(control_period_s: float, substeps: int,
     SubstepError
         ``substeps`` is not a positive integer or ``max |Im lambda| h > RK4_PHASE_LIMIT``.
     """
-    return _check_phase_substep(control_period_s, substeps, eigenvalues, RK4_PHASE_LIMIT,
-                                'exponential RK4')
+    return _check_phase_substep(
+        control_period_s, substeps, eigenvalues, RK4_PHASE_LIMIT, 'exponential RK4'
+    )
 
 
 # -- Rosenbrock-W (plant.integrator: rosenbrock_w, twin_plant.rosenbrock) ------------------
@@ -253,8 +279,9 @@ def min_rosenbrock_substeps(control_period_s: float, eigenvalues: np.ndarray) ->
     return _min_phase_substeps(control_period_s, eigenvalues, ROSENBROCK_PHASE_LIMIT)
 
 
-def check_rosenbrock_substep(control_period_s: float, substeps: int,
-                             eigenvalues: np.ndarray) -> float:
+def check_rosenbrock_substep(
+    control_period_s: float, substeps: int, eigenvalues: np.ndarray
+) -> float:
     """Validate the sub-steps of the Rosenbrock-W method (``plant.integrator: rosenbrock_w``).
 
     L-stable on the linear spring-damper-rotor part (:mod:`twin_plant.rosenbrock`), so the
@@ -266,14 +293,24 @@ def check_rosenbrock_substep(control_period_s: float, substeps: int,
     SubstepError
         ``substeps`` is not a positive integer or the oscillation is not resolved.
     """
-    return _check_phase_substep(control_period_s, substeps, eigenvalues,
-                                ROSENBROCK_PHASE_LIMIT, 'Rosenbrock-W',
-                                hint=' (an oscillating plant is cheaper with rk4: '
-                                     'config/accurate_plant.yaml)')
+    return _check_phase_substep(
+        control_period_s,
+        substeps,
+        eigenvalues,
+        ROSENBROCK_PHASE_LIMIT,
+        'Rosenbrock-W',
+        hint=' (an oscillating plant is cheaper with rk4: config/accurate_plant.yaml)',
+    )
 
 
 #: ``plant.integrator`` -> the check of its sub-steps.
-SUBSTEP_CHECKS = {'rk4': check_substep, 'exponential_rk4': check_exponential_substep,
-                  'rosenbrock_w': check_rosenbrock_substep}
-MIN_SUBSTEPS = {'rk4': min_substeps, 'exponential_rk4': min_exponential_substeps,
-                'rosenbrock_w': min_rosenbrock_substeps}
+SUBSTEP_CHECKS = {
+    'rk4': check_substep,
+    'exponential_rk4': check_exponential_substep,
+    'rosenbrock_w': check_rosenbrock_substep,
+}
+MIN_SUBSTEPS = {
+    'rk4': min_substeps,
+    'exponential_rk4': min_exponential_substeps,
+    'rosenbrock_w': min_rosenbrock_substeps,
+}

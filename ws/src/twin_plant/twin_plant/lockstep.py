@@ -135,23 +135,38 @@ class TickProtocol:
     def record(self) -> dict:
         """The run record: ticks, counters and the outcome, as data."""
         last = max(self.published - 1, 0)
-        status = ('diverged' if self.divergence is not None else
-                  'complete' if self.n_ticks and self.published >= self.n_ticks
-                  and self.finished else 'stopped')
-        record = {'status': status, 'mode': self.mode, 'ticks': self.published,
-                  'last_tick_s': seconds(last * self.period_ns),
-                  'rejected_commands': self.rejected, 'safe_periods': self.safe_periods}
+        status = (
+            'diverged'
+            if self.divergence is not None
+            else 'complete'
+            if self.n_ticks and self.published >= self.n_ticks and self.finished
+            else 'stopped'
+        )
+        record = {
+            'status': status,
+            'mode': self.mode,
+            'ticks': self.published,
+            'last_tick_s': seconds(last * self.period_ns),
+            'rejected_commands': self.rejected,
+            'safe_periods': self.safe_periods,
+        }
         if self.rejected:
             record['first_rejection'] = self.first_rejection
         if self.divergence is not None:
             d = self.divergence
-            record['divergence'] = {'time_s': d.time_s, 'joint': d.joint,
-                                    'quantity': d.quantity, 'value': d.value,
-                                    'message': d.message}
+            record['divergence'] = {
+                'time_s': d.time_s,
+                'joint': d.joint,
+                'quantity': d.quantity,
+                'value': d.value,
+                'message': d.message,
+            }
         return record
 
     def summary(self) -> str:
         """The plant node's last line."""
         last = max(self.published - 1, 0)
-        return (f'plant_node: stopped at tick {last} (t={seconds(last * self.period_ns):.3f} '
-                f's): {self.rejected} commands rejected, {self.safe_periods} safe-mode periods')
+        return (
+            f'plant_node: stopped at tick {last} (t={seconds(last * self.period_ns):.3f} '
+            f's): {self.rejected} commands rejected, {self.safe_periods} safe-mode periods'
+        )

@@ -77,65 +77,181 @@ INTEGRATORS = ('rk4', 'exponential_rk4', 'rosenbrock_w')
 SAFE_MODES = ('brake', 'hold')
 DISTURBANCE_SIDES = ('link', 'motor')
 
-PLANT_SCHEMA = Schema('plant', 'plant.', (
-    Param('plant.control_period_s', 'double', 's', 'control period Ts; tau_m held over it',
-          'positive'),
-    Param('plant.substeps', 'int', '-', 'integrator sub-steps per control period', 'positive'),
-    Param('plant.integrator', 'string', '-', 'rosenbrock_w (L-stable ROS2, spring-damper '
-          'Jacobian; default) | rk4 (classical) | exponential_rk4 (linear part exact, Lawson '
-          'RK4 on the rest)', choices=INTEGRATORS),
-    Param('plant.initial_q_rad', 'double_array', 'rad',
-          'initial link angles q0; start at rest in equilibrium', size=JOINTS),
-    Param('plant.end_time_s', 'double', 's', 'stop after end_time_s / Ts ticks; 0 = run forever',
-          'nonnegative'),
-    Param('plant.mode', 'string', '-', 'lockstep | realtime', choices=MODES),
-    Param('plant.staleness_s', 'double', 's', 'real time: a command older than this -> safe mode',
-          'positive'),
-    Param('plant.safe_mode', 'string', '-',
-          'brake (zero torque, brake damping) | hold (motor shaft locked)', choices=SAFE_MODES),
-    Param('plant.brake_damping_nms_per_rad', 'double_array', 'N m s/rad',
-          'motor-side brake damping in safe mode brake', 'nonnegative', size=JOINTS),
-    Param('plant.wait_for_subscribers', 'int', '-',
-          'before tick 0: matched /joint_states subscriptions', 'nonnegative'),
-    Param('plant.wait_for_clock_subscribers', 'int', '-',
-          'before tick 0: matched /clock subscriptions', 'nonnegative'),
-    Param('plant.wait_for_publishers', 'int', '-',
-          'before tick 0: matched /effort_command publishers', 'nonnegative'),
-    Param('plant.wait_for_start', 'bool', '-', 'before tick 0: wait for /start'),
-    Param('plant.friction.viscous_nms_per_rad', 'double_array', 'N m s/rad',
-          'link-side viscous friction B_v', 'nonnegative', size=JOINTS),
-    Param('plant.friction.coulomb_nm', 'double_array', 'N m', 'link-side Coulomb friction c',
-          'nonnegative', size=JOINTS),
-    Param('plant.friction.coulomb_velocity_scale_rad_s', 'double', 'rad/s',
-          'tanh smoothing scale v_s', 'positive', field='coulomb_velocity_scale_rad_s'),
-    Param('plant.payload.mass_kg', 'double', 'kg', 'payload mass at tool0', 'nonnegative'),
-    Param('plant.payload.com_m', 'double_array', 'm', 'payload COM in tool0', size=3),
-    Param('plant.payload.inertia_diag_kgm2', 'double_array', 'kg m^2',
-          'payload inertia about its COM, tool0 axes', 'nonnegative', size=3),
-    Param('plant.divergence.max_position_rad', 'double', 'rad',
-          'divergence bound on |q|, |theta|', 'positive', field='max_position_rad'),
-    Param('plant.divergence.max_velocity_rad_s', 'double', 'rad/s',
-          'divergence bound on |qd|, |thd|', 'positive', field='max_velocity_rad_s'),
-    Param('plant.tip_force_n', 'double_array', 'N',
-          'constant force at tool0, world axes (a load without mass); J_tool(q_k)^T F held '
-          'over each period', size=3),
-    Param('plant.disturbance_side', 'string', '-',
-          'link | motor: where the external joint torque tau_ext acts',
-          choices=DISTURBANCE_SIDES),
-    Param('plant.max_disturbance_nm', 'double', 'N m',
-          'largest |tau_ext| a disturbance may ask for; a larger one is rejected', 'positive',
-          field='max_disturbance_nm'),
-    Param('plant.run_record_file', 'string', '-',
-          'write the run record (JSON) here at exit; empty = none'),
-))
-
+PLANT_SCHEMA = Schema(
+    'plant',
+    'plant.',
+    (
+        Param(
+            'plant.control_period_s',
+            'double',
+            's',
+            'control period Ts; tau_m held over it',
+            'positive',
+        ),
+        Param('plant.substeps', 'int', '-', 'integrator sub-steps per control period', 'positive'),
+        Param(
+            'plant.integrator',
+            'string',
+            '-',
+            'rosenbrock_w (L-stable ROS2, spring-damper '
+            'Jacobian; default) | rk4 (classical) | exponential_rk4 (linear part exact, Lawson '
+            'RK4 on the rest)',
+            choices=INTEGRATORS,
+        ),
+        Param(
+            'plant.initial_q_rad',
+            'double_array',
+            'rad',
+            'initial link angles q0; start at rest in equilibrium',
+            size=JOINTS,
+        ),
+        Param(
+            'plant.end_time_s',
+            'double',
+            's',
+            'stop after end_time_s / Ts ticks; 0 = run forever',
+            'nonnegative',
+        ),
+        Param('plant.mode', 'string', '-', 'lockstep | realtime', choices=MODES),
+        Param(
+            'plant.staleness_s',
+            'double',
+            's',
+            'real time: a command older than this -> safe mode',
+            'positive',
+        ),
+        Param(
+            'plant.safe_mode',
+            'string',
+            '-',
+            'brake (zero torque, brake damping) | hold (motor shaft locked)',
+            choices=SAFE_MODES,
+        ),
+        Param(
+            'plant.brake_damping_nms_per_rad',
+            'double_array',
+            'N m s/rad',
+            'motor-side brake damping in safe mode brake',
+            'nonnegative',
+            size=JOINTS,
+        ),
+        Param(
+            'plant.wait_for_subscribers',
+            'int',
+            '-',
+            'before tick 0: matched /joint_states subscriptions',
+            'nonnegative',
+        ),
+        Param(
+            'plant.wait_for_clock_subscribers',
+            'int',
+            '-',
+            'before tick 0: matched /clock subscriptions',
+            'nonnegative',
+        ),
+        Param(
+            'plant.wait_for_publishers',
+            'int',
+            '-',
+            'before tick 0: matched /effort_command publishers',
+            'nonnegative',
+        ),
+        Param('plant.wait_for_start', 'bool', '-', 'before tick 0: wait for /start'),
+        Param(
+            'plant.friction.viscous_nms_per_rad',
+            'double_array',
+            'N m s/rad',
+            'link-side viscous friction B_v',
+            'nonnegative',
+            size=JOINTS,
+        ),
+        Param(
+            'plant.friction.coulomb_nm',
+            'double_array',
+            'N m',
+            'link-side Coulomb friction c',
+            'nonnegative',
+            size=JOINTS,
+        ),
+        Param(
+            'plant.friction.coulomb_velocity_scale_rad_s',
+            'double',
+            'rad/s',
+            'tanh smoothing scale v_s',
+            'positive',
+            field='coulomb_velocity_scale_rad_s',
+        ),
+        Param('plant.payload.mass_kg', 'double', 'kg', 'payload mass at tool0', 'nonnegative'),
+        Param('plant.payload.com_m', 'double_array', 'm', 'payload COM in tool0', size=3),
+        Param(
+            'plant.payload.inertia_diag_kgm2',
+            'double_array',
+            'kg m^2',
+            'payload inertia about its COM, tool0 axes',
+            'nonnegative',
+            size=3,
+        ),
+        Param(
+            'plant.divergence.max_position_rad',
+            'double',
+            'rad',
+            'divergence bound on |q|, |theta|',
+            'positive',
+            field='max_position_rad',
+        ),
+        Param(
+            'plant.divergence.max_velocity_rad_s',
+            'double',
+            'rad/s',
+            'divergence bound on |qd|, |thd|',
+            'positive',
+            field='max_velocity_rad_s',
+        ),
+        Param(
+            'plant.tip_force_n',
+            'double_array',
+            'N',
+            'constant force at tool0, world axes (a load without mass); J_tool(q_k)^T F held '
+            'over each period',
+            size=3,
+        ),
+        Param(
+            'plant.disturbance_side',
+            'string',
+            '-',
+            'link | motor: where the external joint torque tau_ext acts',
+            choices=DISTURBANCE_SIDES,
+        ),
+        Param(
+            'plant.max_disturbance_nm',
+            'double',
+            'N m',
+            'largest |tau_ext| a disturbance may ask for; a larger one is rejected',
+            'positive',
+            field='max_disturbance_nm',
+        ),
+        Param(
+            'plant.run_record_file',
+            'string',
+            '-',
+            'write the run record (JSON) here at exit; empty = none',
+        ),
+    ),
+)
 
 
 def tableau_layout(n: int) -> tuple:
     """Slices ``q, theta, qd, thd``, the index of the constant ``1``, the held-torque slice
     and the width of the integration tableau of an ``n``-joint arm (module docstring)."""
-    return (slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n), slice(3 * n, 4 * n), 4 * n,
-            slice(4 * n + 1, 5 * n + 1), 5 * n + 1)
+    return (
+        slice(0, n),
+        slice(n, 2 * n),
+        slice(2 * n, 3 * n),
+        slice(3 * n, 4 * n),
+        4 * n,
+        slice(4 * n + 1, 5 * n + 1),
+        5 * n + 1,
+    )
 
 
 class PlantConfigError(ParamsError):
@@ -150,8 +266,10 @@ class PlantDivergenceError(RuntimeError):
 
     def __init__(self, time_s: float, joint: str, quantity: str, value: float, bound: float):
         self.time_s, self.joint, self.quantity, self.value = time_s, joint, quantity, value
-        super().__init__(f'plant diverged at t={time_s:.6f} s: {quantity} of {joint} = '
-                         f'{value!r} (bound {bound:g})')
+        super().__init__(
+            f'plant diverged at t={time_s:.6f} s: {quantity} of {joint} = '
+            f'{value!r} (bound {bound:g})'
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,42 +313,55 @@ class PlantConfig:
     def __post_init__(self):
         origin = self.origin
         if not isinstance(self.structure, (StructuralParams, ElasticArm)):
-            raise PlantConfigError(f'{origin}: structure: expected StructuralParams or '
-                                   f'ElasticArm, found {type(self.structure).__name__}')
-        PLANT_SCHEMA.check_fields(self, origin, PlantConfigError,
-                                  len(self.structure.joint_names))
+            raise PlantConfigError(
+                f'{origin}: structure: expected StructuralParams or '
+                f'ElasticArm, found {type(self.structure).__name__}'
+            )
+        PLANT_SCHEMA.check_fields(self, origin, PlantConfigError, len(self.structure.joint_names))
         if self.integrator != 'rk4' and np.any(self.friction_coulomb_nm > 0):
             # Its tanh is far from linear around qd = 0: the remainder would be stiff.
-            raise PlantConfigError(f"{origin}: key 'plant.integrator': {self.integrator} "
-                                   'expected plant.friction.coulomb_nm = 0 (the smoothed '
-                                   'Coulomb term is stiff near qd = 0; use rk4), found '
-                                   f'{self.friction_coulomb_nm}')
+            raise PlantConfigError(
+                f"{origin}: key 'plant.integrator': {self.integrator} "
+                'expected plant.friction.coulomb_nm = 0 (the smoothed '
+                'Coulomb term is stiff near qd = 0; use rk4), found '
+                f'{self.friction_coulomb_nm}'
+            )
         period_ns = self.control_period_s * 1e9
         if abs(period_ns - round(period_ns)) > 1e-6:
-            raise PlantConfigError(f"{origin}: key 'plant.control_period_s': expected a whole "
-                                   f'number of nanoseconds, found {self.control_period_s!r}')
+            raise PlantConfigError(
+                f"{origin}: key 'plant.control_period_s': expected a whole "
+                f'number of nanoseconds, found {self.control_period_s!r}'
+            )
         ticks = self.end_time_s / self.control_period_s
         if abs(ticks - round(ticks)) > 1e-6:
-            raise PlantConfigError(f"{origin}: key 'plant.end_time_s': expected a whole number "
-                                   f'of control periods ({self.control_period_s:g} s), found '
-                                   f'{self.end_time_s!r}')
+            raise PlantConfigError(
+                f"{origin}: key 'plant.end_time_s': expected a whole number "
+                f'of control periods ({self.control_period_s:g} s), found '
+                f'{self.end_time_s!r}'
+            )
         if self.staleness_s < self.control_period_s:
-            raise PlantConfigError(f"{origin}: key 'plant.staleness_s': expected >= the control "
-                                   f'period {self.control_period_s:g} s, found '
-                                   f'{self.staleness_s!r}')
+            raise PlantConfigError(
+                f"{origin}: key 'plant.staleness_s': expected >= the control "
+                f'period {self.control_period_s:g} s, found '
+                f'{self.staleness_s!r}'
+            )
         if not isinstance(self.payload, Payload):
-            raise PlantConfigError(f'{origin}: payload: expected a Payload, found '
-                                   f'{type(self.payload).__name__}')
+            raise PlantConfigError(
+                f'{origin}: payload: expected a Payload, found {type(self.payload).__name__}'
+            )
         if np.max(np.abs(self.initial_q_rad)) >= self.max_position_rad:
-            raise PlantConfigError(f"{origin}: key 'plant.initial_q_rad': expected |q0| below "
-                                   f'plant.divergence.max_position_rad = '
-                                   f'{self.max_position_rad:g}, found {self.initial_q_rad}')
+            raise PlantConfigError(
+                f"{origin}: key 'plant.initial_q_rad': expected |q0| below "
+                f'plant.divergence.max_position_rad = '
+                f'{self.max_position_rad:g}, found {self.initial_q_rad}'
+            )
         spectrum = _spectrum(self)
         spectrum.setflags(write=False)
         object.__setattr__(self, 'spectrum', spectrum)
         try:
-            h = SUBSTEP_CHECKS[self.integrator](self.control_period_s, int(self.substeps),
-                                                spectrum)
+            h = SUBSTEP_CHECKS[self.integrator](
+                self.control_period_s, int(self.substeps), spectrum
+            )
         except SubstepError as exc:
             raise PlantConfigError(f'{origin}: {exc}') from None
         object.__setattr__(self, 'substeps', int(self.substeps))
@@ -266,9 +397,12 @@ class PlantConfig:
         """
         structure = arm_from_params(params, origin)
         values = PLANT_SCHEMA.select(params, origin, PlantConfigError)
-        mass, com, inertia = (PLANT_SCHEMA[f'plant.payload.{n}'].check(
-            values.pop(f'payload_{n}'), origin, PlantConfigError)
-            for n in ('mass_kg', 'com_m', 'inertia_diag_kgm2'))
+        mass, com, inertia = (
+            PLANT_SCHEMA[f'plant.payload.{n}'].check(
+                values.pop(f'payload_{n}'), origin, PlantConfigError
+            )
+            for n in ('mass_kg', 'com_m', 'inertia_diag_kgm2')
+        )
         payload = Payload(mass, tuple(com.tolist()), tuple(inertia.tolist()))
         return cls(structure=structure, payload=payload, origin=origin, **values)
 
@@ -276,8 +410,9 @@ class PlantConfig:
     def from_files(cls, paths: Iterable[str | Path]) -> 'PlantConfig':
         """The configuration a ``plant_node`` started with these params files would use."""
         paths = list(paths)
-        return cls.from_params(read_node_params(paths, NODE_NAME),
-                               ', '.join(str(p) for p in paths))
+        return cls.from_params(
+            read_node_params(paths, NODE_NAME), ', '.join(str(p) for p in paths)
+        )
 
     def replace(self, **changes: Any) -> 'PlantConfig':
         """A copy with some fields changed (validated again)."""
@@ -297,11 +432,15 @@ def _spectrum(config: PlantConfig) -> np.ndarray:
     gravity_stiffness = pin.computeGeneralizedGravityDerivatives(model, data, q0)
     s = config.structure
     return linearised_spectrum(
-        _mass_matrix(model, data, q0), s.stiffness_nm_per_rad, s.damping_nms_per_rad,
-        s.rotor_inertia_kgm2, gravity_stiffness=gravity_stiffness,
+        _mass_matrix(model, data, q0),
+        s.stiffness_nm_per_rad,
+        s.damping_nms_per_rad,
+        s.rotor_inertia_kgm2,
+        gravity_stiffness=gravity_stiffness,
         link_damping=config.friction_viscous_nms_per_rad
         + config.friction_coulomb_nm / config.coulomb_velocity_scale_rad_s,
-        motor_damping=config.brake_damping_nms_per_rad)
+        motor_damping=config.brake_damping_nms_per_rad,
+    )
 
 
 class FlexibleJointPlant:
@@ -322,8 +461,9 @@ class FlexibleJointPlant:
         s = config.structure
         self.joint_names = s.joint_names
         self._n = len(s.joint_names)
-        (self._Q, self._TH, self._QD, self._THD, self._ONE, self._TAU,
-         self._WIDTH) = tableau_layout(self._n)
+        (self._Q, self._TH, self._QD, self._THD, self._ONE, self._TAU, self._WIDTH) = (
+            tableau_layout(self._n)
+        )
         self.model = build_model(s, config.payload)
         self.data = self.model.createData()
         self._K = np.array(s.stiffness_nm_per_rad, dtype=float)
@@ -340,8 +480,9 @@ class FlexibleJointPlant:
         self._has_coulomb = bool(np.any(self._coulomb > 0))
         self._inv_velocity_scale = 1.0 / config.coulomb_velocity_scale_rad_s
         self._A_torque = self._system_matrix(np.zeros(self._n), locked=False)
-        self._A_brake = self._system_matrix(np.array(config.brake_damping_nms_per_rad),
-                                            locked=False)
+        self._A_brake = self._system_matrix(
+            np.array(config.brake_damping_nms_per_rad), locked=False
+        )
         self._A_hold = self._system_matrix(np.zeros(self._n), locked=True)
         # Tableau rows: y, k1..k4; stage-state and final weights of classical RK4.
         self._Y = np.zeros((5, self._WIDTH))
@@ -389,8 +530,13 @@ class FlexibleJointPlant:
         return A
 
     # -- state ------------------------------------------------------------------------
-    def reset(self, q: np.ndarray | None = None, qd: np.ndarray | None = None,
-              theta: np.ndarray | None = None, thetad: np.ndarray | None = None) -> None:
+    def reset(
+        self,
+        q: np.ndarray | None = None,
+        qd: np.ndarray | None = None,
+        theta: np.ndarray | None = None,
+        thetad: np.ndarray | None = None,
+    ) -> None:
         """Back to ``t = 0``: by default at rest in static equilibrium at ``initial_q_rad``,
         ``theta = q + K^-1 G(q)`` (module docstring); any of the four vectors may be given
         instead. Clears the disturbance schedule. The last applied motor torque becomes
@@ -447,7 +593,7 @@ class FlexibleJointPlant:
     @property
     def state(self) -> np.ndarray:
         """``(q, theta, qd, thd)``, shape (4 n,)."""
-        return self._Y[0, :4 * self._n].copy()
+        return self._Y[0, : 4 * self._n].copy()
 
     @property
     def joint_torque(self) -> np.ndarray:
@@ -469,17 +615,22 @@ class FlexibleJointPlant:
     # -- model quantities -------------------------------------------------------------
     def gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """``G(q)`` [N m] of the link side, payload included."""
-        return pin.computeGeneralizedGravity(self.model, self.data,
-                                             np.asarray(q, dtype=float)).copy()
+        return pin.computeGeneralizedGravity(
+            self.model, self.data, np.asarray(q, dtype=float)
+        ).copy()
 
     def tip_force_torque(self, q: np.ndarray) -> np.ndarray:
         """``J_tool(q)^T F`` [N m]: the joint torques of ``plant.tip_force_n`` at ``tool0``
         (zero without a tip force)."""
         if not self._has_tip_force:
             return np.zeros(self._n)
-        jacobian = pin.computeFrameJacobian(self.model, self.data, np.asarray(q, dtype=float),
-                                            self._tool_frame,
-                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        jacobian = pin.computeFrameJacobian(
+            self.model,
+            self.data,
+            np.asarray(q, dtype=float),
+            self._tool_frame,
+            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+        )
         return jacobian[:3].T @ self.config.tip_force_n
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -507,8 +658,13 @@ class FlexibleJointPlant:
         return sum(self.energy_terms().values())
 
     # -- disturbance ------------------------------------------------------------------
-    def set_disturbance(self, joint_index0: int, torque_nm: float, start_s: float | None = None,
-                        duration_s: float = math.inf) -> None:
+    def set_disturbance(
+        self,
+        joint_index0: int,
+        torque_nm: float,
+        start_s: float | None = None,
+        duration_s: float = math.inf,
+    ) -> None:
         """External torque ``torque_nm`` [N m] on joint ``joint_index0`` (0-based) from
         ``start_s`` (default: now) for ``duration_s`` [s] (:mod:`twin_plant.disturbance`).
 
@@ -518,12 +674,16 @@ class FlexibleJointPlant:
             ``|torque_nm|`` above ``plant.max_disturbance_nm``.
         """
         check_disturbance_torque(torque_nm, self.config.max_disturbance_nm)
-        self._schedule.set(joint_index0, float(torque_nm),
-                           self.time_s if start_s is None else float(start_s),
-                           float(duration_s))
+        self._schedule.set(
+            joint_index0,
+            float(torque_nm),
+            self.time_s if start_s is None else float(start_s),
+            float(duration_s),
+        )
 
-    def clear_disturbance(self, at_s: float | None = None,
-                          joint_index0: int | None = None) -> None:
+    def clear_disturbance(
+        self, at_s: float | None = None, joint_index0: int | None = None
+    ) -> None:
         """End the disturbance (all joints, or one) at ``at_s``; default: remove it now."""
         self._schedule.clear(at_s, joint_index0)
 
@@ -679,13 +839,13 @@ class FlexibleJointPlant:
         ``y+ = E y + h/6 (E k1 + 2 E_1/2 (k2 + k3) + k4)``. One ABA per stage.
         """
         model, data, h, n = self.model, self.data, self._h, self._n
-        y = self._Y[0, :self._ONE + 1]
+        y = self._Y[0, : self._ONE + 1]
         TL, L = self._TL, self._L
-        TL[:n] = A[self._TAU, :self._ONE + 1]
+        TL[:n] = A[self._TAU, : self._ONE + 1]
         Minv = pin.computeMinverse(model, data, y[self._Q])  # upper triangle filled
         Minv[self._lower] = Minv.T[self._lower]
         gravity = pin.computeGeneralizedGravity(model, data, y[self._Q])
-        L[:] = A[:self._ONE + 1, :self._ONE + 1]
+        L[:] = A[: self._ONE + 1, : self._ONE + 1]
         np.dot(Minv, TL[:n], out=L[self._QD])
         L[self._QD, self._ONE] -= Minv @ gravity
         TL[n:] = L[self._QD]
@@ -755,15 +915,19 @@ class FlexibleJointPlant:
 
     def _check(self, tick: int) -> None:
         n = self._n
-        y = self._Y[0, :4 * n]
+        y = self._Y[0, : 4 * n]
         if rosenbrock.state_within(y, self._max_position, self._max_velocity):
             return
         names = ('q', 'theta', 'qd', 'thetad')
-        bounds = (self._max_position, self._max_position, self._max_velocity,
-                  self._max_velocity)
+        bounds = (self._max_position, self._max_position, self._max_velocity, self._max_velocity)
         for block in range(4):
-            values = y[n * block:n * block + n]
+            values = y[n * block : n * block + n]
             for i, value in enumerate(values):
                 if not np.isfinite(value) or abs(value) > bounds[block]:
-                    raise PlantDivergenceError(tick * self._period_s, self.joint_names[i],
-                                               names[block], float(value), bounds[block])
+                    raise PlantDivergenceError(
+                        tick * self._period_s,
+                        self.joint_names[i],
+                        names[block],
+                        float(value),
+                        bounds[block],
+                    )

@@ -91,8 +91,7 @@ class PlantNode(Node):
         self.config = PlantConfig.from_params({**structure.to_params(), **values}, origin)
         self.plant = FlexibleJointPlant(self.config)
         c = self.config
-        self.protocol = TickProtocol(c.period_ns, c.n_ticks, c.mode,
-                                     round(c.staleness_s * 1e9))
+        self.protocol = TickProtocol(c.period_ns, c.n_ticks, c.mode, round(c.staleness_s * 1e9))
         self.done = Future()  # result: an exit code, when the node must stop
         self._parser = CommandParser(self.plant.joint_names)
         self._start_requested = not c.wait_for_start
@@ -100,14 +99,18 @@ class PlantNode(Node):
         self._command = self.plant.equilibrium_torque.copy()
         self._command_stamp_ns = 0
         self._clock_pub = self.create_publisher(Clock, '/clock', topic_qos('/clock'))
-        self._joint_pub = self.create_publisher(JointState, '/joint_states',
-                                                topic_qos('/joint_states'))
-        self._motor_pub = self.create_publisher(JointState, '/motor_states',
-                                                topic_qos('/motor_states'))
-        self._disturbance_pub = self.create_publisher(JointState, '/disturbance',
-                                                      topic_qos('/disturbance'))
+        self._joint_pub = self.create_publisher(
+            JointState, '/joint_states', topic_qos('/joint_states')
+        )
+        self._motor_pub = self.create_publisher(
+            JointState, '/motor_states', topic_qos('/motor_states')
+        )
+        self._disturbance_pub = self.create_publisher(
+            JointState, '/disturbance', topic_qos('/disturbance')
+        )
         self.command_subscription = self.create_subscription(
-            JointState, '/effort_command', self._on_command, topic_qos('/effort_command'))
+            JointState, '/effort_command', self._on_command, topic_qos('/effort_command')
+        )
         # Lockstep: the command subscription is taken by the hot loop (run_node); real time
         # keeps the executor, whose tick timer must run every period.
         self.hot_subscriptions = [self.command_subscription] if c.mode == 'lockstep' else []
@@ -116,7 +119,10 @@ class PlantNode(Node):
         names = list(self.plant.joint_names)
         self._clock_msg = Clock()
         self._joint_msg, self._motor_msg, self._disturbance_msg = (
-            JointState(name=names), JointState(name=names), JointState(name=names))
+            JointState(name=names),
+            JointState(name=names),
+            JointState(name=names),
+        )
         self._ready_timer = self.create_timer(_READY_POLL_S, self._on_ready_poll)
         self._tick_timer = None
         self.get_logger().info(
@@ -124,19 +130,24 @@ class PlantNode(Node):
             f'sub-steps (h = {c.substep_s * 1e6:.4g} us), '
             f'{f"{c.n_ticks} ticks" if c.n_ticks else "no end time"}, safe mode '
             f'{c.safe_mode}, payload {c.payload.mass_kg:g} kg, parameter set '
-            f'{c.structure.parameter_set!r}')
+            f'{c.structure.parameter_set!r}'
+        )
 
     # -- start-up ---------------------------------------------------------------------
     def _ready(self) -> bool:
         c = self.config
-        if self._joint_pub.get_subscription_count() < c.wait_for_subscribers \
-                or self._clock_pub.get_subscription_count() < c.wait_for_clock_subscribers \
-                or self.command_subscription.get_publisher_count() < c.wait_for_publishers:
+        if (
+            self._joint_pub.get_subscription_count() < c.wait_for_subscribers
+            or self._clock_pub.get_subscription_count() < c.wait_for_clock_subscribers
+            or self.command_subscription.get_publisher_count() < c.wait_for_publishers
+        ):
             self._minimums_met_at = None
             return False
-        unmatched = [pub.topic_name for pub in (self._clock_pub, self._joint_pub,
-                                                self._motor_pub, self._disturbance_pub)
-                     if pub.get_subscription_count() < self.count_subscribers(pub.topic_name)]
+        unmatched = [
+            pub.topic_name
+            for pub in (self._clock_pub, self._joint_pub, self._motor_pub, self._disturbance_pub)
+            if pub.get_subscription_count() < self.count_subscribers(pub.topic_name)
+        ]
         if not unmatched:
             return True
         now = time.monotonic()
@@ -145,9 +156,11 @@ class PlantNode(Node):
         if now - self._minimums_met_at < _GRAPH_GRACE_S:
             return False
         # A subscription that never matches has an incompatible QoS; do not wait forever.
-        self.get_logger().warning(f'starting although subscriptions of {", ".join(unmatched)} '
-                                  f'are still unmatched after {_GRAPH_GRACE_S:g} s '
-                                  '(incompatible QoS?)')
+        self.get_logger().warning(
+            f'starting although subscriptions of {", ".join(unmatched)} '
+            f'are still unmatched after {_GRAPH_GRACE_S:g} s '
+            '(incompatible QoS?)'
+        )
         return True
 
     def _foreign_clock(self) -> str | None:
@@ -156,9 +169,11 @@ class PlantNode(Node):
         publishers = self.get_publishers_info_by_topic('/clock')
         if len(publishers) <= 1:  # this plant's own
             return None
-        return (f'ROS domain {self.context.get_domain_id()}: /clock has {len(publishers) - 1} '
-                'other publisher(s) (another plant or a replay runs in this domain); '
-                'refusing to start')
+        return (
+            f'ROS domain {self.context.get_domain_id()}: /clock has {len(publishers) - 1} '
+            'other publisher(s) (another plant or a replay runs in this domain); '
+            'refusing to start'
+        )
 
     def _on_ready_poll(self) -> None:
         if not (self._start_requested and self._ready()):
@@ -173,15 +188,18 @@ class PlantNode(Node):
         self.get_logger().info('subscribers matched: publishing tick 0')
         self._publish_tick()
         if self.config.mode == 'realtime':
-            self._tick_timer = self.create_timer(self.config.control_period_s,
-                                                 self._on_realtime_tick)
+            self._tick_timer = self.create_timer(
+                self.config.control_period_s, self._on_realtime_tick
+            )
 
     def _on_start(self, _request, response):
         self._start_requested = True
         response.success = True
-        response.message = (f'running, tick {self.protocol.published - 1}'
-                            if self.protocol.started else
-                            'starting: tick 0 once the subscribers are matched')
+        response.message = (
+            f'running, tick {self.protocol.published - 1}'
+            if self.protocol.started
+            else 'starting: tick 0 once the subscribers are matched'
+        )
         return response
 
     # -- ticks ------------------------------------------------------------------------
@@ -192,13 +210,19 @@ class PlantNode(Node):
         self._clock_pub.publish(self._clock_msg)
         msg = self._joint_msg
         msg.header.stamp = stamp
-        msg.position, msg.velocity, msg.effort = (plant.q.tolist(), plant.qd.tolist(),
-                                                  plant.joint_torque.tolist())
+        msg.position, msg.velocity, msg.effort = (
+            plant.q.tolist(),
+            plant.qd.tolist(),
+            plant.joint_torque.tolist(),
+        )
         self._joint_pub.publish(msg)
         msg = self._motor_msg
         msg.header.stamp = stamp
-        msg.position, msg.velocity, msg.effort = (plant.theta.tolist(), plant.thetad.tolist(),
-                                                  plant.tau_motor.tolist())
+        msg.position, msg.velocity, msg.effort = (
+            plant.theta.tolist(),
+            plant.thetad.tolist(),
+            plant.tau_motor.tolist(),
+        )
         self._motor_pub.publish(msg)
         msg = self._disturbance_msg
         msg.header.stamp = stamp
@@ -216,13 +240,13 @@ class PlantNode(Node):
                 self.plant.step(tau)
         except PlantDivergenceError as exc:
             self.get_logger().error(str(exc))
-            protocol.diverged(Divergence(exc.time_s, exc.joint, exc.quantity, exc.value,
-                                         str(exc)))
+            protocol.diverged(Divergence(exc.time_s, exc.joint, exc.quantity, exc.value, str(exc)))
             self._stop(EXIT_DIVERGED)
             return
         if protocol.run_complete():
-            self.get_logger().info(f'run complete: {protocol.n_ticks} ticks, '
-                                   f'{protocol.rejected} commands rejected')
+            self.get_logger().info(
+                f'run complete: {protocol.n_ticks} ticks, {protocol.rejected} commands rejected'
+            )
             self._stop(None)
             return
         self._publish_tick()
@@ -245,15 +269,21 @@ class PlantNode(Node):
             problem = str(exc)
         if problem is not None:
             if protocol.reject(problem):
-                keep = ('still waiting for a valid one' if protocol.mode == 'lockstep' else
-                        'keeping the last valid one')
-                self.get_logger().warning(f'rejected /effort_command: {problem} ({keep}; '
-                                          'further rejections are counted)')
+                keep = (
+                    'still waiting for a valid one'
+                    if protocol.mode == 'lockstep'
+                    else 'keeping the last valid one'
+                )
+                self.get_logger().warning(
+                    f'rejected /effort_command: {problem} ({keep}; further rejections are counted)'
+                )
             return
         ended = protocol.accept()
         if ended:
-            self.get_logger().info(f'valid /effort_command again after {ended} rejected '
-                                   f'({protocol.rejected} in total)')
+            self.get_logger().info(
+                f'valid /effort_command again after {ended} rejected '
+                f'({protocol.rejected} in total)'
+            )
         if protocol.mode == 'lockstep':
             self._advance(tau)
         else:
@@ -266,10 +296,12 @@ class PlantNode(Node):
         if change == 'enter':
             self.get_logger().warning(
                 f'no command newer than {self.config.staleness_s:g} s at '
-                f't={self.plant.time_s:.3f} s: safe mode {self.config.safe_mode}')
+                f't={self.plant.time_s:.3f} s: safe mode {self.config.safe_mode}'
+            )
         elif change == 'leave':
-            self.get_logger().info(f'fresh command at t={self.plant.time_s:.3f} s: leaving '
-                                   'the safe mode')
+            self.get_logger().info(
+                f'fresh command at t={self.plant.time_s:.3f} s: leaving the safe mode'
+            )
         self._advance(None if safe else self._command)
 
     # -- disturbance ------------------------------------------------------------------
@@ -281,14 +313,16 @@ class PlantNode(Node):
                 if p.name in values:
                     raise DisturbanceRequestError(f'parameter {p.name!r} given twice')
                 values[p.name] = parameter_value_to_python(p.value)
-            r = parse_disturbance_request(values, now_s, len(self.plant.joint_names),
-                                          self.config.max_disturbance_nm)
+            r = parse_disturbance_request(
+                values, now_s, len(self.plant.joint_names), self.config.max_disturbance_nm
+            )
             if r.clear:
                 self.plant.clear_disturbance(at_s=r.start_s, joint_index0=r.joint_index)
             else:
                 self.plant.set_disturbance(r.joint_index, r.torque_nm, r.start_s, r.duration_s)
-            result = SetParametersResult(successful=True,
-                                         reason=r.describe(self.plant.joint_names))
+            result = SetParametersResult(
+                successful=True, reason=r.describe(self.plant.joint_names)
+            )
             self.get_logger().info(f'/set_disturbance {result.reason}')
         except DisturbanceRequestError as exc:
             result = SetParametersResult(successful=False, reason=f'rejected: {exc}')
@@ -300,8 +334,7 @@ class PlantNode(Node):
         """The last line, and the run record when ``plant.run_record_file`` is set."""
         print(self.protocol.summary(), file=sys.stderr, flush=True)
         if self.config.run_record_file:
-            write_json_atomic(Path(self.config.run_record_file), self.protocol.record(),
-                              indent=2)
+            write_json_atomic(Path(self.config.run_record_file), self.protocol.record(), indent=2)
 
 
 def main(args=None):

@@ -10,22 +10,38 @@ from twin_analysis.robot_args import add_robot_arguments, robot_from_args
 
 
 def add_parser(subparsers) -> None:
-    bench = subparsers.add_parser('bench', help='real-time factors of the plant (and MuJoCo), '
-                                  'the in-process loop and the node graph; DDS latency; FE')
+    bench = subparsers.add_parser(
+        'bench',
+        help='real-time factors of the plant (and MuJoCo), '
+        'the in-process loop and the node graph; DDS latency; FE',
+    )
     bench.add_argument('--quick', action='store_true', help='short runs (smoke test)')
-    bench.add_argument('--json', type=Path, default=None, metavar='FILE',
-                       help='also write the table as JSON')
-    bench.add_argument('--fe-only', action='store_true',
-                       help='only the FE modal benchmark (the parametric arm, mesh to '
-                       'frequencies)')
-    bench.add_argument('--fe-elements', type=_counts, default=None, metavar='N[,N...]',
-                       help='FE element counts, clamped base, 6 modes (default 12000,50000,'
-                       '100000; --quick 2000,3000)')
-    bench.add_argument('--fe-free', type=_counts, default=None, metavar='N[,N...]',
-                       help='FE element counts, free-free, 10 modes (default 100000; --quick '
-                       '2000)')
-    bench.add_argument('--fe-solver', default='auto', choices=CHOICES,
-                       help='FE solver backend (default auto)')
+    bench.add_argument(
+        '--json', type=Path, default=None, metavar='FILE', help='also write the table as JSON'
+    )
+    bench.add_argument(
+        '--fe-only',
+        action='store_true',
+        help='only the FE modal benchmark (the parametric arm, mesh to frequencies)',
+    )
+    bench.add_argument(
+        '--fe-elements',
+        type=_counts,
+        default=None,
+        metavar='N[,N...]',
+        help='FE element counts, clamped base, 6 modes (default 12000,50000,'
+        '100000; --quick 2000,3000)',
+    )
+    bench.add_argument(
+        '--fe-free',
+        type=_counts,
+        default=None,
+        metavar='N[,N...]',
+        help='FE element counts, free-free, 10 modes (default 100000; --quick 2000)',
+    )
+    bench.add_argument(
+        '--fe-solver', default='auto', choices=CHOICES, help='FE solver backend (default auto)'
+    )
     add_robot_arguments(bench)
     bench.set_defaults(func=_bench)
 
@@ -36,8 +52,9 @@ def _counts(text: str) -> tuple[int, ...]:
     except ValueError:
         counts = ()
     if not counts or any(c < 100 for c in counts):
-        raise argparse.ArgumentTypeError(f'expected element counts >= 100 separated by '
-                                         f'commas, found {text!r}')
+        raise argparse.ArgumentTypeError(
+            f'expected element counts >= 100 separated by commas, found {text!r}'
+        )
     return counts
 
 
@@ -55,12 +72,17 @@ def _robot_bench(args, robot) -> int:
     files = param_files(None, 'no_load', (), robot)
     # The graph first: a launcher started in this process after the in-process runs
     # stalled at tick 1 here (not understood yet; the full table runs it the same way).
-    rows = {'graph': bench_graph(p['graph_s'], record=False, param_files=files),
-            'plant': bench_plant_layer(p['plant_s'], files, repeats=1),
-            'inprocess': bench_inprocess(p['inprocess_s'], files, repeats=1)}
-    result = {'robot': robot[1].robot, 'joints': robot[1].n_joints,
-              'load_average': os.getloadavg()[0],
-              **{f'{name}_rtf': row['rtf'] for name, row in rows.items()}}
+    rows = {
+        'graph': bench_graph(p['graph_s'], record=False, param_files=files),
+        'plant': bench_plant_layer(p['plant_s'], files, repeats=1),
+        'inprocess': bench_inprocess(p['inprocess_s'], files, repeats=1),
+    }
+    result = {
+        'robot': robot[1].robot,
+        'joints': robot[1].n_joints,
+        'load_average': os.getloadavg()[0],
+        **{f'{name}_rtf': row['rtf'] for name, row in rows.items()},
+    }
     print(json.dumps(result, indent=1))
     if args.json is not None:
         from twin_common.atomic_files import write_json_atomic
@@ -102,17 +124,23 @@ def _bench(args) -> int:
     else:
         result = run_bench(args.quick, say=say, params=p, fe_solver=args.fe_solver)
         table = format_table(result)
-    flags = [('--quick', args.quick), ('--fe-only', args.fe_only),
-             (f'--fe-elements {",".join(map(str, p["fe_targets"]))}', args.fe_elements),
-             (f'--fe-free {",".join(map(str, p["fe_free_targets"]))}', args.fe_free),
-             (f'--fe-solver {args.fe_solver}', args.fe_solver != 'auto'),
-             (f'--json {args.json}', args.json)]
+    flags = [
+        ('--quick', args.quick),
+        ('--fe-only', args.fe_only),
+        (f'--fe-elements {",".join(map(str, p["fe_targets"]))}', args.fe_elements),
+        (f'--fe-free {",".join(map(str, p["fe_free_targets"]))}', args.fe_free),
+        (f'--fe-solver {args.fe_solver}', args.fe_solver != 'auto'),
+        (f'--json {args.json}', args.json),
+    ]
     result['command'] = ' '.join(['twin bench'] + [flag for flag, given in flags if given])
     print(table)
     if args.json is not None:
         write_json(result, args.json)
     if result.get('errors'):
-        print(f'twin bench: {len(result["errors"])} measurement(s) below their resolution '
-              '(see ERROR lines); no figure was reported for them', file=sys.stderr)
+        print(
+            f'twin bench: {len(result["errors"])} measurement(s) below their resolution '
+            '(see ERROR lines); no figure was reported for them',
+            file=sys.stderr,
+        )
         return 1
     return 0

@@ -10,15 +10,20 @@ from twin_description.structure import StructuralParams, parameter_set_file
 
 def add_parser(subparsers) -> None:
     urdf = subparsers.add_parser('urdf', help='write the URDF generated from a params file')
-    urdf.add_argument('--params', default=None,
-                      help='structural params file (default: paper_as_printed)')
+    urdf.add_argument(
+        '--params', default=None, help='structural params file (default: paper_as_printed)'
+    )
     urdf.add_argument('--out', type=Path, default=None, help='output file (default: stdout)')
     urdf.set_defaults(func=_urdf)
     show = subparsers.add_parser('params', help='validate a params file and summarise the arm')
-    show.add_argument('--params', default=None,
-                      help='structural params file (default: paper_as_printed)')
-    show.add_argument('--schema', action='store_true',
-                      help='print the parameter tables of every core (docs/PARAMETERS.md)')
+    show.add_argument(
+        '--params', default=None, help='structural params file (default: paper_as_printed)'
+    )
+    show.add_argument(
+        '--schema',
+        action='store_true',
+        help='print the parameter tables of every core (docs/PARAMETERS.md)',
+    )
     show.set_defaults(func=_show)
 
 
@@ -47,12 +52,23 @@ def parameter_tables() -> str:
     from twin_description.structure import FE_INPUT_SCHEMA, STRUCTURE_SCHEMA
     from twin_plant.plant import PLANT_SCHEMA
 
-    parts = ['# Parameters of the twin', '',
-             'Written by `twin params --schema` from the schemas of the cores '
-             '(`twin_common.schema`); do not edit by hand. Defaults: the package params '
-             'files (`config/*.yaml`). A name a node does not declare is an error (exit 2).', '']
-    for schema in (STRUCTURE_SCHEMA, FE_INPUT_SCHEMA, ROBOT_SCHEMA, PLANT_SCHEMA,
-                   CONTROLLER_SCHEMA, REFERENCE_SCHEMA, JOINT_NAMES_SCHEMA):
+    parts = [
+        '# Parameters of the twin',
+        '',
+        'Written by `twin params --schema` from the schemas of the cores '
+        '(`twin_common.schema`); do not edit by hand. Defaults: the package params '
+        'files (`config/*.yaml`). A name a node does not declare is an error (exit 2).',
+        '',
+    ]
+    for schema in (
+        STRUCTURE_SCHEMA,
+        FE_INPUT_SCHEMA,
+        ROBOT_SCHEMA,
+        PLANT_SCHEMA,
+        CONTROLLER_SCHEMA,
+        REFERENCE_SCHEMA,
+        JOINT_NAMES_SCHEMA,
+    ):
         parts.append(schema.markdown())
     return '\n'.join(parts)
 

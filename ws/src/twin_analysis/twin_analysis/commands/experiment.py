@@ -21,35 +21,65 @@ def _names(text: str) -> list[str]:
 
 def add_parser(subparsers) -> None:
     experiment = subparsers.add_parser(
-        'experiment', help="the paper's experiments through the node graph: bags, metrics, "
-        'figures, report')
+        'experiment',
+        help="the paper's experiments through the node graph: bags, metrics, figures, report",
+    )
     experiment.add_argument('name', choices=('paper',), help='the experiment (paper: Sec. 4)')
-    experiment.add_argument('--out', type=Path, required=True, metavar='DIR',
-                            help='output directory (report.md, metrics.json, figures/, bags/)')
-    experiment.add_argument('--duration', type=float, default=5.0, metavar='S',
-                            help='sim seconds per run (default 5)')
-    experiment.add_argument('--scenarios', type=_names, default=list(SCENARIOS),
-                            metavar='LIST',
-                            help=f'comma-separated (default {",".join(SCENARIOS)})')
-    experiment.add_argument('--sets', type=_names, default=list(SETS), metavar='LIST',
-                            help=f'parameter sets, comma-separated (default {",".join(SETS)})')
-    experiment.add_argument('--controllers', type=_names, default=list(CONTROLLERS),
-                            metavar='LIST', help='comma-separated (default '
-                            f'{",".join(CONTROLLERS)})')
-    experiment.add_argument('--force', action='store_true',
-                            help='replace existing runs in DIR/bags')
+    experiment.add_argument(
+        '--out',
+        type=Path,
+        required=True,
+        metavar='DIR',
+        help='output directory (report.md, metrics.json, figures/, bags/)',
+    )
+    experiment.add_argument(
+        '--duration', type=float, default=5.0, metavar='S', help='sim seconds per run (default 5)'
+    )
+    experiment.add_argument(
+        '--scenarios',
+        type=_names,
+        default=list(SCENARIOS),
+        metavar='LIST',
+        help=f'comma-separated (default {",".join(SCENARIOS)})',
+    )
+    experiment.add_argument(
+        '--sets',
+        type=_names,
+        default=list(SETS),
+        metavar='LIST',
+        help=f'parameter sets, comma-separated (default {",".join(SETS)})',
+    )
+    experiment.add_argument(
+        '--controllers',
+        type=_names,
+        default=list(CONTROLLERS),
+        metavar='LIST',
+        help=f'comma-separated (default {",".join(CONTROLLERS)})',
+    )
+    experiment.add_argument(
+        '--force', action='store_true', help='replace existing runs in DIR/bags'
+    )
     experiment.set_defaults(func=_experiment)
 
-    analyze = subparsers.add_parser('analyze', help='metrics, figures and a report of recorded '
-                                    'bags (twin launch --record or twin experiment)')
+    analyze = subparsers.add_parser(
+        'analyze',
+        help='metrics, figures and a report of recorded '
+        'bags (twin launch --record or twin experiment)',
+    )
     analyze.add_argument('bags', type=Path, nargs='+', metavar='BAG')
-    analyze.add_argument('--out', type=Path, required=True, metavar='DIR',
-                         help='output directory (report.md, metrics.json, figures/)')
+    analyze.add_argument(
+        '--out',
+        type=Path,
+        required=True,
+        metavar='DIR',
+        help='output directory (report.md, metrics.json, figures/)',
+    )
     analyze.set_defaults(func=_analyze)
 
 
-def write_analysis(bags: list[Path], out: Path, command: str, wall_s: float | None = None,
-                   notes: list[str] = ()) -> dict:
+def write_analysis(
+    bags: list[Path], out: Path, command: str, wall_s: float | None = None, notes: list[str] = ()
+) -> dict:
     """Load the bags, write DIR/metrics.json, DIR/figures/*.png and DIR/report.md."""
     from twin_analysis.analysis import analyze_runs, load_run
     from twin_analysis.figures import experiment_figures
@@ -62,14 +92,19 @@ def write_analysis(bags: list[Path], out: Path, command: str, wall_s: float | No
     analysis = analyze_runs(runs)
     out.mkdir(parents=True, exist_ok=True)
     versions = software_versions()
-    (out / 'metrics.json').write_text(json.dumps(
-        {'command': command, 'software': versions, **analysis}, indent=1) + '\n')
+    (out / 'metrics.json').write_text(
+        json.dumps({'command': command, 'software': versions, **analysis}, indent=1) + '\n'
+    )
     figures = experiment_figures(runs, out / 'figures')
-    text = build_report(analysis, figures, out, versions=versions, command=command,
-                        wall_s=wall_s, notes=notes)
+    text = build_report(
+        analysis, figures, out, versions=versions, command=command, wall_s=wall_s, notes=notes
+    )
     (out / 'report.md').write_text(text)
-    print(f'wrote {out / "report.md"}, {out / "metrics.json"} and {len(figures)} figures in '
-          f'{out / "figures"}', file=sys.stderr)
+    print(
+        f'wrote {out / "report.md"}, {out / "metrics.json"} and {len(figures)} figures in '
+        f'{out / "figures"}',
+        file=sys.stderr,
+    )
     return analysis
 
 
@@ -94,43 +129,64 @@ def _experiment(args: argparse.Namespace) -> int:
     started = time.monotonic()
     missing = [s for s in args.sets if s in SETS and not _shipped(s)]
     for name in missing:
-        print(f'[twin experiment] parameter set {name}: its params file is not shipped; '
-              f'its runs are skipped', file=sys.stderr)
+        print(
+            f'[twin experiment] parameter set {name}: its params file is not shipped; '
+            f'its runs are skipped',
+            file=sys.stderr,
+        )
     sets = [s for s in args.sets if s not in missing]
     runs = plan_runs(args.scenarios, sets, args.controllers)
     records = run_experiment(args.out, runs, args.duration, args.force)
     bags = [run_dir(args.out, spec) / 'bag' for spec in runs]
     unrecorded = [r for r, bag in zip(records, bags, strict=True) if not bag.exists()]
     bags = [bag for bag in bags if bag.exists()]
-    notes = [f'{r["run"]}: {r["status"]}' + (f' at t = {r["diverged_at_s"]:.3f} s'
-                                             if 'diverged_at_s' in r else '')
-             + (f' ({r["message"]})' if r.get('message') else '')
-             for r in records if r['status'] != 'complete' and r not in unrecorded]
-    notes += [f'{r["run"]}: first attempt failed ({r["first_attempt"]}); the run was repeated '
-              f'once, the second attempt is the one reported ({r["status"]})'
-              for r in records if r.get('first_attempt') and r not in unrecorded]
+    notes = [
+        f'{r["run"]}: {r["status"]}'
+        + (f' at t = {r["diverged_at_s"]:.3f} s' if 'diverged_at_s' in r else '')
+        + (f' ({r["message"]})' if r.get('message') else '')
+        for r in records
+        if r['status'] != 'complete' and r not in unrecorded
+    ]
+    notes += [
+        f'{r["run"]}: first attempt failed ({r["first_attempt"]}); the run was repeated '
+        f'once, the second attempt is the one reported ({r["status"]})'
+        for r in records
+        if r.get('first_attempt') and r not in unrecorded
+    ]
     causes: dict[str, tuple[str, list[str]]] = {}
     for r in unrecorded:  # one note per cause (the end of the error text), e.g. a bad file
         cause = re.sub(r'\[\d+\.\d+\] ', '', r.get('message', ''))
         causes.setdefault(cause[-150:], (cause, []))[1].append(r['run'])
     for cause, names in causes.values():
-        notes.append(f'{len(names)} run(s) recorded no bag, the graph did not start (twice): '
-                     f'{cause}. Runs: {", ".join(names)}; logs in '
-                     f'{args.out / "bags" / names[0] / "bag.logs"} and alike')
-    notes += [f'parameter set {name}: not run, its params file is not shipped'
-              for name in missing]
+        notes.append(
+            f'{len(names)} run(s) recorded no bag, the graph did not start (twice): '
+            f'{cause}. Runs: {", ".join(names)}; logs in '
+            f'{args.out / "bags" / names[0] / "bag.logs"} and alike'
+        )
+    notes += [f'parameter set {name}: not run, its params file is not shipped' for name in missing]
     if not bags:
-        raise ValueError(f'{args.out}: expected at least one recorded run, found none '
-                         f'(see the logs under {args.out / "bags"})')
+        raise ValueError(
+            f'{args.out}: expected at least one recorded run, found none '
+            f'(see the logs under {args.out / "bags"})'
+        )
     write_analysis(bags, args.out, _command_line(), None, notes)
     wall = time.monotonic() - started
     # the report states the whole wall time, graph runs and analysis
-    text = (args.out / 'report.md').read_text().replace(
-        f'Produced by `{_command_line()}`.', f'Produced by `{_command_line()}` in {wall:.0f} s '
-        f'wall time ({len(runs)} runs).', 1)
+    text = (
+        (args.out / 'report.md')
+        .read_text()
+        .replace(
+            f'Produced by `{_command_line()}`.',
+            f'Produced by `{_command_line()}` in {wall:.0f} s wall time ({len(runs)} runs).',
+            1,
+        )
+    )
     (args.out / 'report.md').write_text(text)
-    print(f'[twin experiment] {len(runs)} runs, {sum(r["status"] == "complete" for r in records)}'
-          f' complete, in {wall:.0f} s wall; report {args.out / "report.md"}', file=sys.stderr)
+    print(
+        f'[twin experiment] {len(runs)} runs, {sum(r["status"] == "complete" for r in records)}'
+        f' complete, in {wall:.0f} s wall; report {args.out / "report.md"}',
+        file=sys.stderr,
+    )
     return 0
 
 

@@ -29,9 +29,14 @@ def add_parser(subparsers) -> None:
         '--params', default=None, help='--write-layout: structural params file or set name'
     )
     add_robot_arguments(fox)
-    fox.add_argument('--domain', type=int, default=None, metavar='ID',
-                     help="the running graph's ROS domain (default: ROS_DOMAIN_ID if set, else "
-                     'the only graph twin launch runs on this machine)')
+    fox.add_argument(
+        '--domain',
+        type=int,
+        default=None,
+        metavar='ID',
+        help="the running graph's ROS domain (default: ROS_DOMAIN_ID if set, else "
+        'the only graph twin launch runs on this machine)',
+    )
     fox.set_defaults(func=_foxglove)
 
 
@@ -44,8 +49,9 @@ def _write_layout(args) -> int:
     from twin_analysis.foxglove_layout import layout_dict
 
     robot = robot_from_args(args)
-    tree = TfTree(robot[1].urdf if robot is not None else urdf_from_structure(
-        load_structure(args.params)))
+    tree = TfTree(
+        robot[1].urdf if robot is not None else urdf_from_structure(load_structure(args.params))
+    )
     write_json_atomic(
         args.write_layout, layout_dict(list(tree.joint_names), tree.root_link), indent=2
     )

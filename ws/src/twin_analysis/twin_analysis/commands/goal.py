@@ -12,19 +12,47 @@ STATUS_TOPIC = '/reference_node/goal_status'
 
 
 def add_parser(subparsers) -> None:
-    goal = subparsers.add_parser('goal', help='move the running reference to joint positions '
-                                 '(quintic from its current state, limits checked)')
-    goal.add_argument('positions', type=float, nargs='+', metavar='Q',
-                      help="target joint positions [rad], one per joint in the arm's order")
-    goal.add_argument('--time', type=float, required=True, metavar='T',
-                      help='time from now to reach them [s] (sim time)')
-    goal.add_argument('--joints', nargs='+', default=None, metavar='NAME',
-                      help="joint names (default: the graph's /robot_description order)")
-    goal.add_argument('--timeout', type=float, default=20.0, metavar='S',
-                      help='wall seconds to wait for the reference node [s]')
-    goal.add_argument('--domain', type=int, default=None, metavar='ID',
-                      help="the running graph's ROS domain (default: ROS_DOMAIN_ID if set, "
-                      'else the only graph twin launch runs on this machine)')
+    goal = subparsers.add_parser(
+        'goal',
+        help='move the running reference to joint positions '
+        '(quintic from its current state, limits checked)',
+    )
+    goal.add_argument(
+        'positions',
+        type=float,
+        nargs='+',
+        metavar='Q',
+        help="target joint positions [rad], one per joint in the arm's order",
+    )
+    goal.add_argument(
+        '--time',
+        type=float,
+        required=True,
+        metavar='T',
+        help='time from now to reach them [s] (sim time)',
+    )
+    goal.add_argument(
+        '--joints',
+        nargs='+',
+        default=None,
+        metavar='NAME',
+        help="joint names (default: the graph's /robot_description order)",
+    )
+    goal.add_argument(
+        '--timeout',
+        type=float,
+        default=20.0,
+        metavar='S',
+        help='wall seconds to wait for the reference node [s]',
+    )
+    goal.add_argument(
+        '--domain',
+        type=int,
+        default=None,
+        metavar='ID',
+        help="the running graph's ROS domain (default: ROS_DOMAIN_ID if set, "
+        'else the only graph twin launch runs on this machine)',
+    )
     goal.set_defaults(func=_goal)
 
 
@@ -34,14 +62,19 @@ def _joint_names(node, executor, timeout_s: float) -> list[str]:
     from twin_description.tf_tree import TfTree
 
     urdf = []
-    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    qos = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     node.create_subscription(String, '/robot_description', lambda m: urdf.append(m.data), qos)
     deadline = time.monotonic() + timeout_s
     while not urdf:
         if time.monotonic() > deadline:
-            raise TimeoutError(f'no /robot_description within {timeout_s:g} s (is a graph '
-                               'running on this ROS_DOMAIN_ID?)')
+            raise TimeoutError(
+                f'no /robot_description within {timeout_s:g} s (is a graph '
+                'running on this ROS_DOMAIN_ID?)'
+            )
         executor.spin_once(timeout_sec=0.1)
     return list(TfTree(urdf[0]).joint_names)
 
@@ -73,24 +106,34 @@ def _goal(args) -> int:
             print(f'twin goal: error: {exc}', file=sys.stderr)
             return 1
         if len(names) != len(args.positions):
-            raise ValueError(f'positions: expected {len(names)} values (joints {names}), '
-                             f'found {len(args.positions)}')
+            raise ValueError(
+                f'positions: expected {len(names)} values (joints {names}), '
+                f'found {len(args.positions)}'
+            )
         answers = []
-        node.create_subscription(String, STATUS_TOPIC, lambda m: answers.append(m.data),
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        publisher = node.create_publisher(JointTrajectory, GOAL_TOPIC, QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        node.create_subscription(
+            String,
+            STATUS_TOPIC,
+            lambda m: answers.append(m.data),
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+        )
+        publisher = node.create_publisher(
+            JointTrajectory,
+            GOAL_TOPIC,
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+        )
         deadline = time.monotonic() + args.timeout
-        while publisher.get_subscription_count() < 1 or node.count_publishers(
-                STATUS_TOPIC) < 1:
+        while publisher.get_subscription_count() < 1 or node.count_publishers(STATUS_TOPIC) < 1:
             if time.monotonic() > deadline:
                 print(f'twin goal: error: no reference node on {GOAL_TOPIC}', file=sys.stderr)
                 return 1
             executor.spin_once(timeout_sec=0.05)
         sec = int(args.time)
         point = JointTrajectoryPoint(positions=list(args.positions))
-        point.time_from_start.sec, point.time_from_start.nanosec = sec, round(
-            (args.time - sec) * 1e9)
+        point.time_from_start.sec, point.time_from_start.nanosec = (
+            sec,
+            round((args.time - sec) * 1e9),
+        )
         publisher.publish(JointTrajectory(joint_names=list(names), points=[point]))
         while not answers:
             if time.monotonic() > deadline:

@@ -16,36 +16,84 @@ STORAGES = ('mcap', 'sqlite3')
 
 
 def add_parser(subparsers) -> None:
-    launch = subparsers.add_parser('launch', help='run the lockstep node graph (plant, '
-                                   'reference, controller, recorder) as separate processes')
-    launch.add_argument('--params', default=None, help='structural params file or set name '
-                        '(paper_as_printed | paper_self_consistent; default paper_as_printed)')
-    launch.add_argument('--scenario', default='no_load',
-                        help='no_load | payload | disturbance, or a scenario .yaml file')
-    launch.add_argument('--controller', choices=CONTROLLER_MODES, default=None,
-                        help="controller mode (default: the params files')")
-    launch.add_argument('--duration', type=float, default=None, metavar='S',
-                        help="sim seconds (default: the scenario's launch.duration_s)")
-    launch.add_argument('--record', type=Path, default=None, metavar='BAG',
-                        help='record every graph topic to this bag directory')
+    launch = subparsers.add_parser(
+        'launch',
+        help='run the lockstep node graph (plant, '
+        'reference, controller, recorder) as separate processes',
+    )
+    launch.add_argument(
+        '--params',
+        default=None,
+        help='structural params file or set name '
+        '(paper_as_printed | paper_self_consistent; default paper_as_printed)',
+    )
+    launch.add_argument(
+        '--scenario',
+        default='no_load',
+        help='no_load | payload | disturbance, or a scenario .yaml file',
+    )
+    launch.add_argument(
+        '--controller',
+        choices=CONTROLLER_MODES,
+        default=None,
+        help="controller mode (default: the params files')",
+    )
+    launch.add_argument(
+        '--duration',
+        type=float,
+        default=None,
+        metavar='S',
+        help="sim seconds (default: the scenario's launch.duration_s)",
+    )
+    launch.add_argument(
+        '--record',
+        type=Path,
+        default=None,
+        metavar='BAG',
+        help='record every graph topic to this bag directory',
+    )
     launch.add_argument('--storage', choices=STORAGES, default='mcap')
-    launch.add_argument('--realtime', action='store_true',
-                        help='free-running real-time plant instead of lockstep')
-    launch.add_argument('--processes', choices=('one', 'separate'), default='one',
-                        help='one: plant, reference, controller and recorder as separate '
-                        'nodes composed in one process on one wait set (default, faster); '
-                        'separate: one OS process per node')
-    launch.add_argument('--param-file', dest='extra', action='append', type=Path, default=[],
-                        help='an extra params file applied last (repeatable)')
+    launch.add_argument(
+        '--realtime', action='store_true', help='free-running real-time plant instead of lockstep'
+    )
+    launch.add_argument(
+        '--processes',
+        choices=('one', 'separate'),
+        default='one',
+        help='one: plant, reference, controller and recorder as separate '
+        'nodes composed in one process on one wait set (default, faster); '
+        'separate: one OS process per node',
+    )
+    launch.add_argument(
+        '--param-file',
+        dest='extra',
+        action='append',
+        type=Path,
+        default=[],
+        help='an extra params file applied last (repeatable)',
+    )
     add_robot_arguments(launch)
-    launch.add_argument('--controller-node', default=None, metavar='EXECUTABLE',
-                        help='run this node in place of the built-in controller (any node '
-                        'honouring docs/CONTRACTS.md, e.g. pd_gravity_node of twin_examples)')
-    launch.add_argument('--foxglove', nargs='?', type=int, const=8765, default=None,
-                        metavar='PORT', help='serve the run to Foxglove on '
-                        'ws://127.0.0.1:PORT (default 8765)')
-    _domain_argument(launch, 'run in this ROS domain (default: ROS_DOMAIN_ID if set, else a '
-                     'free one, held for the run); refused if another graph runs there')
+    launch.add_argument(
+        '--controller-node',
+        default=None,
+        metavar='EXECUTABLE',
+        help='run this node in place of the built-in controller (any node '
+        'honouring docs/CONTRACTS.md, e.g. pd_gravity_node of twin_examples)',
+    )
+    launch.add_argument(
+        '--foxglove',
+        nargs='?',
+        type=int,
+        const=8765,
+        default=None,
+        metavar='PORT',
+        help='serve the run to Foxglove on ws://127.0.0.1:PORT (default 8765)',
+    )
+    _domain_argument(
+        launch,
+        'run in this ROS domain (default: ROS_DOMAIN_ID if set, else a '
+        'free one, held for the run); refused if another graph runs there',
+    )
     launch.set_defaults(func=_launch)
 
     record = subparsers.add_parser('record', help='record topics of a running graph')
@@ -59,9 +107,13 @@ def add_parser(subparsers) -> None:
     replay.add_argument('bag', type=Path)
     replay.add_argument('--rate', type=float, default=1.0)
     replay.add_argument('--loop', action='store_true')
-    replay.add_argument('--wait-subscribers', type=int, default=0, metavar='N',
-                        help='wait (up to 30 s) for N matched subscriptions, summed over '
-                        'the topics')
+    replay.add_argument(
+        '--wait-subscribers',
+        type=int,
+        default=0,
+        metavar='N',
+        help='wait (up to 30 s) for N matched subscriptions, summed over the topics',
+    )
     replay.set_defaults(func=_replay)
 
     info = subparsers.add_parser('info', help='topics, types, counts and duration of a bag')
@@ -72,18 +124,22 @@ def add_parser(subparsers) -> None:
     disturb = subparsers.add_parser('disturb', help="call the plant's disturbance service")
     disturb.add_argument('--joint', type=int, default=None, help='joint 1..6')
     disturb.add_argument('--torque', type=float, default=None, metavar='NM')
-    disturb.add_argument('--at', type=float, default=None, metavar='T',
-                         help='sim time it starts [s] (default: now)')
-    disturb.add_argument('--duration', type=float, default=None, metavar='D',
-                         help='[s] (default: until cleared)')
+    disturb.add_argument(
+        '--at', type=float, default=None, metavar='T', help='sim time it starts [s] (default: now)'
+    )
+    disturb.add_argument(
+        '--duration', type=float, default=None, metavar='D', help='[s] (default: until cleared)'
+    )
     disturb.add_argument('--clear', action='store_true', help='remove the disturbance')
     disturb.add_argument('--timeout', type=float, default=10.0)
     _domain_argument(disturb, JOIN_HELP)
     disturb.set_defaults(func=_disturb)
 
 
-JOIN_HELP = ("the running graph's ROS domain (default: ROS_DOMAIN_ID if set, else the only "
-             'graph twin launch runs on this machine)')
+JOIN_HELP = (
+    "the running graph's ROS domain (default: ROS_DOMAIN_ID if set, else the only "
+    'graph twin launch runs on this machine)'
+)
 
 
 def _domain_argument(parser, text: str) -> None:
@@ -110,6 +166,7 @@ def _foxglove_starter(args, bridges: list):
 
     def start(domain: int) -> None:
         bridges.append(_start_bridge(args.foxglove, domain))
+
     return start
 
 
@@ -127,12 +184,20 @@ def _launch(args) -> int:
         raise ValueError(f'--duration: expected > 0, found {args.duration}')
     files = param_files(args.params, args.scenario, args.extra, robot_from_args(args))
     bridges: list = []
-    launcher = GraphLauncher(LaunchOptions(files, args.controller, args.duration, args.record,
-                                           args.storage, args.realtime,
-                                           controller_node=args.controller_node,
-                                           domain=args.domain,
-                                           on_domain=_foxglove_starter(args, bridges),
-                                           processes=args.processes))
+    launcher = GraphLauncher(
+        LaunchOptions(
+            files,
+            args.controller,
+            args.duration,
+            args.record,
+            args.storage,
+            args.realtime,
+            controller_node=args.controller_node,
+            domain=args.domain,
+            on_domain=_foxglove_starter(args, bridges),
+            processes=args.processes,
+        )
+    )
     try:
         result = launcher.run()
     finally:
@@ -143,9 +208,11 @@ def _launch(args) -> int:
             except subprocess.TimeoutExpired:
                 bridge.kill()
     if result.exit_code == 0:
-        print(f'[twin launch] done: {result.ticks} ticks, {result.sim_s:.3f} s sim in '
-              f'{result.wall_s:.2f} s wall (real-time factor {result.rtf:.2f})',
-              file=sys.stderr)
+        print(
+            f'[twin launch] done: {result.ticks} ticks, {result.sim_s:.3f} s sim in '
+            f'{result.wall_s:.2f} s wall (real-time factor {result.rtf:.2f})',
+            file=sys.stderr,
+        )
     else:
         print(f'[twin launch] failed: {result.message}', file=sys.stderr)
     if result.recorder is not None:
@@ -165,10 +232,21 @@ def _start_bridge(port: int, domain: int):
 
     if not 1 <= port <= 65535:
         raise ValueError(f'--foxglove: expected a port 1..65535, found {port}')
-    bridge = subprocess.Popen([sys.executable, '-m', 'twin_analysis.cli', 'foxglove',
-                               '--port', str(port), '--domain', str(domain)],
-                              env=dds_env(None, domain), start_new_session=True,
-                              preexec_fn=die_with_parent())
+    bridge = subprocess.Popen(
+        [
+            sys.executable,
+            '-m',
+            'twin_analysis.cli',
+            'foxglove',
+            '--port',
+            str(port),
+            '--domain',
+            str(domain),
+        ],
+        env=dds_env(None, domain),
+        start_new_session=True,
+        preexec_fn=die_with_parent(),
+    )
     deadline = time.monotonic() + 60
     while bridge.poll() is None and time.monotonic() < deadline:
         with socket.socket() as probe:
@@ -217,11 +295,21 @@ def _replay(args) -> int:
 def _info(args) -> int:
     info = bag_info(args.bag)
     if args.json:
-        print(json.dumps({'path': info.path, 'storage': info.storage, 'closed': info.closed,
-                          'duration_s': info.duration_s, 'start_ns': info.start_ns,
-                          'end_ns': info.end_ns, 'message_count': info.message_count,
-                          'topics': {t.name: {'type': t.msgtype, 'count': t.count}
-                                     for t in info.topics}}, indent=2))
+        print(
+            json.dumps(
+                {
+                    'path': info.path,
+                    'storage': info.storage,
+                    'closed': info.closed,
+                    'duration_s': info.duration_s,
+                    'start_ns': info.start_ns,
+                    'end_ns': info.end_ns,
+                    'message_count': info.message_count,
+                    'topics': {t.name: {'type': t.msgtype, 'count': t.count} for t in info.topics},
+                },
+                indent=2,
+            )
+        )
     else:
         print(format_info(info))
     return 0
@@ -244,11 +332,11 @@ def _disturb(args) -> int:
     node = rclpy.create_node('twin_disturb', context=context)
     executor.add_node(node)
     try:
-        request = disturbance_request(args.joint, args.torque, args.at, args.duration,
-                                      args.clear)
+        request = disturbance_request(args.joint, args.torque, args.at, args.duration, args.clear)
         try:
-            accepted, reason = call_disturbance(node, request, args.timeout,
-                                                lambda t: executor.spin_once(timeout_sec=t))
+            accepted, reason = call_disturbance(
+                node, request, args.timeout, lambda t: executor.spin_once(timeout_sec=t)
+            )
         except TimeoutError as exc:
             print(f'twin disturb: error: {exc}', file=sys.stderr)
             return 1
@@ -258,4 +346,3 @@ def _disturb(args) -> int:
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
-

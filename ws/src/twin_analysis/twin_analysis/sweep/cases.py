@@ -48,8 +48,7 @@ def _yaml_value(value: Any) -> Any:
     return [_yaml_value(v) for v in value] if isinstance(value, tuple) else value
 
 
-def case_overrides(base_plant_params: Mapping[str, Any], case: Case
-                   ) -> dict[str, dict[str, Any]]:
+def case_overrides(base_plant_params: Mapping[str, Any], case: Case) -> dict[str, dict[str, Any]]:
     """The override sections of a case: ``{node_name: {parameter: value}}``.
 
     Parameters
@@ -77,13 +76,16 @@ def case_overrides(base_plant_params: Mapping[str, Any], case: Case
 
 
 def override_header(spec: SweepSpec, case: Case) -> str:
-    return (f'Sweep {spec.name!r}, case {case.index} ({case.case_id}): {case.label()}\n'
-            f'Apply after: {", ".join(p.name for p in spec.base_files)}\n'
-            'Structural keys in plant_node: the plant only (controller keeps the nominal set).')
+    return (
+        f'Sweep {spec.name!r}, case {case.index} ({case.case_id}): {case.label()}\n'
+        f'Apply after: {", ".join(p.name for p in spec.base_files)}\n'
+        'Structural keys in plant_node: the plant only (controller keeps the nominal set).'
+    )
 
 
-def write_override_file(path: str | Path, sections: Mapping[str, Mapping[str, Any]],
-                        header: str = '') -> Path:
+def write_override_file(
+    path: str | Path, sections: Mapping[str, Mapping[str, Any]], header: str = ''
+) -> Path:
     """Write the override sections as a ROS 2 params file (flat dotted names)."""
     path = Path(path)
     doc = {node: dict(params) for node, params in sections.items()}
@@ -92,8 +94,12 @@ def write_override_file(path: str | Path, sections: Mapping[str, Mapping[str, An
     return path
 
 
-def check_case(spec: SweepSpec, case: Case, base_params: Mapping[str, Mapping[str, Any]],
-               sections: Mapping[str, Mapping[str, Any]]) -> None:
+def check_case(
+    spec: SweepSpec,
+    case: Case,
+    base_params: Mapping[str, Mapping[str, Any]],
+    sections: Mapping[str, Mapping[str, Any]],
+) -> None:
     """Validate a case's configs with the cores' own checks, without running it.
 
     Raises
@@ -106,32 +112,39 @@ def check_case(spec: SweepSpec, case: Case, base_params: Mapping[str, Mapping[st
     merged = {node: {**base_params[node], **sections.get(node, {})} for node in NODES}
     try:
         plant = PlantConfig.from_params(merged['plant_node'], origin)
-        reference = ReferenceGenerator(ReferenceConfig.from_params(merged['reference_node'],
-                                                                   origin))
+        reference = ReferenceGenerator(
+            ReferenceConfig.from_params(merged['reference_node'], origin)
+        )
         structure = StructuralParams.from_params(merged['controller_node'], origin)
         controller = ControllerConfig.from_params(merged['controller_node'], structure, origin)
         if plant.period_ns != round(controller.control_period_s * 1e9):
-            raise SweepCaseError(f"{origin}: key controller.control_period_s: expected the "
-                                 f"plant's period {plant.control_period_s!r} s, found "
-                                 f'{controller.control_period_s!r} s')
+            raise SweepCaseError(
+                f'{origin}: key controller.control_period_s: expected the '
+                f"plant's period {plant.control_period_s!r} s, found "
+                f'{controller.control_period_s!r} s'
+            )
         if 'twin_launch' in sections:
             _launch_plan(merged['twin_launch'], origin)
     except ParamsError as exc:
         raise SweepCaseError(str(exc)) from None
     n = spec.duration_s * 1e9 / plant.period_ns
     if abs(n - round(n)) > 1e-6:
-        raise SweepCaseError(f'{spec.origin}: duration_s: expected a whole number of control '
-                             f'periods ({plant.control_period_s:g} s), found '
-                             f'{spec.duration_s!r}')
+        raise SweepCaseError(
+            f'{spec.origin}: duration_s: expected a whole number of control '
+            f'periods ({plant.control_period_s:g} s), found '
+            f'{spec.duration_s!r}'
+        )
     if spec.steady_window_s is None:
         # The metrics' default window must not be empty: t_end = last tick.
         motion_end = reference.end_time_s if spec.motion_end_s is None else spec.motion_end_s
         t_end = (round(n) - 1) * plant.period_ns / 1e9
         t_s, _ = default_steady_window(motion_end, t_end)
         if t_s > t_end:
-            raise SweepCaseError(f'{spec.origin}: metrics.motion_end_s: expected a motion end '
-                                 f'before the last tick {t_end:g} s (or a '
-                                 f'metrics.steady_window_s), found {motion_end!r} s')
+            raise SweepCaseError(
+                f'{spec.origin}: metrics.motion_end_s: expected a motion end '
+                f'before the last tick {t_end:g} s (or a '
+                f'metrics.steady_window_s), found {motion_end!r} s'
+            )
 
 
 def _launch_plan(flat: Mapping[str, Any], origin: str) -> None:
@@ -166,8 +179,9 @@ class CaseTask:
     steady_window_s: tuple[float, float] | None
 
 
-def make_tasks(spec: SweepSpec, cases: tuple[Case, ...] | list[Case], *, check: bool = True
-               ) -> list[CaseTask]:
+def make_tasks(
+    spec: SweepSpec, cases: tuple[Case, ...] | list[Case], *, check: bool = True
+) -> list[CaseTask]:
     """Tasks of the cases; with ``check`` every case is validated first (:func:`check_case`).
 
     Raises
@@ -185,8 +199,17 @@ def make_tasks(spec: SweepSpec, cases: tuple[Case, ...] | list[Case], *, check: 
             if key not in checked:
                 check_case(spec, case, base_params, sections)
                 checked.add(key)
-        tasks.append(CaseTask(case, texts, sections, override_header(spec, case),
-                              spec.duration_s, spec.motion_end_s, spec.steady_window_s))
+        tasks.append(
+            CaseTask(
+                case,
+                texts,
+                sections,
+                override_header(spec, case),
+                spec.duration_s,
+                spec.motion_end_s,
+                spec.steady_window_s,
+            )
+        )
     return tasks
 
 
@@ -198,8 +221,11 @@ def case_files(task: CaseTask, directory: str | Path) -> list[Path]:
         path = directory / name
         path.write_text(text)
         files.append(path)
-    files.append(write_override_file(directory / f'{len(files):02d}_case_override.yaml',
-                                     task.overrides, task.header))
+    files.append(
+        write_override_file(
+            directory / f'{len(files):02d}_case_override.yaml', task.overrides, task.header
+        )
+    )
     return files
 
 
@@ -224,10 +250,10 @@ def run_case(task: CaseTask) -> dict[str, Any]:
     case = task.case
     with tempfile.TemporaryDirectory(prefix=f'twin-sweep-{case.case_id}-') as tmp:
         files = case_files(task, tmp)
-        reference = ReferenceGenerator(ReferenceConfig.from_params(
-            read_node_params(files, 'reference_node')))
-        motion_end = (reference.end_time_s if task.motion_end_s is None
-                      else task.motion_end_s)
+        reference = ReferenceGenerator(
+            ReferenceConfig.from_params(read_node_params(files, 'reference_node'))
+        )
+        motion_end = reference.end_time_s if task.motion_end_s is None else task.motion_end_s
         plan = LaunchPlan.from_files(files)
         disturbance_start = None
         if plan.disturbance is not None and plan.disturbance.start_s < task.duration_s:
@@ -238,18 +264,31 @@ def run_case(task: CaseTask) -> dict[str, Any]:
         except PlantDivergenceError as exc:
             status, error = STATUS_DIVERGED, str(exc)
     if status == STATUS_OK:
-        metrics = joint_metrics(result.t, result.q, result.q_des, result.qd, result.qd_des,
-                                motion_end_s=motion_end,
-                                disturbance_start_s=disturbance_start,
-                                steady_window_s=task.steady_window_s)
+        metrics = joint_metrics(
+            result.t,
+            result.q,
+            result.q_des,
+            result.qd,
+            result.qd_des,
+            motion_end_s=motion_end,
+            disturbance_start_s=disturbance_start,
+            steady_window_s=task.steady_window_s,
+        )
         metrics = {k: _listed(v) for k, v in metrics.items()}
     else:
         metrics = {k: [math.nan] * 6 for k in METRIC_UNITS}
     return {
-        'case_id': case.case_id, 'index': case.index, 'sample': case.sample,
-        'seed': case.seed, 'values': {n: _yaml_value(v) for n, v in case.values},
-        'status': status, 'error': error, 'metrics': metrics,
-        'motion_end_s': float(motion_end), 'disturbance_start_s': disturbance_start,
-        'wall_s': time.perf_counter() - start, 'host': socket.gethostname(),
+        'case_id': case.case_id,
+        'index': case.index,
+        'sample': case.sample,
+        'seed': case.seed,
+        'values': {n: _yaml_value(v) for n, v in case.values},
+        'status': status,
+        'error': error,
+        'metrics': metrics,
+        'motion_end_s': float(motion_end),
+        'disturbance_start_s': disturbance_start,
+        'wall_s': time.perf_counter() - start,
+        'host': socket.gethostname(),
         'pid': os.getpid(),
     }

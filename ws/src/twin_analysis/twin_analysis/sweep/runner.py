@@ -95,22 +95,32 @@ def scheduler_security(scheduler: str, tls: TlsFiles | None = None):
     from distributed import Security
 
     if not scheduler.startswith('tls://'):
-        raise SweepClusterError(f'--scheduler {scheduler}: expected a tls:// address (a '
-                                "cluster that accepts any client runs anyone's code)")
+        raise SweepClusterError(
+            f'--scheduler {scheduler}: expected a tls:// address (a '
+            "cluster that accepts any client runs anyone's code)"
+        )
     if tls is not None:
-        for name, path in (('--tls-ca-file', tls.ca_file), ('--tls-cert', tls.cert),
-                           ('--tls-key', tls.key)):
+        for name, path in (
+            ('--tls-ca-file', tls.ca_file),
+            ('--tls-cert', tls.cert),
+            ('--tls-key', tls.key),
+        ):
             if path is not None and not Path(path).is_file():
                 raise SweepClusterError(f'{name} {path}: no such file')
-        return Security(tls_ca_file=str(tls.ca_file), tls_client_cert=str(tls.cert),
-                        tls_client_key=str(tls.key) if tls.key else None,
-                        require_encryption=True)
+        return Security(
+            tls_ca_file=str(tls.ca_file),
+            tls_client_cert=str(tls.cert),
+            tls_client_key=str(tls.key) if tls.key else None,
+            require_encryption=True,
+        )
     security = Security(require_encryption=True)
     if not (security.tls_ca_file and security.tls_client_cert):
-        raise SweepClusterError(f'--scheduler {scheduler}: needs TLS credentials: '
-                                '--tls-ca-file and --tls-cert (and --tls-key), or '
-                                'distributed.comm.tls.ca-file and distributed.comm.tls.client.'
-                                'cert in the Dask config')
+        raise SweepClusterError(
+            f'--scheduler {scheduler}: needs TLS credentials: '
+            '--tls-ca-file and --tls-cert (and --tls-key), or '
+            'distributed.comm.tls.ca-file and distributed.comm.tls.client.'
+            'cert in the Dask config'
+        )
     return security
 
 
@@ -151,8 +161,10 @@ def manifest(spec: SweepSpec) -> dict[str, Any]:
     return {**body, 'fingerprint': hashlib.sha256(text.encode()).hexdigest()}
 
 
-_BASE_FIELDS = {'files': 'the base files',
-                'parameters_sha256': 'the parameters of the base files (an edited params file)'}
+_BASE_FIELDS = {
+    'files': 'the base files',
+    'parameters_sha256': 'the parameters of the base files (an edited params file)',
+}
 
 
 def _differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
@@ -180,16 +192,19 @@ def prepare_out_dir(spec: SweepSpec, out_dir: str | Path) -> Path:
         try:
             found = json.loads(path.read_text())
         except (OSError, ValueError):
-            raise SweepOutDirError(f'--out {out}: {MANIFEST} is unreadable; use another '
-                                   '--out directory') from None
+            raise SweepOutDirError(
+                f'--out {out}: {MANIFEST} is unreadable; use another --out directory'
+            ) from None
         if found.get('fingerprint') != wanted['fingerprint']:
             raise SweepOutDirError(
                 f'--out {out}: holds a different sweep ({found.get("spec", {}).get("name")!r}; '
                 f'differs in: {", ".join(_differences(found, wanted))}); refusing to mix '
-                f'results: use another --out directory or remove this one')
+                f'results: use another --out directory or remove this one'
+            )
     elif (out / CASES_DIR).is_dir() and any((out / CASES_DIR).glob('*.json')):
-        raise SweepOutDirError(f'--out {out}: has {CASES_DIR}/ but no {MANIFEST}; use another '
-                               '--out directory')
+        raise SweepOutDirError(
+            f'--out {out}: has {CASES_DIR}/ but no {MANIFEST}; use another --out directory'
+        )
     (out / CASES_DIR).mkdir(parents=True, exist_ok=True)
     (out / PARAMS_DIR).mkdir(exist_ok=True)
     if not path.exists():
@@ -234,19 +249,31 @@ def local_cluster(workers: int, dashboard: bool = False) -> Iterator[Any]:
     import dask
     from distributed import LocalCluster, Security
 
-    config = {} if dashboard else {'distributed.scheduler.http.routes': [],
-                                   'distributed.worker.http.routes': []}
-    with dask.config.set(config), LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, host='127.0.0.1',
-            protocol='tls://', security=Security.temporary(),
+    config = (
+        {}
+        if dashboard
+        else {'distributed.scheduler.http.routes': [], 'distributed.worker.http.routes': []}
+    )
+    with (
+        dask.config.set(config),
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host='127.0.0.1',
+            protocol='tls://',
+            security=Security.temporary(),
             dashboard_address=DASHBOARD_ADDRESS if dashboard else None,
-            silence_logs=logging.ERROR) as cluster:
+            silence_logs=logging.ERROR,
+        ) as cluster,
+    ):
         yield cluster
 
 
 @contextlib.contextmanager
-def _cluster(workers: int | None, scheduler: str | None, client, security, dashboard: bool
-             ) -> Iterator[tuple[Any, str]]:
+def _cluster(
+    workers: int | None, scheduler: str | None, client, security, dashboard: bool
+) -> Iterator[tuple[Any, str]]:
     if client is not None:
         yield client, f'client {client.scheduler.address}'
         return
@@ -270,9 +297,17 @@ def _warm_up() -> int:
     return os.getpid()
 
 
-def _execute(client, tasks: list[CaseTask], out: Path, n_total: int, n_before: int,
-             log: Callable[[str], None], on_case_done, retries: int, resubmits: int
-             ) -> tuple[list[dict[str, Any]], list[tuple[str, str]]]:
+def _execute(
+    client,
+    tasks: list[CaseTask],
+    out: Path,
+    n_total: int,
+    n_before: int,
+    log: Callable[[str], None],
+    on_case_done,
+    retries: int,
+    resubmits: int,
+) -> tuple[list[dict[str, Any]], list[tuple[str, str]]]:
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
 
@@ -291,8 +326,10 @@ def _execute(client, tasks: list[CaseTask], out: Path, n_total: int, n_before: i
             row = future.result()
         except KilledWorker as exc:
             if attempt < resubmits:
-                log(f'[twin sweep] case {case.case_id}: worker lost ({exc}); resubmitting '
-                    f'({attempt + 1}/{resubmits})')
+                log(
+                    f'[twin sweep] case {case.case_id}: worker lost ({exc}); resubmitting '
+                    f'({attempt + 1}/{resubmits})'
+                )
                 again = client.submit(run_case, task, pure=False, retries=retries)
                 futures[again] = (task, attempt + 1)
                 queue.add(again)
@@ -309,18 +346,30 @@ def _execute(client, tasks: list[CaseTask], out: Path, n_total: int, n_before: i
         write_json_atomic(case_path(out, case.case_id), row)
         finished += 1
         done_rows.append(row)
-        log(f'[twin sweep] {finished}/{n_total} {case.case_id} {row["status"]:<8} '
-            f'{row["wall_s"]:6.1f} s  (t+{time.perf_counter() - start:.0f} s) {case.label()}')
+        log(
+            f'[twin sweep] {finished}/{n_total} {case.case_id} {row["status"]:<8} '
+            f'{row["wall_s"]:6.1f} s  (t+{time.perf_counter() - start:.0f} s) {case.label()}'
+        )
         if on_case_done is not None:
             on_case_done(row)
     return done_rows, failed
 
 
-def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = None,
-              scheduler: str | None = None, security=None, dashboard: bool = False,
-              client=None, log: Callable[[str], None] = _stderr,
-              on_case_done: Callable[[dict], None] | None = None, retries: int = 2,
-              resubmits: int = 2, outputs: bool = True) -> SweepOutcome:
+def run_sweep(
+    spec: SweepSpec,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    security=None,
+    dashboard: bool = False,
+    client=None,
+    log: Callable[[str], None] = _stderr,
+    on_case_done: Callable[[dict], None] | None = None,
+    retries: int = 2,
+    resubmits: int = 2,
+    outputs: bool = True,
+) -> SweepOutcome:
     """Run every unfinished case of ``spec`` and write the results into ``out_dir``.
 
     Parameters
@@ -367,18 +416,22 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         before = finished_rows(out, ids)
         pending = [t for t in tasks if t.case.case_id not in before]
         for task in pending:
-            write_override_file(out / PARAMS_DIR / f'{task.case.case_id}.yaml', task.overrides,
-                                task.header)
+            write_override_file(
+                out / PARAMS_DIR / f'{task.case.case_id}.yaml', task.overrides, task.header
+            )
         cluster = 'none (all cases finished before)'
         exec_wall, failed = 0.0, []
         if pending:
             with _cluster(workers, scheduler, client, security, dashboard) as (c, cluster):
-                log(f'[twin sweep] {spec.name}: {len(cases)} cases, {len(before)} finished '
-                    f'before, {len(pending)} to run on {cluster}; rows in {out / CASES_DIR}')
+                log(
+                    f'[twin sweep] {spec.name}: {len(cases)} cases, {len(before)} finished '
+                    f'before, {len(pending)} to run on {cluster}; rows in {out / CASES_DIR}'
+                )
                 c.run(_warm_up)  # imports the cores on every worker, outside the timing
                 t_exec = time.perf_counter()
-                _rows, failed = _execute(c, pending, out, len(cases), len(before), log,
-                                         on_case_done, retries, resubmits)
+                _rows, failed = _execute(
+                    c, pending, out, len(cases), len(before), log, on_case_done, retries, resubmits
+                )
                 exec_wall = time.perf_counter() - t_exec
         else:
             log(f'[twin sweep] {spec.name}: all {len(cases)} cases finished before')
@@ -387,8 +440,18 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, workers: int | None = Non
         if outputs and rows:
             written = write_outputs(spec, out, list(rows.values()))
     n_diverged = sum(1 for r in rows.values() if r['status'] == STATUS_DIVERGED)
-    return SweepOutcome(out, len(cases), len(before), len(rows) - len(before), n_diverged,
-                        tuple(failed), exec_wall, time.perf_counter() - t0, cluster, written)
+    return SweepOutcome(
+        out,
+        len(cases),
+        len(before),
+        len(rows) - len(before),
+        n_diverged,
+        tuple(failed),
+        exec_wall,
+        time.perf_counter() - t0,
+        cluster,
+        written,
+    )
 
 
 def write_outputs(spec: SweepSpec, out: Path, rows: list[dict[str, Any]]) -> tuple[Path, ...]:
@@ -402,8 +465,10 @@ def write_outputs(spec: SweepSpec, out: Path, rows: list[dict[str, Any]]) -> tup
     for name, table in (('results', frame), ('pairs', pairs)):
         if table.empty:
             continue
-        for suffix, writer in (('.parquet', lambda p, t=table: t.to_parquet(p, index=False)),
-                               ('.csv', lambda p, t=table: t.to_csv(p, index=False))):
+        for suffix, writer in (
+            ('.parquet', lambda p, t=table: t.to_parquet(p, index=False)),
+            ('.csv', lambda p, t=table: t.to_csv(p, index=False)),
+        ):
             path = out / f'{name}{suffix}'
             atomic_write(path, writer)
             paths.append(path)
@@ -419,9 +484,13 @@ def write_outputs(spec: SweepSpec, out: Path, rows: list[dict[str, Any]]) -> tup
     return tuple(paths)
 
 
-def bench_sweep(spec: SweepSpec, worker_counts: tuple[int, ...] = (1, 2), *,
-                out_root: str | Path | None = None, log: Callable[[str], None] = _stderr
-                ) -> dict[int, float]:
+def bench_sweep(
+    spec: SweepSpec,
+    worker_counts: tuple[int, ...] = (1, 2),
+    *,
+    out_root: str | Path | None = None,
+    log: Callable[[str], None] = _stderr,
+) -> dict[int, float]:
     """Cases per minute of ``spec`` on a local cluster with each number of workers.
 
     Each count runs the whole spec into a fresh directory; the rate is
@@ -435,12 +504,17 @@ def bench_sweep(spec: SweepSpec, worker_counts: tuple[int, ...] = (1, 2), *,
     rates = {}
     with tempfile.TemporaryDirectory(prefix='twin-sweep-bench-', dir=out_root) as tmp:
         for n in worker_counts:
-            outcome = run_sweep(spec, Path(tmp) / f'w{n}', workers=n, log=lambda _line: None,
-                                outputs=False)
+            outcome = run_sweep(
+                spec, Path(tmp) / f'w{n}', workers=n, log=lambda _line: None, outputs=False
+            )
             if not outcome.complete:
-                raise RuntimeError(f'bench_sweep: {len(outcome.failed)} cases failed with '
-                                   f'{n} workers: {outcome.failed[0][1]}')
+                raise RuntimeError(
+                    f'bench_sweep: {len(outcome.failed)} cases failed with '
+                    f'{n} workers: {outcome.failed[0][1]}'
+                )
             rates[n] = outcome.n_run / outcome.exec_wall_s * 60.0
-            log(f'[twin sweep bench] {n} worker(s): {outcome.n_run} cases in '
-                f'{outcome.exec_wall_s:.1f} s = {rates[n]:.1f} cases/min')
+            log(
+                f'[twin sweep bench] {n} worker(s): {outcome.n_run} cases in '
+                f'{outcome.exec_wall_s:.1f} s = {rates[n]:.1f} cases/min'
+            )
     return rates

@@ -66,11 +66,21 @@ STRUCTURE_SCALES = {
     'structure.stiffness_scale': 'joint.stiffness_nm_per_rad',
     'structure.damping_scale': 'joint.damping_nms_per_rad',
 }
-LAUNCH_PARAMETERS = ('launch.disturbance.joint', 'launch.disturbance.torque_nm',
-                     'launch.disturbance.start_s', 'launch.disturbance.duration_s')
-KNOWN_PARAMETERS = frozenset((
-    *PLANT_SCHEMA.names, *CONTROLLER_SCHEMA.names, *REFERENCE_SCHEMA.names,
-    *LAUNCH_PARAMETERS, *STRUCTURE_SCALES))
+LAUNCH_PARAMETERS = (
+    'launch.disturbance.joint',
+    'launch.disturbance.torque_nm',
+    'launch.disturbance.start_s',
+    'launch.disturbance.duration_s',
+)
+KNOWN_PARAMETERS = frozenset(
+    (
+        *PLANT_SCHEMA.names,
+        *CONTROLLER_SCHEMA.names,
+        *REFERENCE_SCHEMA.names,
+        *LAUNCH_PARAMETERS,
+        *STRUCTURE_SCALES,
+    )
+)
 # Reductions of a per-joint metric to table columns: <metric>_<reduction>.
 JOINT_REDUCTIONS = tuple(f'joint{i}' for i in range(1, 7))
 REDUCTIONS = ('max', 'mean', *JOINT_REDUCTIONS, 'per_joint')
@@ -125,7 +135,7 @@ class ParameterSpec:
     """
 
     name: str
-    kind: str                      # 'grid' | 'uniform' | 'normal'
+    kind: str  # 'grid' | 'uniform' | 'normal'
     values: tuple = ()
     low: float = math.nan
     high: float = math.nan
@@ -139,38 +149,50 @@ class ParameterSpec:
         if self.name not in KNOWN_PARAMETERS:
             hint = ''
             if self.name.startswith(('joint.', 'link.', 'modal.', 'rayleigh.')):
-                hint = (' (structural keys are shared by plant and controller: vary '
-                        'structure.stiffness_scale / structure.damping_scale)')
-            raise SweepSpecError(f'{where}: unknown parameter{hint}; expected a plant.*, '
-                                 'controller.*, reference.*, launch.disturbance.* name or '
-                                 f'one of {sorted(STRUCTURE_SCALES)}, found {self.name!r}')
+                hint = (
+                    ' (structural keys are shared by plant and controller: vary '
+                    'structure.stiffness_scale / structure.damping_scale)'
+                )
+            raise SweepSpecError(
+                f'{where}: unknown parameter{hint}; expected a plant.*, '
+                'controller.*, reference.*, launch.disturbance.* name or '
+                f'one of {sorted(STRUCTURE_SCALES)}, found {self.name!r}'
+            )
         if self.kind == 'grid':
             if len(self.values) == 0:
-                raise SweepSpecError(f'{where}: expected a non-empty list of values, found '
-                                     'an empty one')
+                raise SweepSpecError(
+                    f'{where}: expected a non-empty list of values, found an empty one'
+                )
             if len(set(self.values)) != len(self.values):
-                raise SweepSpecError(f'{where}: expected distinct values, found '
-                                     f'{list(self.values)!r}')
+                raise SweepSpecError(
+                    f'{where}: expected distinct values, found {list(self.values)!r}'
+                )
         elif self.kind == 'uniform':
-            if not (math.isfinite(self.low) and math.isfinite(self.high)
-                    and self.low < self.high):
-                raise SweepSpecError(f'{where}: expected uniform: [low, high] with low < high '
-                                     f'(a non-empty range), found [{self.low}, {self.high}]')
+            if not (math.isfinite(self.low) and math.isfinite(self.high) and self.low < self.high):
+                raise SweepSpecError(
+                    f'{where}: expected uniform: [low, high] with low < high '
+                    f'(a non-empty range), found [{self.low}, {self.high}]'
+                )
         elif self.kind == 'normal':
             if not (math.isfinite(self.mean) and math.isfinite(self.std) and self.std > 0):
-                raise SweepSpecError(f'{where}: expected normal: [mean, std] with std > 0, '
-                                     f'found [{self.mean}, {self.std}]')
+                raise SweepSpecError(
+                    f'{where}: expected normal: [mean, std] with std > 0, '
+                    f'found [{self.mean}, {self.std}]'
+                )
             if self.clip is not None and not self.clip[0] < self.clip[1]:
-                raise SweepSpecError(f'{where}.clip: expected [lo, hi] with lo < hi (a '
-                                     f'non-empty range), found {list(self.clip)}')
+                raise SweepSpecError(
+                    f'{where}.clip: expected [lo, hi] with lo < hi (a '
+                    f'non-empty range), found {list(self.clip)}'
+                )
         else:
-            raise SweepSpecError(f'{where}: expected one of values, linspace, '
-                                 f'{", ".join(DISTRIBUTIONS)}, found {self.kind!r}')
+            raise SweepSpecError(
+                f'{where}: expected one of values, linspace, '
+                f'{", ".join(DISTRIBUTIONS)}, found {self.kind!r}'
+            )
         if self.name in STRUCTURE_SCALES and self.kind == 'grid':
             for i, v in enumerate(self.values):
                 if not (isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0):
-                    raise SweepSpecError(f'{where}.values[{i}]: expected a scale > 0, found '
-                                         f'{v!r}')
+                    raise SweepSpecError(f'{where}.values[{i}]: expected a scale > 0, found {v!r}')
 
     @property
     def is_grid(self) -> bool:
@@ -188,14 +210,18 @@ class ParameterSpec:
     @classmethod
     def from_mapping(cls, name: str, raw: Any, where: str) -> 'ParameterSpec':
         if not isinstance(raw, Mapping) or len(raw) == 0:
-            raise SweepSpecError(f'{where}: expected a mapping such as {{values: [...]}}, '
-                                 f'{{linspace: [start, stop, n]}}, {{uniform: [low, high]}} '
-                                 f'or {{normal: [mean, std]}}, found {raw!r}')
+            raise SweepSpecError(
+                f'{where}: expected a mapping such as {{values: [...]}}, '
+                f'{{linspace: [start, stop, n]}}, {{uniform: [low, high]}} '
+                f'or {{normal: [mean, std]}}, found {raw!r}'
+            )
         kinds = [k for k in raw if k in ('values', 'linspace', *DISTRIBUTIONS)]
         extra = sorted(set(raw) - set(kinds) - {'clip'})
         if len(kinds) != 1 or extra:
-            raise SweepSpecError(f'{where}: expected exactly one of values, linspace, uniform, '
-                                 f'normal (normal may add clip), found keys {sorted(raw)}')
+            raise SweepSpecError(
+                f'{where}: expected exactly one of values, linspace, uniform, '
+                f'normal (normal may add clip), found keys {sorted(raw)}'
+            )
         kind = kinds[0]
         body = raw[kind]
         if kind == 'values':
@@ -204,25 +230,34 @@ class ParameterSpec:
             try:
                 values = tuple(_plain(v) for v in body)
             except TypeError:
-                raise SweepSpecError(f'{where}.values: expected numbers, strings, bools or '
-                                     f'lists of them, found {body!r}') from None
+                raise SweepSpecError(
+                    f'{where}.values: expected numbers, strings, bools or '
+                    f'lists of them, found {body!r}'
+                ) from None
             return cls(name, 'grid', values=values, where=where)
         if not isinstance(body, list) or len(body) != (3 if kind == 'linspace' else 2):
-            shape = '[start, stop, n]' if kind == 'linspace' else (
-                '[low, high]' if kind == 'uniform' else '[mean, std]')
+            shape = (
+                '[start, stop, n]'
+                if kind == 'linspace'
+                else ('[low, high]' if kind == 'uniform' else '[mean, std]')
+            )
             raise SweepSpecError(f'{where}.{kind}: expected {shape}, found {body!r}')
         if kind == 'linspace':
             start, stop = (_number(v, f'{where}.linspace') for v in body[:2])
             n = body[2]
             if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-                raise SweepSpecError(f'{where}.linspace: expected n >= 1 points (a non-empty '
-                                     f'range), found {n!r}')
+                raise SweepSpecError(
+                    f'{where}.linspace: expected n >= 1 points (a non-empty range), found {n!r}'
+                )
             if n > MAX_POINTS:
-                raise SweepSpecError(f'{where}.linspace: expected at most {MAX_POINTS} points, '
-                                     f'found {n}')
+                raise SweepSpecError(
+                    f'{where}.linspace: expected at most {MAX_POINTS} points, found {n}'
+                )
             if n > 1 and start == stop:
-                raise SweepSpecError(f'{where}.linspace: expected start != stop for n > 1, '
-                                     f'found [{start}, {stop}, {n}]')
+                raise SweepSpecError(
+                    f'{where}.linspace: expected start != stop for n > 1, '
+                    f'found [{start}, {stop}, {n}]'
+                )
             values = tuple(float(v) for v in np.linspace(start, stop, n))
             return cls(name, 'grid', values=values, where=where)
         a, b = (_number(v, f'{where}.{kind}') for v in body)
@@ -263,15 +298,21 @@ class MetricSpec:
 
     def __post_init__(self):
         if self.name not in METRIC_UNITS:
-            raise SweepSpecError(f'{self.where}: unknown metric; expected one of '
-                                 f'{sorted(METRIC_UNITS)}, found {self.name!r}')
+            raise SweepSpecError(
+                f'{self.where}: unknown metric; expected one of '
+                f'{sorted(METRIC_UNITS)}, found {self.name!r}'
+            )
         if not self.reductions:
-            raise SweepSpecError(f'{self.where}.{self.name}: expected a non-empty list of '
-                                 f'reductions, found an empty one')
+            raise SweepSpecError(
+                f'{self.where}.{self.name}: expected a non-empty list of '
+                f'reductions, found an empty one'
+            )
         for r in self.reductions:
             if r not in REDUCTIONS:
-                raise SweepSpecError(f'{self.where}.{self.name}: expected reductions from '
-                                     f'{list(REDUCTIONS)}, found {r!r}')
+                raise SweepSpecError(
+                    f'{self.where}.{self.name}: expected reductions from '
+                    f'{list(REDUCTIONS)}, found {r!r}'
+                )
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -332,8 +373,9 @@ class SweepSpec:
     robustness_metric: str | None = None
     origin: str = field(default='<spec>', compare=False)
     base_texts: tuple[tuple[str, str], ...] = field(default=(), compare=False, repr=False)
-    base_params: Mapping[str, Mapping[str, Any]] = field(default_factory=dict, compare=False,
-                                                         repr=False)
+    base_params: Mapping[str, Mapping[str, Any]] = field(
+        default_factory=dict, compare=False, repr=False
+    )
 
     def __post_init__(self):
         o = self.origin
@@ -342,58 +384,76 @@ class SweepSpec:
             object.__setattr__(self, 'base_texts', texts)
             object.__setattr__(self, 'base_params', params)
         if not self.name or not isinstance(self.name, str):
-            raise SweepSpecError(f'{o}: name: expected a non-empty string, found '
-                                 f'{self.name!r}')
+            raise SweepSpecError(f'{o}: name: expected a non-empty string, found {self.name!r}')
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise SweepSpecError(f'{o}: duration_s: expected a finite value > 0 [s], found '
-                                 f'{self.duration_s!r}')
+            raise SweepSpecError(
+                f'{o}: duration_s: expected a finite value > 0 [s], found {self.duration_s!r}'
+            )
         if not self.parameters:
-            raise SweepSpecError(f'{o}: parameters: expected at least one varied parameter, '
-                                 'found none')
+            raise SweepSpecError(
+                f'{o}: parameters: expected at least one varied parameter, found none'
+            )
         names = [p.name for p in self.parameters]
         if len(set(names)) != len(names):
             raise SweepSpecError(f'{o}: parameters: expected distinct names, found {names}')
         has_distribution = any(not p.is_grid for p in self.parameters)
-        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or \
-                self.samples < 1:
-            raise SweepSpecError(f'{o}: monte_carlo.samples: expected an integer >= 1, found '
-                                 f'{self.samples!r}')
+        if isinstance(self.samples, bool) or not isinstance(self.samples, int) or self.samples < 1:
+            raise SweepSpecError(
+                f'{o}: monte_carlo.samples: expected an integer >= 1, found {self.samples!r}'
+            )
         if self.samples > MAX_CASES:
-            raise SweepSpecError(f'{o}: monte_carlo.samples: expected at most {MAX_CASES}, '
-                                 f'found {self.samples}')
+            raise SweepSpecError(
+                f'{o}: monte_carlo.samples: expected at most {MAX_CASES}, found {self.samples}'
+            )
         if self.n_cases > MAX_CASES:
-            raise SweepSpecError(f'{o}: parameters: {self.n_cases} cases, expected at most '
-                                 f'{MAX_CASES} (fewer points or samples)')
+            raise SweepSpecError(
+                f'{o}: parameters: {self.n_cases} cases, expected at most '
+                f'{MAX_CASES} (fewer points or samples)'
+            )
         if has_distribution and self.seed is None:
-            raise SweepSpecError(f'{o}: monte_carlo: expected {{samples: n, seed: s}} for the '
-                                 'distribution parameters, found none')
-        if self.seed is not None and (isinstance(self.seed, bool) or
-                                      not isinstance(self.seed, int) or self.seed < 0):
-            raise SweepSpecError(f'{o}: monte_carlo.seed: expected an integer >= 0, found '
-                                 f'{self.seed!r}')
+            raise SweepSpecError(
+                f'{o}: monte_carlo: expected {{samples: n, seed: s}} for the '
+                'distribution parameters, found none'
+            )
+        if self.seed is not None and (
+            isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0
+        ):
+            raise SweepSpecError(
+                f'{o}: monte_carlo.seed: expected an integer >= 0, found {self.seed!r}'
+            )
         if not self.metrics:
-            raise SweepSpecError(f'{o}: metrics.columns: expected at least one metric, found '
-                                 'none')
+            raise SweepSpecError(f'{o}: metrics.columns: expected at least one metric, found none')
         if self.motion_end_s is not None and not math.isfinite(self.motion_end_s):
-            raise SweepSpecError(f'{o}: metrics.motion_end_s: expected a finite time [s], '
-                                 f'found {self.motion_end_s!r}')
+            raise SweepSpecError(
+                f'{o}: metrics.motion_end_s: expected a finite time [s], '
+                f'found {self.motion_end_s!r}'
+            )
         if self.steady_window_s is not None:
             a, b = self.steady_window_s
             if not (math.isfinite(a) and math.isfinite(b) and 0 <= a < b):
-                raise SweepSpecError(f'{o}: metrics.steady_window_s: expected [start, end] '
-                                     f'with 0 <= start < end [s], found [{a}, {b}]')
+                raise SweepSpecError(
+                    f'{o}: metrics.steady_window_s: expected [start, end] '
+                    f'with 0 <= start < end [s], found [{a}, {b}]'
+                )
         if self.robustness_metric is not None:
             if self.robustness_metric not in self.metric_columns:
-                raise SweepSpecError(f'{o}: robustness.metric: expected one of the metric '
-                                     f'columns {list(self.metric_columns)}, found '
-                                     f'{self.robustness_metric!r}')
+                raise SweepSpecError(
+                    f'{o}: robustness.metric: expected one of the metric '
+                    f'columns {list(self.metric_columns)}, found '
+                    f'{self.robustness_metric!r}'
+                )
             mode = self.parameter(MODE_PARAMETER)
-            if mode is None or not mode.is_grid or \
-                    set(mode.values) != {'conventional', 'regression'}:
-                raise SweepSpecError(f'{o}: robustness: expected parameters.{MODE_PARAMETER} '
-                                     'with values [conventional, regression] to pair the '
-                                     'controllers, found '
-                                     f'{None if mode is None else mode.to_dict()}')
+            if (
+                mode is None
+                or not mode.is_grid
+                or set(mode.values) != {'conventional', 'regression'}
+            ):
+                raise SweepSpecError(
+                    f'{o}: robustness: expected parameters.{MODE_PARAMETER} '
+                    'with values [conventional, regression] to pair the '
+                    'controllers, found '
+                    f'{None if mode is None else mode.to_dict()}'
+                )
 
     # -- derived -------------------------------------------------------------------------
 
@@ -420,15 +480,21 @@ class SweepSpec:
         """The normalised spec (what ``DIR/sweep.json`` stores and compares)."""
         return {
             'name': self.name,
-            'base': {'scenario': self.scenario, 'params': self.params,
-                     'param_files': list(self.param_files)},
+            'base': {
+                'scenario': self.scenario,
+                'params': self.params,
+                'param_files': list(self.param_files),
+            },
             'duration_s': self.duration_s,
             'parameters': {p.name: p.to_dict() for p in self.parameters},
             'monte_carlo': {'samples': self.samples, 'seed': self.seed},
-            'metrics': {'columns': {m.name: list(m.reductions) for m in self.metrics},
-                        'motion_end_s': self.motion_end_s,
-                        'steady_window_s': (None if self.steady_window_s is None
-                                            else list(self.steady_window_s))},
+            'metrics': {
+                'columns': {m.name: list(m.reductions) for m in self.metrics},
+                'motion_end_s': self.motion_end_s,
+                'steady_window_s': (
+                    None if self.steady_window_s is None else list(self.steady_window_s)
+                ),
+            },
             'robustness': {'metric': self.robustness_metric},
         }
 
@@ -438,12 +504,15 @@ class SweepSpec:
         duration and the metric windows."""
         params = json.dumps(self.base_params, sort_keys=True, separators=(',', ':'))
         return {
-            'scenario': self.scenario, 'params': self.params,
+            'scenario': self.scenario,
+            'params': self.params,
             'files': [p.name for p in self.base_files],
             'parameters_sha256': hashlib.sha256(params.encode()).hexdigest(),
-            'duration_s': self.duration_s, 'motion_end_s': self.motion_end_s,
-            'steady_window_s': (None if self.steady_window_s is None
-                                else list(self.steady_window_s)),
+            'duration_s': self.duration_s,
+            'motion_end_s': self.motion_end_s,
+            'steady_window_s': (
+                None if self.steady_window_s is None else list(self.steady_window_s)
+            ),
         }
 
     # -- reading -------------------------------------------------------------------------
@@ -456,19 +525,30 @@ class SweepSpec:
         return cls.from_mapping(doc, str(path), path.resolve().parent)
 
     @classmethod
-    def from_mapping(cls, doc: Any, origin: str = '<spec>', base_dir: Path | None = None
-                     ) -> 'SweepSpec':
+    def from_mapping(
+        cls, doc: Any, origin: str = '<spec>', base_dir: Path | None = None
+    ) -> 'SweepSpec':
         """Validate a parsed spec; every error names ``origin`` and the field."""
         o = origin
         if not isinstance(doc, Mapping):
-            raise SweepSpecError(f'{o}: expected a mapping (name, base, duration_s, '
-                                 f'parameters, metrics), found {type(doc).__name__}')
-        known = {'name', 'base', 'duration_s', 'parameters', 'monte_carlo', 'metrics',
-                 'robustness'}
+            raise SweepSpecError(
+                f'{o}: expected a mapping (name, base, duration_s, '
+                f'parameters, metrics), found {type(doc).__name__}'
+            )
+        known = {
+            'name',
+            'base',
+            'duration_s',
+            'parameters',
+            'monte_carlo',
+            'metrics',
+            'robustness',
+        }
         unknown = sorted(set(doc) - known)
         if unknown:
-            raise SweepSpecError(f'{o}: {unknown[0]}: unknown field; expected one of '
-                                 f'{sorted(known)}')
+            raise SweepSpecError(
+                f'{o}: {unknown[0]}: unknown field; expected one of {sorted(known)}'
+            )
         for required in ('name', 'base', 'duration_s', 'parameters', 'metrics'):
             if required not in doc:
                 raise SweepSpecError(f'{o}: {required}: missing')
@@ -477,8 +557,9 @@ class SweepSpec:
         params = str(base.get('params', 'paper_as_printed'))
         extra = base.get('param_files', []) or []
         if not isinstance(extra, list):
-            raise SweepSpecError(f'{o}: base.param_files: expected a list of files, found '
-                                 f'{extra!r}')
+            raise SweepSpecError(
+                f'{o}: base.param_files: expected a list of files, found {extra!r}'
+            )
         base_dir = Path('.') if base_dir is None else base_dir
         extra_paths = [Path(e) if Path(e).is_absolute() else base_dir / e for e in extra]
         for e, p in zip(extra, extra_paths, strict=True):
@@ -494,49 +575,65 @@ class SweepSpec:
         duration = _number(doc['duration_s'], f'{o}: duration_s')
         raw_params = doc['parameters']
         if not isinstance(raw_params, Mapping):
-            raise SweepSpecError(f'{o}: parameters: expected a mapping of parameter names, '
-                                 f'found {raw_params!r}')
-        parameters = tuple(ParameterSpec.from_mapping(str(n), raw, f'{o}: parameters.{n}')
-                           for n, raw in raw_params.items())
-        mc = _section(doc, 'monte_carlo', o, {'samples', 'seed'}) if 'monte_carlo' in doc \
-            else {}
-        metrics_doc = _section(doc, 'metrics', o, {'columns', 'motion_end_s',
-                                                   'steady_window_s'})
+            raise SweepSpecError(
+                f'{o}: parameters: expected a mapping of parameter names, found {raw_params!r}'
+            )
+        parameters = tuple(
+            ParameterSpec.from_mapping(str(n), raw, f'{o}: parameters.{n}')
+            for n, raw in raw_params.items()
+        )
+        mc = _section(doc, 'monte_carlo', o, {'samples', 'seed'}) if 'monte_carlo' in doc else {}
+        metrics_doc = _section(doc, 'metrics', o, {'columns', 'motion_end_s', 'steady_window_s'})
         columns = metrics_doc.get('columns')
         if not isinstance(columns, Mapping):
-            raise SweepSpecError(f'{o}: metrics.columns: expected a mapping metric -> list of '
-                                 f'reductions {list(REDUCTIONS)}, found {columns!r}')
+            raise SweepSpecError(
+                f'{o}: metrics.columns: expected a mapping metric -> list of '
+                f'reductions {list(REDUCTIONS)}, found {columns!r}'
+            )
         metrics = []
         for name, reductions in columns.items():
             if isinstance(reductions, str):
                 reductions = [reductions]
             if not isinstance(reductions, list):
-                raise SweepSpecError(f'{o}: metrics.columns.{name}: expected a list of '
-                                     f'reductions, found {reductions!r}')
-            metrics.append(MetricSpec(str(name), tuple(str(r) for r in reductions),
-                                      f'{o}: metrics.columns'))
+                raise SweepSpecError(
+                    f'{o}: metrics.columns.{name}: expected a list of '
+                    f'reductions, found {reductions!r}'
+                )
+            metrics.append(
+                MetricSpec(str(name), tuple(str(r) for r in reductions), f'{o}: metrics.columns')
+            )
         motion_end = metrics_doc.get('motion_end_s')
         if motion_end is not None:
             motion_end = _number(motion_end, f'{o}: metrics.motion_end_s')
         window = metrics_doc.get('steady_window_s')
         if window is not None:
             if not isinstance(window, list) or len(window) != 2:
-                raise SweepSpecError(f'{o}: metrics.steady_window_s: expected [start, end], '
-                                     f'found {window!r}')
+                raise SweepSpecError(
+                    f'{o}: metrics.steady_window_s: expected [start, end], found {window!r}'
+                )
             window = tuple(_number(v, f'{o}: metrics.steady_window_s') for v in window)
-        robustness = _section(doc, 'robustness', o, {'metric'}) if 'robustness' in doc \
-            else {}
+        robustness = _section(doc, 'robustness', o, {'metric'}) if 'robustness' in doc else {}
         return cls(
-            name=str(doc['name']), scenario=scenario, params=params,
-            param_files=tuple(str(e) for e in extra), base_files=files,
-            duration_s=duration, parameters=parameters, metrics=tuple(metrics),
-            motion_end_s=motion_end, steady_window_s=window,
-            samples=mc.get('samples', 1), seed=mc.get('seed'),
-            robustness_metric=robustness.get('metric'), origin=o)
+            name=str(doc['name']),
+            scenario=scenario,
+            params=params,
+            param_files=tuple(str(e) for e in extra),
+            base_files=files,
+            duration_s=duration,
+            parameters=parameters,
+            metrics=tuple(metrics),
+            motion_end_s=motion_end,
+            steady_window_s=window,
+            samples=mc.get('samples', 1),
+            seed=mc.get('seed'),
+            robustness_metric=robustness.get('metric'),
+            origin=o,
+        )
 
 
-def _snapshot(files: tuple[Path, ...]) -> tuple[tuple[tuple[str, str], ...],
-                                                dict[str, dict[str, Any]]]:
+def _snapshot(
+    files: tuple[Path, ...],
+) -> tuple[tuple[tuple[str, str], ...], dict[str, dict[str, Any]]]:
     """The base files' text (named ``NN_<name>`` in order) and each node's parameters."""
     texts = tuple((f'{i:02d}_{p.name}', Path(p).read_text()) for i, p in enumerate(files))
     with tempfile.TemporaryDirectory(prefix='twin-sweep-base-') as tmp:
@@ -552,20 +649,26 @@ def _snapshot(files: tuple[Path, ...]) -> tuple[tuple[tuple[str, str], ...],
 def _section(doc: Mapping, key: str, origin: str, allowed: set[str]) -> Mapping:
     section = doc[key]
     if not isinstance(section, Mapping):
-        raise SweepSpecError(f'{origin}: {key}: expected a mapping with keys '
-                             f'{sorted(allowed)}, found {section!r}')
+        raise SweepSpecError(
+            f'{origin}: {key}: expected a mapping with keys {sorted(allowed)}, found {section!r}'
+        )
     unknown = sorted(set(section) - allowed)
     if unknown:
-        raise SweepSpecError(f'{origin}: {key}.{unknown[0]}: unknown field; expected one of '
-                             f'{sorted(allowed)}')
+        raise SweepSpecError(
+            f'{origin}: {key}.{unknown[0]}: unknown field; expected one of {sorted(allowed)}'
+        )
     return section
 
 
-def case_id(base: Mapping[str, Any], values: tuple[tuple[str, Any], ...], seed: int | None,
-            sample: int) -> str:
+def case_id(
+    base: Mapping[str, Any], values: tuple[tuple[str, Any], ...], seed: int | None, sample: int
+) -> str:
     """Stable id of a case: sha256 of the canonical JSON of base, values, seed, sample."""
-    text = json.dumps({'base': base, 'values': [[n, v] for n, v in values], 'seed': seed,
-                       'sample': sample}, sort_keys=True, separators=(',', ':'))
+    text = json.dumps(
+        {'base': base, 'values': [[n, v] for n, v in values], 'seed': seed, 'sample': sample},
+        sort_keys=True,
+        separators=(',', ':'),
+    )
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -593,6 +696,7 @@ def expand_cases(spec: SweepSpec) -> tuple[Case, ...]:
         for j, sample in enumerate(samples):
             merged = {**fixed, **sample}
             values = tuple((p.name, merged[p.name]) for p in spec.parameters)
-            cases.append(Case(case_id(base, values, spec.seed, j), len(cases), values, j,
-                              spec.seed))
+            cases.append(
+                Case(case_id(base, values, spec.seed, j), len(cases), values, j, spec.seed)
+            )
     return tuple(cases)

@@ -63,8 +63,14 @@ def rows_to_frame(spec: SweepSpec, rows: Iterable[Mapping[str, Any]]) -> pd.Data
                 else:
                     record[f'{metric.name}_{reduction}'] = reduce_joints(values, reduction)
         records.append(record)
-    columns = [*INDEX_COLUMNS, *spec.parameter_names, 'status', 'error', 'wall_s',
-               *spec.metric_columns]
+    columns = [
+        *INDEX_COLUMNS,
+        *spec.parameter_names,
+        'status',
+        'error',
+        'wall_s',
+        *spec.metric_columns,
+    ]
     frame = pd.DataFrame.from_records(records, columns=columns)
     frame['seed'] = frame['seed'].astype('Int64')
     frame['error'] = frame['error'].astype('string')
@@ -85,26 +91,30 @@ def pair_controllers(spec: SweepSpec, frame: pd.DataFrame) -> pd.DataFrame:
     for m in MODES:
         side = frame[frame[MODE_PARAMETER] == m]
         side = side[keys + ['case_id', 'status', *spec.metric_columns]]
-        sides[m] = side.rename(columns={c: f'{c}_{m}' for c in
-                                        ['case_id', 'status', *spec.metric_columns]})
+        sides[m] = side.rename(
+            columns={c: f'{c}_{m}' for c in ['case_id', 'status', *spec.metric_columns]}
+        )
     pairs = sides['conventional'].merge(sides['regression'], on=keys, how='inner')
     for column in spec.metric_columns:
         pairs[f'{column}_reduction_percent'] = reduction_percent(
             pairs[f'{column}_conventional'].to_numpy(float),
-            pairs[f'{column}_regression'].to_numpy(float))
+            pairs[f'{column}_regression'].to_numpy(float),
+        )
     return pairs.reset_index(drop=True)
 
 
 def summary_markdown(spec: SweepSpec, frame: pd.DataFrame, pairs: pd.DataFrame) -> str:
     """A Markdown summary: cases and status, the metric table, the reduction statistics."""
-    lines = [f'Sweep `{spec.name}`: {len(frame)} cases ({spec.scenario} scenario, parameter '
-             f'set {spec.params}, {spec.duration_s:g} s each), '
-             f'{int((frame["status"] == "ok").sum())} ok, '
-             f'{int((frame["status"] == "diverged").sum())} diverged.', '']
+    lines = [
+        f'Sweep `{spec.name}`: {len(frame)} cases ({spec.scenario} scenario, parameter '
+        f'set {spec.params}, {spec.duration_s:g} s each), '
+        f'{int((frame["status"] == "ok").sum())} ok, '
+        f'{int((frame["status"] == "diverged").sum())} diverged.',
+        '',
+    ]
     shown = [c for c in spec.metric_columns][:6]
     header = [*spec.parameter_names, 'status', *shown]
-    lines.append('| ' + ' | '.join(f'`{h}`' if '.' in h or '_' in h else h for h in header)
-                 + ' |')
+    lines.append('| ' + ' | '.join(f'`{h}`' if '.' in h or '_' in h else h for h in header) + ' |')
     lines.append('|' + '---|' * len(header))
     for _, row in frame.iterrows():
         cells = [_fmt(row[n]) for n in spec.parameter_names] + [row['status']]
@@ -114,13 +124,18 @@ def summary_markdown(spec: SweepSpec, frame: pd.DataFrame, pairs: pd.DataFrame) 
         column = f'{spec.robustness_metric}_reduction_percent'
         r = pairs[column].to_numpy(float)
         finite = r[np.isfinite(r)]
-        lines += ['', f'Reduction of `{spec.robustness_metric}` by the regression mode, '
-                  f'100 (conv - reg) / conv, over {len(r)} pairs ({len(r) - finite.size} '
-                  'undefined: a run diverged):']
+        lines += [
+            '',
+            f'Reduction of `{spec.robustness_metric}` by the regression mode, '
+            f'100 (conv - reg) / conv, over {len(r)} pairs ({len(r) - finite.size} '
+            'undefined: a run diverged):',
+        ]
         if finite.size:
             q = np.percentile(finite, [0, 25, 50, 75, 100])
-            lines.append(f'min {q[0]:.1f} %, quartiles {q[1]:.1f} / {q[2]:.1f} / {q[3]:.1f} %, '
-                         f'max {q[4]:.1f} %, mean {finite.mean():.1f} %.')
+            lines.append(
+                f'min {q[0]:.1f} %, quartiles {q[1]:.1f} / {q[2]:.1f} / {q[3]:.1f} %, '
+                f'max {q[4]:.1f} %, mean {finite.mean():.1f} %.'
+            )
     return '\n'.join(lines) + '\n'
 
 

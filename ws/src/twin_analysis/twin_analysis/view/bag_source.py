@@ -18,7 +18,7 @@ def _aligned(series, stamp_ns: np.ndarray, field: str, n_joints: int) -> np.ndar
     idx = np.searchsorted(series.stamp_ns, stamp_ns)
     ok = idx < len(series.stamp_ns)
     ok[ok] = series.stamp_ns[idx[ok]] == stamp_ns[ok]
-    out[ok, :values.shape[1]] = values[idx[ok]]
+    out[ok, : values.shape[1]] = values[idx[ok]]
     return out
 
 
@@ -38,12 +38,19 @@ def frames_from_bag(path: str | Path) -> Frames:
         pass  # a bag without the disturbance topic: no external torque
     joint = series['/joint_states']
     stamps, n = joint.stamp_ns, joint.position.shape[1]
-    tau_ext = (_aligned(series[_OPTIONAL], stamps, 'effort', n) if _OPTIONAL in series
-               else np.zeros((len(stamps), n)))
-    return Frames(joint.t, _aligned(joint, stamps, 'position', n),
-                  _aligned(series['/motor_states'], stamps, 'position', n),
-                  _aligned(series['/reference'], stamps, 'position', n),
-                  _aligned(joint, stamps, 'effort', n), np.nan_to_num(tau_ext))
+    tau_ext = (
+        _aligned(series[_OPTIONAL], stamps, 'effort', n)
+        if _OPTIONAL in series
+        else np.zeros((len(stamps), n))
+    )
+    return Frames(
+        joint.t,
+        _aligned(joint, stamps, 'position', n),
+        _aligned(series['/motor_states'], stamps, 'position', n),
+        _aligned(series['/reference'], stamps, 'position', n),
+        _aligned(joint, stamps, 'effort', n),
+        np.nan_to_num(tau_ext),
+    )
 
 
 def robot_description_from_bag(path: str | Path) -> str | None:

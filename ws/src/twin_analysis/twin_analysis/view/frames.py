@@ -114,8 +114,14 @@ class FrameAssembler:
         self._last_ns = stamp_ns
         self._pending = {k: v for k, v in self._pending.items() if k > stamp_ns}
         position, effort = row['joint_states']
-        return (stamp_ns / 1e9, position, row['motor_states'], row['reference'], effort,
-                row.get('disturbance', np.zeros(len(position))))
+        return (
+            stamp_ns / 1e9,
+            position,
+            row['motor_states'],
+            row['reference'],
+            effort,
+            row.get('disturbance', np.zeros(len(position))),
+        )
 
 
 class FrameRing:
@@ -135,8 +141,10 @@ class FrameRing:
         """Append one frame: ``t_s`` and the five rows in :data:`SERIES` order."""
         with self._lock:
             n_joints = len(rows[0])
-            if self._count and (t_s < self._t[(self._next - 1) % len(self._t)]
-                                or n_joints != self._data['q'].shape[1]):
+            if self._count and (
+                t_s < self._t[(self._next - 1) % len(self._t)]
+                or n_joints != self._data['q'].shape[1]
+            ):
                 self._next, self._count = 0, 0  # time went back: a new run started
             if not self._count:
                 self._data = {name: np.zeros((len(self._t), n_joints)) for name in SERIES}
@@ -155,5 +163,6 @@ class FrameRing:
             if not n:
                 return empty_frames(1)
             order = np.arange(self._next - n, self._next) % cap
-            return Frames(self._t[order].copy(),
-                          *(self._data[name][order].copy() for name in SERIES))
+            return Frames(
+                self._t[order].copy(), *(self._data[name][order].copy() for name in SERIES)
+            )

@@ -23,12 +23,18 @@ from trajectory_msgs.msg import JointTrajectory
 
 from twin_analysis.view.frames import FrameAssembler, FrameRing
 
-_TICK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
-                       reliability=ReliabilityPolicy.BEST_EFFORT,
-                       durability=DurabilityPolicy.VOLATILE)
-_LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_TICK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=200,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+_LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
 def _stamp_ns(header) -> int:
@@ -48,8 +54,7 @@ class ViewSubscriberNode(Node):
         self.create_subscription(JointState, '/motor_states', self._on_motor_states, _TICK_QOS)
         self.create_subscription(JointState, '/disturbance', self._on_disturbance, _TICK_QOS)
         self.create_subscription(JointTrajectory, '/reference', self._on_reference, _TICK_QOS)
-        self.create_subscription(String, '/robot_description', self._on_description,
-                                 _LATCHED_QOS)
+        self.create_subscription(String, '/robot_description', self._on_description, _LATCHED_QOS)
 
     def _add(self, topic: str, msg, values) -> None:
         row = self._assembler.add(topic, _stamp_ns(msg.header), values)
@@ -111,8 +116,10 @@ class LiveSource:
         return self.ring.snapshot()
 
     def describe(self) -> str:
-        return (f'live, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, '
-                f'{self.ring.total} ticks received')
+        return (
+            f'live, ROS_DOMAIN_ID={os.environ.get("ROS_DOMAIN_ID", "0")}, '
+            f'{self.ring.total} ticks received'
+        )
 
     def stop(self) -> None:
         self._rclpy.try_shutdown(context=self._context)

@@ -38,9 +38,13 @@ def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
     """URDF ``rpy``: R = Rz(yaw) Ry(pitch) Rx(roll)."""
     r, p, y = rpy
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 def parse_visuals(urdf: str) -> list[LinkVisual]:
@@ -74,8 +78,10 @@ def parse_visuals(urdf: str) -> list[LinkVisual]:
             else:
                 size = (float(shape.get('radius')),)
             if not all(np.isfinite(size)) or min(size) <= 0:
-                raise SceneError(f'link {link.get("name")}: {shape.tag} size: expected '
-                                 f'positive values, found {size}')
+                raise SceneError(
+                    f'link {link.get("name")}: {shape.tag} size: expected '
+                    f'positive values, found {size}'
+                )
             visuals.append(LinkVisual(link.get('name'), shape.tag, tuple(size), X))
     return visuals
 
@@ -93,8 +99,11 @@ def stick_visuals(urdf: str, drawn: set[str]) -> list[LinkVisual]:
         if parent in drawn:
             continue
         origin = joint.find('origin')
-        xyz = parse_floats(origin.get('xyz') if origin is not None else None, 3,
-                           f'joint {joint.get("name")} origin xyz')
+        xyz = parse_floats(
+            origin.get('xyz') if origin is not None else None,
+            3,
+            f'joint {joint.get("name")} origin xyz',
+        )
         length = float(np.linalg.norm(xyz))
         if length < 1e-3:
             continue
@@ -111,8 +120,11 @@ def _joint_axes(urdf: str) -> dict[str, np.ndarray]:
     for joint in ET.fromstring(urdf).iter('joint'):
         if joint.get('type') in ('revolute', 'continuous'):
             element = joint.find('axis')
-            axis = parse_floats(element.get('xyz') if element is not None else '1 0 0', 3,
-                           f'joint {joint.get("name")} axis')
+            axis = parse_floats(
+                element.get('xyz') if element is not None else '1 0 0',
+                3,
+                f'joint {joint.get("name")} axis',
+            )
             if not np.linalg.norm(axis) > 0:
                 raise SceneError(f'joint {joint.get("name")} axis: expected nonzero, found 0')
             axes[joint.get('name')] = axis / np.linalg.norm(axis)
@@ -167,8 +179,9 @@ class ArmKinematics:
     def link_poses(self, q: np.ndarray) -> dict[str, np.ndarray]:
         """``X_world_link`` (4, 4) of every link that has a visual, at joint angles ``q``."""
         self._update(q)
-        return {link: self._data.oMf[fid].homogeneous.copy()
-                for link, fid in self._frame_ids.items()}
+        return {
+            link: self._data.oMf[fid].homogeneous.copy() for link, fid in self._frame_ids.items()
+        }
 
     def joint_placements(self, q: np.ndarray) -> list[np.ndarray]:
         """``X_parent_child`` (4, 4) of each revolute joint at ``q`` (the URDF's parent link
@@ -180,8 +193,12 @@ class ArmKinematics:
         """World positions (nj, 3) and unit axes (nj, 3) of the revolute joints at ``q``."""
         self._update(q)
         positions = np.array([self._data.oMi[i].translation for i in range(1, self.model.njoints)])
-        axes = np.array([self._data.oMi[i].rotation @ a
-                         for i, a in zip(range(1, self.model.njoints), self._axes, strict=True)])
+        axes = np.array(
+            [
+                self._data.oMi[i].rotation @ a
+                for i, a in zip(range(1, self.model.njoints), self._axes, strict=True)
+            ]
+        )
         return positions, axes
 
 

@@ -29,14 +29,24 @@ PLOT_POINTS = 400
 PLOTS_WIDTH_PX = 420
 # Arms: what they show, colour (RGB), opacity (None = opaque).
 ARM_STYLE = {
-    'actual': ((31, 94, 214), None),        # q: the link angles
-    'reference': ((40, 170, 70), 0.3),      # q_des: ghost
-    'deflected': ((245, 140, 20), 0.55),    # q + s (theta - q)
+    'actual': ((31, 94, 214), None),  # q: the link angles
+    'reference': ((40, 170, 70), 0.3),  # q_des: ghost
+    'deflected': ((245, 140, 20), 0.55),  # q + s (theta - q)
 }
 DISTURBANCE_RGB = (220, 20, 20)
 ARROW_M_PER_NM = 0.012
-JOINT_COLORS = ('#1f77b4', '#ff7f0e', '#2ca02c', '#d62728', '#9467bd', '#8c564b', '#e377c2',
-                '#7f7f7f', '#bcbd22', '#17becf')
+JOINT_COLORS = (
+    '#1f77b4',
+    '#ff7f0e',
+    '#2ca02c',
+    '#d62728',
+    '#9467bd',
+    '#8c564b',
+    '#e377c2',
+    '#7f7f7f',
+    '#bcbd22',
+    '#17becf',
+)
 SCALE_CHOICES = ('auto', '1', '10', '100', '1000')
 AUTO_SCALE_TARGET_RAD = 0.35
 AUTO_SCALE_MAX = 1000.0
@@ -74,24 +84,52 @@ class ArmDrawing:
             frames = {}
             for i, visual in enumerate(kinematics.visuals):
                 if visual.link not in frames:
-                    frames[visual.link] = self._add(server.scene.add_frame(
-                        f'/{arm}/{visual.link}', show_axes=False))
+                    frames[visual.link] = self._add(
+                        server.scene.add_frame(f'/{arm}/{visual.link}', show_axes=False)
+                    )
                 self._add_visual(f'/{arm}/{visual.link}/v{i}', visual, rgb, opacity)
             self._frames[arm] = frames
         n = kinematics.nq
-        self._joint_markers = [self._add(server.scene.add_icosphere(
-            f'/actual_joints/j{j}', radius=0.014, color=(60, 60, 70))) for j in range(n)]
+        self._joint_markers = [
+            self._add(
+                server.scene.add_icosphere(
+                    f'/actual_joints/j{j}', radius=0.014, color=(60, 60, 70)
+                )
+            )
+            for j in range(n)
+        ]
         self._arrows, self._labels = [], []
         for j in range(n):
-            frame = self._add(server.scene.add_frame(f'/disturbance/j{j}', show_axes=False,
-                                                     visible=False))
-            self._arrows.append((frame, self._add(server.scene.add_arrows(
-                f'/disturbance/j{j}/arrow', _arrow_points(0.1), DISTURBANCE_RGB,
-                shaft_radius=0.005, head_radius=0.012, head_length=0.025))))
-            self._add(server.scene.add_icosphere(f'/disturbance/j{j}/joint', radius=0.02,
-                                                 color=DISTURBANCE_RGB, opacity=0.8))
-            self._labels.append(self._add(server.scene.add_label(
-                f'/disturbance/j{j}/label', '', position=(0.0, 0.0, 0.0), visible=True)))
+            frame = self._add(
+                server.scene.add_frame(f'/disturbance/j{j}', show_axes=False, visible=False)
+            )
+            self._arrows.append(
+                (
+                    frame,
+                    self._add(
+                        server.scene.add_arrows(
+                            f'/disturbance/j{j}/arrow',
+                            _arrow_points(0.1),
+                            DISTURBANCE_RGB,
+                            shaft_radius=0.005,
+                            head_radius=0.012,
+                            head_length=0.025,
+                        )
+                    ),
+                )
+            )
+            self._add(
+                server.scene.add_icosphere(
+                    f'/disturbance/j{j}/joint', radius=0.02, color=DISTURBANCE_RGB, opacity=0.8
+                )
+            )
+            self._labels.append(
+                self._add(
+                    server.scene.add_label(
+                        f'/disturbance/j{j}/label', '', position=(0.0, 0.0, 0.0), visible=True
+                    )
+                )
+            )
 
     def _add(self, handle):
         self._handles.append(handle)
@@ -103,14 +141,21 @@ class ArmDrawing:
         scene = self._server.scene
         if visual.shape == 'cylinder':
             radius, length = visual.size
-            self._add(scene.add_cylinder(name, radius=radius, height=length, color=rgb,
-                                         opacity=opacity, **pose))
+            self._add(
+                scene.add_cylinder(
+                    name, radius=radius, height=length, color=rgb, opacity=opacity, **pose
+                )
+            )
         elif visual.shape == 'box':
-            self._add(scene.add_box(name, dimensions=visual.size, color=rgb, opacity=opacity,
-                                    **pose))
+            self._add(
+                scene.add_box(name, dimensions=visual.size, color=rgb, opacity=opacity, **pose)
+            )
         else:
-            self._add(scene.add_icosphere(name, radius=visual.size[0], color=rgb,
-                                          opacity=opacity, **pose))
+            self._add(
+                scene.add_icosphere(
+                    name, radius=visual.size[0], color=rgb, opacity=opacity, **pose
+                )
+            )
 
     def remove(self) -> None:
         for handle in reversed(self._handles):
@@ -123,14 +168,14 @@ class ArmDrawing:
             frame.position = X[:3, 3]
             frame.wxyz = rotation_to_wxyz(X[:3, :3])
 
-    def show(self, q, q_des, theta, tau_ext, scale: float, show_reference: bool,
-             show_deflected: bool) -> None:
+    def show(
+        self, q, q_des, theta, tau_ext, scale: float, show_reference: bool, show_deflected: bool
+    ) -> None:
         self._pose_arm('actual', q)
         positions, axes = self.kinematics.joint_frames(q)
         for marker, p in zip(self._joint_markers, positions, strict=True):
             marker.position = p
-        for j, ((frame, _arrow), label) in enumerate(zip(self._arrows, self._labels,
-                                                          strict=True)):
+        for j, ((frame, _arrow), label) in enumerate(zip(self._arrows, self._labels, strict=True)):
             tau = float(tau_ext[j]) if j < len(tau_ext) and np.isfinite(tau_ext[j]) else 0.0
             frame.visible = tau != 0.0
             if tau != 0.0:
@@ -142,8 +187,7 @@ class ArmDrawing:
                 if not np.array_equal(points, arrow.points):
                     arrow.points = points
                 label.position = (0.0, 0.0, length * 1.1)
-                label.text = (f'disturbance {tau:+.1f} N m on '
-                              f'{self.kinematics.joint_names[j]}')
+                label.text = f'disturbance {tau:+.1f} N m on {self.kinematics.joint_names[j]}'
         for arm, visible in (('reference', show_reference), ('deflected', show_deflected)):
             for frame in self._frames[arm].values():
                 frame.visible = visible
@@ -172,37 +216,58 @@ class Plots:
     def __init__(self, gui, joint_names: tuple[str, ...]):
         self._names = joint_names
         x = {'label': 't [s]'}
-        common = dict(aspect=2.2, scales={'x': {'time': False}},
-                      legend={'show': True, 'live': False})
+        common = dict(
+            aspect=2.2, scales={'x': {'time': False}}, legend={'show': True, 'live': False}
+        )
         empty = _plot_data(np.zeros(0), np.zeros(0), np.zeros(0))
-        self.position = gui.add_uplot(empty, (x, _series('q', JOINT_COLORS[0]),
-                                              _series('q_d', '#222222', dash=True)),
-                                      title='joint1: q, q_d [rad]', **common)
-        all_joints = (x,) + tuple(_series(n.replace('joint', 'j'),
-                                          JOINT_COLORS[i % len(JOINT_COLORS)])
-                                  for i, n in enumerate(joint_names))
+        self.position = gui.add_uplot(
+            empty,
+            (x, _series('q', JOINT_COLORS[0]), _series('q_d', '#222222', dash=True)),
+            title='joint1: q, q_d [rad]',
+            **common,
+        )
+        all_joints = (x,) + tuple(
+            _series(n.replace('joint', 'j'), JOINT_COLORS[i % len(JOINT_COLORS)])
+            for i, n in enumerate(joint_names)
+        )
         n_joints = len(joint_names)
-        self.error = gui.add_uplot(_plot_data(np.zeros(0), *([np.zeros(0)] * n_joints)),
-                                   all_joints, title='error q_d - q [mrad]', **common)
-        self.torque = gui.add_uplot(empty, (x, _series('tau_joint', JOINT_COLORS[0]),
-                                            _series('tau_ext', '#dc1414', dash=True)),
-                                    title='joint1: torque [N m]', **common)
-        self.deflection = gui.add_uplot(_plot_data(np.zeros(0), *([np.zeros(0)] * n_joints)),
-                                        all_joints, title='deflection theta - q [mrad]',
-                                        **common)
+        self.error = gui.add_uplot(
+            _plot_data(np.zeros(0), *([np.zeros(0)] * n_joints)),
+            all_joints,
+            title='error q_d - q [mrad]',
+            **common,
+        )
+        self.torque = gui.add_uplot(
+            empty,
+            (x, _series('tau_joint', JOINT_COLORS[0]), _series('tau_ext', '#dc1414', dash=True)),
+            title='joint1: torque [N m]',
+            **common,
+        )
+        self.deflection = gui.add_uplot(
+            _plot_data(np.zeros(0), *([np.zeros(0)] * n_joints)),
+            all_joints,
+            title='deflection theta - q [mrad]',
+            **common,
+        )
 
     def update(self, window: Frames, joint: int) -> None:
         name, color = self._names[joint], JOINT_COLORS[joint % len(JOINT_COLORS)]
         t = window.t
         self.position.title = f'{name}: q, q_d [rad]'
         self.position.data = _plot_data(t, window.q[:, joint], window.q_des[:, joint])
-        self.position.series = ({'label': 't [s]'}, _series('q', color),
-                                _series('q_d', '#222222', dash=True))
+        self.position.series = (
+            {'label': 't [s]'},
+            _series('q', color),
+            _series('q_d', '#222222', dash=True),
+        )
         self.error.data = _plot_data(t, *(1e3 * window.error.T))
         self.torque.title = f'{name}: torque [N m]'
         self.torque.data = _plot_data(t, window.tau_joint[:, joint], window.tau_ext[:, joint])
-        self.torque.series = ({'label': 't [s]'}, _series('tau_joint', color),
-                              _series('tau_ext', '#dc1414', dash=True))
+        self.torque.series = (
+            {'label': 't [s]'},
+            _series('tau_joint', color),
+            _series('tau_ext', '#dc1414', dash=True),
+        )
         self.deflection.data = _plot_data(t, *(1e3 * window.deflection.T))
 
 
@@ -225,11 +290,13 @@ class ViewApp:
             raise ViewError(f'port: expected 1..65535, found {options.port}')
         self.source, self.options = source, options
         self.server = viser.ViserServer(host=options.host, port=options.port, verbose=False)
-        self.server.gui.configure_theme(control_width='large', show_share_button=False,
-                                        dark_mode=False)
+        self.server.gui.configure_theme(
+            control_width='large', show_share_button=False, dark_mode=False
+        )
         self.server.scene.set_up_direction('+z')
-        self.server.scene.add_grid('/ground', width=0.8, height=0.8, cell_size=0.05,
-                                   section_size=0.2, plane='xy')
+        self.server.scene.add_grid(
+            '/ground', width=0.8, height=0.8, cell_size=0.05, section_size=0.2, plane='xy'
+        )
         camera = self.server.initial_camera
         camera.position, camera.look_at = (0.52, -0.12, 0.30), (0.0, 0.0, 0.15)
         self._urdf = urdf
@@ -259,12 +326,16 @@ class ViewApp:
                 t0, t1 = float(frames.t[0]), float(frames.t[-1])
                 start = t0 if self.options.start_time_s is None else self.options.start_time_s
                 if not (t0 <= start <= t1):
-                    raise ViewError(f'start time: expected {t0:.3f}..{t1:.3f} s, found '
-                                    f'{start:.3f}')
+                    raise ViewError(
+                        f'start time: expected {t0:.3f}..{t1:.3f} s, found {start:.3f}'
+                    )
                 self.time_slider = gui.add_slider('t [s]', t0, t1, 0.001, start)
                 self.play = gui.add_button('Pause' if not self.options.paused else 'Play')
-                self.speed = gui.add_dropdown('Speed', ('0.1', '0.25', '0.5', '1', '2'),
-                                              initial_value=_speed_label(self.options.rate))
+                self.speed = gui.add_dropdown(
+                    'Speed',
+                    ('0.1', '0.25', '0.5', '1', '2'),
+                    initial_value=_speed_label(self.options.rate),
+                )
                 self.loop = gui.add_checkbox('Loop', True)
                 self._playing = not self.options.paused
                 self._t = start
@@ -278,16 +349,21 @@ class ViewApp:
                 def _(_event) -> None:
                     if abs(self.time_slider.value - self._t) > 1e-9:
                         self._t = float(self.time_slider.value)
+
         with gui.add_folder('Display'):
             self.show_reference = gui.add_checkbox('Reference ghost (green)', True)
             self.show_deflected = gui.add_checkbox('Deflection arm (orange)', True)
-            self.scale = gui.add_dropdown('Deflection scale s', SCALE_CHOICES,
-                                          initial_value='auto')
-            self.window = gui.add_slider('Plot window [s]', 0.5, 20.0, 0.5,
-                                         self.options.window_s)
-            self.joint = gui.add_dropdown('Plot joint', self.drawing.kinematics.joint_names,
-                                          initial_value=self.drawing.kinematics.joint_names[
-                                              min(1, self.drawing.kinematics.nq - 1)])
+            self.scale = gui.add_dropdown(
+                'Deflection scale s', SCALE_CHOICES, initial_value='auto'
+            )
+            self.window = gui.add_slider('Plot window [s]', 0.5, 20.0, 0.5, self.options.window_s)
+            self.joint = gui.add_dropdown(
+                'Plot joint',
+                self.drawing.kinematics.joint_names,
+                initial_value=self.drawing.kinematics.joint_names[
+                    min(1, self.drawing.kinematics.nq - 1)
+                ],
+            )
         self.legend = gui.add_markdown('')
 
     # --- loop ----------------------------------------------------------------------------
@@ -320,39 +396,59 @@ class ViewApp:
                 return
         frames = self.source.snapshot()
         if not len(frames):
-            self.status.content = (f'**{self.source.describe()}**  \nwaiting for '
-                                   '/joint_states, /motor_states, /reference ...')
+            self.status.content = (
+                f'**{self.source.describe()}**  \nwaiting for '
+                '/joint_states, /motor_states, /reference ...'
+            )
             return
         t = self._current(frames, dt_s)
         i = frames.index_at(t)
         q, theta, q_des = frames.q[i], frames.theta[i], frames.q_des[i]
         tau_ext = frames.tau_ext[i]
         deflection = frames.deflection[i]
-        s = (auto_deflection_scale(deflection) if self.scale.value == 'auto'
-             else float(self.scale.value))
-        key = (len(frames), float(frames.t[i]), s, self.show_reference.value,
-               self.show_deflected.value, id(self.drawing))
+        s = (
+            auto_deflection_scale(deflection)
+            if self.scale.value == 'auto'
+            else float(self.scale.value)
+        )
+        key = (
+            len(frames),
+            float(frames.t[i]),
+            s,
+            self.show_reference.value,
+            self.show_deflected.value,
+            id(self.drawing),
+        )
         if key == self._shown:
             return  # nothing new: leave the page alone (software WebGL redraws are costly)
         self._shown = key
         with self.server.atomic():
-            self.drawing.show(q, q_des, theta, tau_ext, s, self.show_reference.value,
-                              self.show_deflected.value)
+            self.drawing.show(
+                q, q_des, theta, tau_ext, s, self.show_reference.value, self.show_deflected.value
+            )
         names = self.drawing.kinematics.joint_names
-        active = [f'{tau:+.1f} N m on {names[j]}' for j, tau in enumerate(tau_ext)
-                  if np.isfinite(tau) and tau != 0.0]
+        active = [
+            f'{tau:+.1f} N m on {names[j]}'
+            for j, tau in enumerate(tau_ext)
+            if np.isfinite(tau) and tau != 0.0
+        ]
         self.status.content = (
             f'**{self.source.describe()}**  \n'
             f't = {frames.t[i]:.3f} s of {frames.t[0]:.3f}..{frames.t[-1]:.3f} s  \n'
-            + ('<span style="color:#dc1414">**disturbance: ' + ', '.join(active)
-               + '**</span>' if active else 'no disturbance'))
+            + (
+                '<span style="color:#dc1414">**disturbance: ' + ', '.join(active) + '**</span>'
+                if active
+                else 'no disturbance'
+            )
+        )
         defl = ' '.join(f'{1e3 * d:+.3f}' for d in deflection)
         self.legend.content = (
             'Blue: link angles q. Green ghost: reference q_d. Orange: '
             f'**q + s (theta - q), s = {s:g}** (elastic deflection magnified {s:g}x). '
             'Red arrow: external torque about the joint axis '
             f'({ARROW_M_PER_NM * 1e3:g} mm per N m).  \n'
-            f'theta - q [mrad]: {defl}')
+            f'theta - q [mrad]: {defl}'
+        )
 
     def _update_plots(self) -> None:
         frames = self.source.snapshot()

@@ -40,10 +40,16 @@ def write_tf_bag(src: str | Path, dst: str | Path, urdf: str, rate_hz: float = 1
     writer.open()
     try:
         # A bag that already has /tf (the recorder writes it) gets the new rate's instead.
-        copies = {c.id: writer.add_connection(
-            c.topic, c.msgtype, typestore=TYPESTORE,
-            offered_qos_profiles=getattr(c.ext, 'offered_qos_profiles', ()))
-            for c in reader.connections if c.topic not in (TF_TOPIC, TF_STATIC_TOPIC)}
+        copies = {
+            c.id: writer.add_connection(
+                c.topic,
+                c.msgtype,
+                typestore=TYPESTORE,
+                offered_qos_profiles=getattr(c.ext, 'offered_qos_profiles', ()),
+            )
+            for c in reader.connections
+            if c.topic not in (TF_TOPIC, TF_STATIC_TOPIC)
+        }
         tf = writer.add_connection(TF_TOPIC, TF_TYPE, typestore=TYPESTORE)
         tf_static = writer.add_connection(TF_STATIC_TOPIC, TF_TYPE, typestore=TYPESTORE)
         t0 = int(joint_states.stamp_ns[0])
@@ -57,8 +63,11 @@ def write_tf_bag(src: str | Path, dst: str | Path, urdf: str, rate_hz: float = 1
             if stamp < next_ns:
                 continue
             next_ns = int(stamp) + period_ns
-            writer.write(tf, int(stamp), tf_publisher.message(
-                int(stamp), tree.positions_from(joint_states.names, q)))
+            writer.write(
+                tf,
+                int(stamp),
+                tf_publisher.message(int(stamp), tree.positions_from(joint_states.names, q)),
+            )
             count += 1
     finally:
         writer.close()

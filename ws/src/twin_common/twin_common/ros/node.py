@@ -28,11 +28,15 @@ EXIT_OK, EXIT_PARAMS = 0, 2
 
 def fail_line(name: str, exc: BaseException | str) -> str:
     """The one line a node prints for bad start-up input."""
-    return f"{name}: error: {' '.join(str(exc).split())}"
+    return f'{name}: error: {" ".join(str(exc).split())}'
 
 
-def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = None,
-             run: Callable[[Node, SingleThreadedExecutor], int] | None = None) -> None:
+def run_node(
+    name: str,
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    run: Callable[[Node, SingleThreadedExecutor], int] | None = None,
+) -> None:
     """Run ``make_node()`` until it is done or the process is signalled; exit with its code.
 
     Parameters
@@ -51,8 +55,12 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
     run_nodes(name, [make_node], args, run)
 
 
-def run_nodes(name: str, makers: Sequence[Callable[[], Node]], args: list[str] | None = None,
-              run: Callable[[Node, SingleThreadedExecutor], int] | None = None) -> None:
+def run_nodes(
+    name: str,
+    makers: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    run: Callable[[Node, SingleThreadedExecutor], int] | None = None,
+) -> None:
     """:func:`run_node` for several nodes in one process: one context, one executor, one
     wait set for all their hot subscriptions (a component container's shape; ``twin launch
     --processes one``). The spin ends when any node's ``done`` completes (its result is the

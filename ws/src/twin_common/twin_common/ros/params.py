@@ -19,10 +19,14 @@ from rclpy.parameter import Parameter
 from twin_common.params_file import ParamsError, read_node_params
 from twin_common.schema import Schema
 
-_TYPES = {'double': Parameter.Type.DOUBLE, 'int': Parameter.Type.INTEGER,
-          'bool': Parameter.Type.BOOL, 'string': Parameter.Type.STRING,
-          'double_array': Parameter.Type.DOUBLE_ARRAY,
-          'string_array': Parameter.Type.STRING_ARRAY}
+_TYPES = {
+    'double': Parameter.Type.DOUBLE,
+    'int': Parameter.Type.INTEGER,
+    'bool': Parameter.Type.BOOL,
+    'string': Parameter.Type.STRING,
+    'double_array': Parameter.Type.DOUBLE_ARRAY,
+    'string_array': Parameter.Type.STRING_ARRAY,
+}
 # Parameters every rclpy node has.
 _BUILTIN = frozenset({'use_sim_time', 'start_type_description_service'})
 
@@ -60,8 +64,7 @@ def declare_schema(node: Node, schema: Schema) -> dict[str, Any]:
     return values
 
 
-def reject_unknown_overrides(node: Node, *shared: Schema, argv: list[str] | None = None
-                             ) -> None:
+def reject_unknown_overrides(node: Node, *shared: Schema, argv: list[str] | None = None) -> None:
     """Fail on a parameter override that ``node`` did not declare.
 
     rclpy keeps an override of an undeclared name without a word, so a misspelt key
@@ -80,15 +83,24 @@ def reject_unknown_overrides(node: Node, *shared: Schema, argv: list[str] | None
     """
     declared = set(node._parameters)  # rclpy has no public accessor for either set
     allowed = declared | _BUILTIN | {name for schema in shared for name in schema.names}
-    unknown = sorted(name for name in node._parameter_overrides
-                     if name not in allowed and not name.startswith('qos_overrides.'))
+    unknown = sorted(
+        name
+        for name in node._parameter_overrides
+        if name not in allowed and not name.startswith('qos_overrides.')
+    )
     if not unknown:
         return
     name = unknown[0]
     near = difflib.get_close_matches(name, sorted(declared - _BUILTIN), n=1, cutoff=0.6)
     hint = f' (did you mean {near[0]!r}?)' if near else ''
-    where = next((f for f in reversed(_params_files(sys.argv if argv is None else argv))
-                  if name in _file_params(f, node.get_name())), f'node {node.get_name()}')
+    where = next(
+        (
+            f
+            for f in reversed(_params_files(sys.argv if argv is None else argv))
+            if name in _file_params(f, node.get_name())
+        ),
+        f'node {node.get_name()}',
+    )
     raise ParamsError(f'{where}: key {name!r}: not a parameter of {node.get_name()}{hint}')
 
 

@@ -28,9 +28,13 @@ WAIT_S = 0.01
 SERVICE_PERIOD_S = 0.01
 
 
-def spin_hot(executor: Executor, subscriptions: Sequence[Subscription],
-             done: Future | None = None, wait_s: float = WAIT_S,
-             service_period_s: float = SERVICE_PERIOD_S) -> None:
+def spin_hot(
+    executor: Executor,
+    subscriptions: Sequence[Subscription],
+    done: Future | None = None,
+    wait_s: float = WAIT_S,
+    service_period_s: float = SERVICE_PERIOD_S,
+) -> None:
     """Spin until ``done`` completes (or forever), the hot ``subscriptions`` taken directly.
 
     Parameters
@@ -58,8 +62,13 @@ def spin_hot(executor: Executor, subscriptions: Sequence[Subscription],
         raise
 
 
-def _spin_hot(executor: Executor, subscriptions: list[Subscription], done: Future | None,
-              wait_s: float, service_period_s: float) -> None:
+def _spin_hot(
+    executor: Executor,
+    subscriptions: list[Subscription],
+    done: Future | None,
+    wait_s: float,
+    service_period_s: float,
+) -> None:
     context = executor.context
     with context.handle:
         wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
