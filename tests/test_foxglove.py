@@ -323,7 +323,7 @@ def test_launch_foxglove_serves_the_running_graph(env):
     """``twin launch --foxglove PORT``: the bridge runs beside the graph, which completes."""
     port = _free_port()
     launcher = subprocess.Popen(
-        [str(TWIN), 'launch', '--duration', '1.0', '--foxglove', str(port)],
+        [str(TWIN), 'launch', '--duration', '6.0', '--foxglove', str(port)],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

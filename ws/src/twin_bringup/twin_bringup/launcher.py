@@ -1,9 +1,10 @@
 """``twin launch``: the lockstep node graph, optionally recorded.
 
 Two layouts with the same nodes, names, topics, parameters and bags (bit for bit, tested):
-``--processes one`` (default in lockstep, the faster): plant, reference, controller and
-recorder composed in one process (:mod:`twin_bringup.composed`), the description node on
-its own; ``--processes separate``: one OS process per node (always in real time).
+``--processes one`` (the faster, opt-in until the reliability checks that count node
+processes know the composed layout): plant, reference, controller and recorder composed in
+one process (:mod:`twin_bringup.composed`), the description node on its own;
+``--processes separate`` (default): one OS process per node (always in real time).
 
 Order of start-up (separate processes), so the first tick is never lost: reference,
 controller and recorder first; once the launcher sees their subscriptions and publishers on
@@ -74,7 +75,7 @@ class LaunchOptions:
     record: Path | None = None
     storage: str = 'mcap'
     realtime: bool = False
-    processes: str = 'one'
+    processes: str = 'separate'
     log_dir: Path | None = None
     quiet: bool = False
     extra_args: dict[str, object] = field(default_factory=dict)

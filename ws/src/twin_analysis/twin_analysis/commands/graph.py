@@ -59,9 +59,9 @@ def add_parser(subparsers) -> None:
     launch.add_argument(
         '--processes',
         choices=('one', 'separate'),
-        default='one',
+        default='separate',
         help='one: plant, reference, controller and recorder as separate '
-        'nodes composed in one process on one wait set (default, faster); '
+        'nodes composed in one process on one wait set (faster); '
         'separate: one OS process per node',
     )
     launch.add_argument(
