@@ -56,6 +56,10 @@ _HEX_CORNER_FRAMES = (
 )
 # An element is degenerate when |det J| is below this fraction of (longest edge)^3.
 DEGENERATE_RATIO = 1e-8
+# gmsh 3D algorithm (1 Delaunay, 10 HXT) and the element count from which the generators
+# calibrate the size on a coarse trial mesh first (see _mesh_to_target).
+ALGORITHM_3D = 10
+CALIBRATE_FROM_ELEMENTS = 16_000
 
 
 class MeshError(ValueError):
@@ -591,9 +595,14 @@ def read_meshio(path: str | Path) -> SolidMesh:
 def _gmsh_session():
     import gmsh
 
+    from fe_params.solver_backends import usable_cores
+
     gmsh.initialize(interruptible=False)
     gmsh.option.setNumber('General.Terminal', 0)
-    gmsh.option.setNumber('General.NumThreads', 1)
+    # HXT (Marot et al. 2019), gmsh's parallel Delaunay: half the CPU time of the default
+    # 3D algorithm on the arm at 10⁵ tetrahedra, and it runs on all cores.
+    gmsh.option.setNumber('General.NumThreads', usable_cores())
+    gmsh.option.setNumber('Mesh.Algorithm3D', ALGORITHM_3D)
     gmsh.model.add('fe_params')
     return gmsh
 
@@ -637,24 +646,42 @@ def _collect(gmsh, source: str, groups: Mapping[str, list[tuple[int, int]]]) -> 
     )
 
 
+def _count_tets(gmsh) -> int:
+    types, etags, _nodes = gmsh.model.mesh.getElements(3)
+    return int(sum(t.size for kind, t in zip(types, etags, strict=True) if kind == 4))
+
+
 def _mesh_to_target(
     gmsh, volume: float, target_elements: int, source: str, groups_fn
 ) -> SolidMesh:
-    # A regular tetrahedron of edge h has volume h³/(6√2); gmsh's tets at sizes in
-    # [h/2, h] are about 4.6x more numerous than that estimate, hence the factor.
+    """Mesh the current model with about ``target_elements`` tetrahedra (within
+    0.8-1.25 of it).
+
+    Sizes in ``[h/2, h]`` give ``n ≈ c V / h³``: a regular tetrahedron of edge ``h`` has
+    volume ``h³/(6√2)``, and ``c`` (about 4.6 on a box, 12 on the slender arm) depends on
+    the geometry's surface. Large targets first mesh at ``2h`` (1/8 of the elements, 1/8
+    of the time) to measure ``c``, then mesh once at the predicted size; a count outside
+    the band is corrected by ``h ← h (n/target)^(1/3)`` (at most 3 times).
+    """
     size = (6.0 * np.sqrt(2.0) * volume / (4.6 * target_elements)) ** (1.0 / 3.0)
     groups = groups_fn()
+    if target_elements >= CALIBRATE_FROM_ELEMENTS:
+        trial = 2.0 * size
+        gmsh.option.setNumber('Mesh.MeshSizeMin', 0.5 * trial)
+        gmsh.option.setNumber('Mesh.MeshSizeMax', trial)
+        gmsh.model.mesh.generate(3)
+        size *= (_count_tets(gmsh) / (target_elements / 8.0)) ** (1.0 / 3.0)
     mesh = None
     for _ in range(3):
         gmsh.model.mesh.clear()
         gmsh.option.setNumber('Mesh.MeshSizeMin', 0.5 * size)
         gmsh.option.setNumber('Mesh.MeshSizeMax', size)
         gmsh.model.mesh.generate(3)
-        mesh = _collect(gmsh, source, groups)
-        ratio = mesh.n_elements / target_elements
+        ratio = _count_tets(gmsh) / target_elements
         if 0.8 <= ratio <= 1.25:
             break
         size *= ratio ** (1.0 / 3.0)
+    mesh = _collect(gmsh, source, groups)
     return mesh
 
 
