@@ -56,10 +56,10 @@ _HEX_CORNER_FRAMES = (
 )
 # An element is degenerate when |det J| is below this fraction of (longest edge)^3.
 DEGENERATE_RATIO = 1e-8
-# gmsh 3D algorithm (1 Delaunay, 10 HXT) and the element count from which the generators
-# calibrate the size on a coarse trial mesh first (see _mesh_to_target).
-ALGORITHM_3D = 10
-CALIBRATE_FROM_ELEMENTS = 16_000
+# From this element count on, the generators calibrate the size on a coarse trial mesh and
+# mesh with gmsh's parallel HXT algorithm (see _mesh_to_target).
+LARGE_ELEMENTS = 16_000
+_DELAUNAY, _HXT = 1, 10
 
 
 class MeshError(ValueError):
@@ -595,14 +595,11 @@ def read_meshio(path: str | Path) -> SolidMesh:
 def _gmsh_session():
     import gmsh
 
-    from fe_params.solver_backends import usable_cores
-
     gmsh.initialize(interruptible=False)
     gmsh.option.setNumber('General.Terminal', 0)
-    # HXT (Marot et al. 2019), gmsh's parallel Delaunay: half the CPU time of the default
-    # 3D algorithm on the arm at 10⁵ tetrahedra, and it runs on all cores.
-    gmsh.option.setNumber('General.NumThreads', usable_cores())
-    gmsh.option.setNumber('Mesh.Algorithm3D', ALGORITHM_3D)
+    # One thread, except in HXT's 3D step (_generate): gmsh's threaded 1D/2D meshing
+    # crashed (SIGSEGV) in a process that had run MKL's OpenMP before.
+    gmsh.option.setNumber('General.NumThreads', 1)
     gmsh.model.add('fe_params')
     return gmsh
 
@@ -651,6 +648,26 @@ def _count_tets(gmsh) -> int:
     return int(sum(t.size for kind, t in zip(types, etags, strict=True) if kind == 4))
 
 
+def _generate(gmsh, size: float, algorithm: int) -> int:
+    """Mesh at sizes in ``[size/2, size]``; the number of tetrahedra. HXT refuses some
+    coarse surface meshes ("PLC Error: two segments intersect"): Delaunay then."""
+    from fe_params.solver_backends import usable_cores
+
+    gmsh.model.mesh.clear()
+    gmsh.option.setNumber('Mesh.MeshSizeMin', 0.5 * size)
+    gmsh.option.setNumber('Mesh.MeshSizeMax', size)
+    gmsh.option.setNumber('Mesh.Algorithm3D', algorithm)
+    gmsh.option.setNumber('Mesh.MaxNumThreads3D', usable_cores() if algorithm == _HXT else 1)
+    try:
+        gmsh.model.mesh.generate(3)
+    except Exception:  # gmsh raises a bare Exception with its last error message
+        if algorithm == _DELAUNAY:
+            raise
+        return _generate(gmsh, size, _DELAUNAY)
+    types, etags, _nodes = gmsh.model.mesh.getElements(3)
+    return int(sum(t.size for kind, t in zip(types, etags, strict=True) if kind == 4))
+
+
 def _mesh_to_target(
     gmsh, volume: float, target_elements: int, source: str, groups_fn
 ) -> SolidMesh:
@@ -659,30 +676,25 @@ def _mesh_to_target(
 
     Sizes in ``[h/2, h]`` give ``n ≈ c V / h³``: a regular tetrahedron of edge ``h`` has
     volume ``h³/(6√2)``, and ``c`` (about 4.6 on a box, 12 on the slender arm) depends on
-    the geometry's surface. Large targets first mesh at ``2h`` (1/8 of the elements, 1/8
-    of the time) to measure ``c``, then mesh once at the predicted size; a count outside
-    the band is corrected by ``h ← h (n/target)^(1/3)`` (at most 3 times).
+    the geometry's surface. From :data:`LARGE_ELEMENTS` on, a first mesh at ``2h`` (1/8
+    of the elements and of the time) measures ``c``, the mesh at the predicted size
+    follows, and both use gmsh's HXT algorithm (Marot et al. 2019: parallel, half the CPU
+    time of the default Delaunay on the arm at 10⁵ tetrahedra, better worst elements). A
+    count outside the band is corrected by ``h ← h (n/target)^(1/3)`` (at most 3 times).
     """
     size = (6.0 * np.sqrt(2.0) * volume / (4.6 * target_elements)) ** (1.0 / 3.0)
     groups = groups_fn()
-    if target_elements >= CALIBRATE_FROM_ELEMENTS:
-        trial = 2.0 * size
-        gmsh.option.setNumber('Mesh.MeshSizeMin', 0.5 * trial)
-        gmsh.option.setNumber('Mesh.MeshSizeMax', trial)
-        gmsh.model.mesh.generate(3)
-        size *= (_count_tets(gmsh) / (target_elements / 8.0)) ** (1.0 / 3.0)
-    mesh = None
+    algorithm = _DELAUNAY
+    if target_elements >= LARGE_ELEMENTS:
+        algorithm = _HXT
+        trial = _generate(gmsh, 2.0 * size, algorithm)
+        size *= (trial / (target_elements / 8.0)) ** (1.0 / 3.0)
     for _ in range(3):
-        gmsh.model.mesh.clear()
-        gmsh.option.setNumber('Mesh.MeshSizeMin', 0.5 * size)
-        gmsh.option.setNumber('Mesh.MeshSizeMax', size)
-        gmsh.model.mesh.generate(3)
-        ratio = _count_tets(gmsh) / target_elements
+        ratio = _generate(gmsh, size, algorithm) / target_elements
         if 0.8 <= ratio <= 1.25:
             break
         size *= ratio ** (1.0 / 3.0)
-    mesh = _collect(gmsh, source, groups)
-    return mesh
+    return _collect(gmsh, source, groups)
 
 
 def beam_mesh(
