@@ -1,6 +1,8 @@
-"""controller_node over real DDS: the command of tick k from the state and reference stamped k,
-equal to the core's output; bad input is not used (the last safe command is held, stamped k;
-a stale message gets no answer), each burst logged once; bad parameters exit 2 with one line."""
+"""controller_node over real DDS: the command of tick k from the state stamped k and the
+reference plan (/reference_trajectory, sampled by the node at t_k), equal to the core's output;
+bad input is not used (the last safe command is held, stamped k; a stale message gets no
+answer; a malformed plan keeps the previous one), each burst logged once; a goal's plan takes
+over at its stamp; bad parameters exit 2 with one line."""
 
 from pathlib import Path
 import subprocess
@@ -12,8 +14,11 @@ import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import harness_node, spin_until, start_node, stop_node
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory.plans import Knots, ReferencePlans
+from trajectory.ros_plans import to_msg
+from trajectory_msgs.msg import JointTrajectory
 from twin_common.params_file import read_node_params
+from twin_common.ros.qos import topic_qos
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
 
 pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
@@ -51,24 +56,25 @@ def _state_msg(k: int, q, qd, names=NAMES) -> JointState:
     return msg
 
 
-def _reference_msg(k: int, q_des, qd_des, qdd_des) -> JointTrajectory:
-    msg = JointTrajectory(joint_names=NAMES)
-    msg.header.stamp = _stamp(k)
-    msg.points = [
-        JointTrajectoryPoint(
-            positions=list(map(float, q_des)),
-            velocities=list(map(float, qd_des)),
-            accelerations=list(map(float, qdd_des)),
-        )
-    ]
-    return msg
+def _knots(seed: int, takeover_ns: int, times_ms) -> Knots:
+    """A plan through random knot states (times in ms)."""
+    rng = np.random.default_rng(seed)
+    n = len(times_ms)
+    return Knots(
+        takeover_ns,
+        np.array(times_ms, dtype=np.int64) * TICK_NS,
+        0.3 * rng.normal(size=(n, 6)),
+        rng.normal(size=(n, 6)),
+        rng.normal(size=(n, 6)),
+        tuple(NAMES),
+    )
 
 
-def _tick_values(k: int):
+def _tick_values(k: int, plans: ReferencePlans):
     rng = np.random.default_rng(100 + k)
-    q_des = 0.3 * np.sin(0.5 * k + np.arange(6))
+    q_des, qd_des, qdd_des = (np.array(x) for x in plans.sample_tick(k))
     q = q_des + rng.normal(scale=0.01, size=6)  # |e| mostly above the dead zone
-    return q, rng.normal(scale=0.1, size=6), q_des, rng.normal(size=6), rng.normal(size=6)
+    return q, rng.normal(scale=0.1, size=6), q_des, qd_des, qdd_des
 
 
 def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, structure):
@@ -88,7 +94,8 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
     def on_adaptation(msg):
         adaptation[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
 
-    # tick -> what is wrong with it (None: valid)
+    # tick -> what is wrong with it (None: valid); 'goal': a second plan takes over at k = 9,
+    # published at tick 7 (after a malformed one, which changes nothing)
     plan = {
         0: None,
         1: None,
@@ -97,18 +104,24 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
         4: None,
         5: 'nan state',
         6: None,
-        7: 'short reference',
+        7: 'bad plan',
         8: 'renamed state',
-        9: None,
+        9: 'goal',
         10: None,
         11: None,
     }
+    plans = ReferencePlans(TICK_NS)
+    first, goal = _knots(1, 0, [0, 4, 15]), _knots(2, 9 * TICK_NS, [9, 20])
+    plans.add_knots(first)
     expected_tau: dict[int, np.ndarray] = {}
     expected_norm: dict[int, np.ndarray] = {}
     safe = np.zeros(6)
     with harness_node('test_controller_peer') as (node, executor):
         state_pub = node.create_publisher(JointState, '/joint_states', QOS)
-        reference_pub = node.create_publisher(JointTrajectory, '/reference', QOS)
+        plan_pub = node.create_publisher(
+            JointTrajectory, '/reference_trajectory', topic_qos('/reference_trajectory')
+        )
+        plan_pub.publish(to_msg(first))  # transient local: the node gets it when it joins
         command_sub = node.create_subscription(JointState, '/effort_command', on_command, QOS)
         adaptation_sub = node.create_subscription(
             JointState, '/controller/adaptation', on_adaptation, QOS
@@ -119,7 +132,7 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
                 executor,
                 lambda: (
                     state_pub.get_subscription_count() >= 1
-                    and reference_pub.get_subscription_count() >= 1
+                    and plan_pub.get_subscription_count() >= 1
                     and command_sub.get_publisher_count() >= 1
                     and adaptation_sub.get_publisher_count() >= 1
                 ),
@@ -128,38 +141,32 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
             )
             assert matched, f'no match; node stderr: {(tmp_path / "stderr").read_text()}'
             for k, fault in plan.items():
-                q, qd, q_des, qd_des, qdd_des = _tick_values(k)
+                if fault == 'bad plan':
+                    bad = to_msg(goal)
+                    bad.points[1].velocities = bad.points[1].velocities[:5]
+                    plan_pub.publish(bad)
+                    plan_pub.publish(to_msg(goal))
+                    plans.add_knots(goal)
+                    spin_until(executor, lambda: False, 0.3)  # both plan messages are in
+                q, qd, q_des, qd_des, qdd_des = _tick_values(k, plans)
                 state = _state_msg(k, q, qd)
-                reference = _reference_msg(k, q_des, qd_des, qdd_des)
                 if fault == 'nan state':
                     state.position[2] = float('nan')
-                elif fault == 'short reference':
-                    reference.points[0].velocities = reference.points[0].velocities[:5]
                 elif fault == 'renamed state':
                     state.name = ['j1'] + NAMES[1:]
-                # both arrival orders: the node buffers by stamp
-                first, second = (
-                    ((state_pub, state), (reference_pub, reference))
-                    if k % 2
-                    else ((reference_pub, reference), (state_pub, state))
-                )
-                first[0].publish(first[1])
-                if k == 3:
-                    assert not spin_until(executor, lambda k=k: len(commands) > k, 0.3), (
-                        'a command before both halves of the tick were in'
-                    )
-                second[0].publish(second[1])
+                state_pub.publish(state)
                 key = k * TICK_NS
                 assert spin_until(executor, lambda key=key: key in commands, 10.0, process), (
                     f'tick {k}: no command; stderr {(tmp_path / "stderr").read_text()}'
                 )
-                if fault is None:
+                if fault in (None, 'goal', 'bad plan'):
                     safe = core.command(key / 1e9, q, qd, q_des, qd_des, qdd_des)
                 expected_tau[k], expected_norm[k] = safe.copy(), core.theta_norms()
                 if k == 9:
-                    # stale: tick 4 again (both halves) gets no answer at all
+                    # stale: tick 4 again gets no answer at all (taken on its own: of
+                    # several waiting states only the newest is answered)
                     state_pub.publish(_state_msg(4, q, qd))
-                    reference_pub.publish(_reference_msg(4, q_des, qd_des, qdd_des))
+                    spin_until(executor, lambda: False, 0.3)
             spin_until(executor, lambda: False, 0.5)  # anything extra would arrive now
             assert spin_until(executor, lambda: len(adaptation) == len(plan), 5.0)
         finally:
@@ -176,17 +183,19 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
         info = adaptation[k * TICK_NS]
         assert info.name == NAMES
         np.testing.assert_allclose(info.position, expected_norm[k], rtol=0, atol=1e-12)
-        if fault is not None:
+        if fault in ('nan state', 'renamed state'):
             # held: same torque as the last valid tick, no adaptation during the bad tick
             np.testing.assert_array_equal(msg.effort, commands[(k - 1) * TICK_NS].effort)
             assert not any(info.velocity)
     adapting = np.array([adaptation[k * TICK_NS].velocity for k in plan])
     assert set(np.unique(adapting)) <= {0.0, 1.0} and adapting.any()
     assert np.any(np.array(commands[11 * TICK_NS].effort) != commands[10 * TICK_NS].effort)
-    # one warning per burst (tick 5; ticks 7-8; the stale pair), never one per message
+    # one warning per burst (tick 5; tick 8; the stale state), never one per message
     assert log.count('holding the last safe command') == 2, log
     assert log.count('is stale') == 1, log
     assert 'joint state: position: non-finite value' in log
+    assert log.count('/reference_trajectory not used (point 1: velocities: expected 6') == 1
+    assert 'reference plan: 2 knots, takes over at 0.009000 s' in log
 
 
 BAD_FILES = {
@@ -261,7 +270,12 @@ def test_flexible_joint_mode_waits_for_the_motor_state(ros_env, tmp_path, struct
     with harness_node('test_controller_flexible_peer') as (node, executor):
         state_pub = node.create_publisher(JointState, '/joint_states', QOS)
         motor_pub = node.create_publisher(JointState, '/motor_states', QOS)
-        reference_pub = node.create_publisher(JointTrajectory, '/reference', QOS)
+        plan_pub = node.create_publisher(
+            JointTrajectory, '/reference_trajectory', topic_qos('/reference_trajectory')
+        )
+        plans = ReferencePlans(TICK_NS)
+        plan_pub.publish(to_msg(_knots(1, 0, [0, 4])))
+        plans.add_knots(_knots(1, 0, [0, 4]))
         command_sub = node.create_subscription(JointState, '/effort_command', on_command, QOS)
         process = _start(files, ros_env, tmp_path)
         try:
@@ -270,18 +284,17 @@ def test_flexible_joint_mode_waits_for_the_motor_state(ros_env, tmp_path, struct
                 lambda: (
                     state_pub.get_subscription_count() >= 1
                     and motor_pub.get_subscription_count() >= 1
-                    and reference_pub.get_subscription_count() >= 1
+                    and plan_pub.get_subscription_count() >= 1
                     and command_sub.get_publisher_count() >= 1
                 ),
                 DISCOVERY_TIMEOUT_S,
                 process,
             ), (tmp_path / 'stderr').read_text()
             for k in range(3):
-                q, qd, q_des, qd_des, qdd_des = _tick_values(k)
+                q, qd, q_des, qd_des, qdd_des = _tick_values(k, plans)
                 q = q_des + 1e-4  # small errors: no saturation, the term is visible
                 thetad = qd + 0.2 * np.arange(1, 7)
                 state_pub.publish(_state_msg(k, q, qd))
-                reference_pub.publish(_reference_msg(k, q_des, qd_des, qdd_des))
                 key = k * TICK_NS
                 assert not spin_until(executor, lambda key=key: key in commands, 0.3), (
                     'a command before the motor state of the tick was in'

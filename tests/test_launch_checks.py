@@ -17,8 +17,8 @@ def test_a_realtime_run_mostly_in_the_safe_mode_is_degraded():
     assert 'real-time run degraded: 1989 safe-mode' in degraded_message(record, 2000)
     late = dict(record, safe_periods=0, late_periods=150)
     assert '150 late periods' in degraded_message(late, 2000)
-    assert degraded_message(dict(record, safe_periods=100), 2000) == ''  # 5 %: within bound
-    assert degraded_message(dict(record, safe_periods=101), 2000) != ''
+    assert degraded_message(dict(record, safe_periods=20), 2000) == ''  # 1 %: within bound
+    assert degraded_message(dict(record, safe_periods=10, late_periods=11), 2000) != ''
 
 
 def test_a_lockstep_run_with_rejected_commands_is_degraded():

@@ -26,7 +26,7 @@ ALLOWED = {
     'fe_params': {'twin_common', 'twin_description'},
     'trajectory': {'twin_common', 'twin_description'},
     'twin_plant': {'twin_common', 'twin_description'},
-    'twin_controller': {'twin_common', 'twin_description'},
+    'twin_controller': {'twin_common', 'twin_description', 'trajectory'},
     'twin_bringup': {
         'twin_common',
         'twin_description',
@@ -71,7 +71,9 @@ def _modules(package: str) -> dict[str, Path]:
 
 def _is_ros_side(module: str) -> bool:
     last = module.rsplit('.', 1)[-1]
-    return last.endswith('_node') or last == 'ros_params' or module.startswith('twin_common.ros')
+    return (
+        last.endswith('_node') or last.startswith('ros_') or module.startswith('twin_common.ros')
+    )
 
 
 def _imported_packages(path: Path) -> set[str]:

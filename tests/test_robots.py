@@ -199,10 +199,11 @@ def test_template_controller_runs_in_place_of_the_built_in_one(env, tmp_path, mo
     record = json.loads((tmp_path / 'bag.logs' / 'plant_run.json').read_text())
     assert record['status'] == 'complete' and record['rejected_commands'] == 0, record
     if mode == 'realtime' and run.returncode != 0:
-        # A loaded machine: more than 5 % safe-mode periods is a failed run and says so
-        # (issue 17: a degraded run never reports success), exit 4.
+        # A loaded machine: more than 1 % safe-mode or late periods is a failed run and
+        # says so (issue 17: a degraded run never reports success), exit 4.
         assert run.returncode == 4 and 'real-time run degraded' in run.stderr, run.stderr[-2000:]
-        assert record['safe_periods'] > 0.05 * record['ticks'], record
+        bad = record['safe_periods'] + record['late_periods']
+        assert bad > 0.01 * record['ticks'], record
     log = (tmp_path / 'bag.logs' / 'controller_node.log').read_text()
     assert 'PD + gravity on 6 joints' in log, log  # the template, not the built-in controller
     if mode == 'lockstep':

@@ -1,18 +1,26 @@
-"""Answer every ``/clock`` tick with the joint reference for exactly that sim time.
+"""The run's joint reference: published once as a plan, and per tick for the record.
 
-Lockstep (docs/CONTRACTS.md): the plant publishes ``/clock`` at ``t_k``; this node publishes
-one ``/reference`` message (trajectory_msgs/JointTrajectory, one point with q_d, q_d', q_d'')
-stamped ``t_k`` with ``time_from_start = 0`` (the point is at the stamp, as a standard
-consumer reads it). The path comes from the ``reference.*``
-parameters (``config/reference.yaml``) through :class:`trajectory.reference.ReferenceConfig`.
+The path comes from the ``reference.*`` parameters (``config/reference.yaml``) through
+:class:`trajectory.reference.ReferenceConfig`. docs/CONTRACTS.md:
+
+* ``/reference_trajectory`` (trajectory_msgs/JointTrajectory, reliable, transient local):
+  the plan as its quintic knots (:mod:`trajectory.plans`), published at start-up and on
+  every accepted goal; the built-in controller samples it itself, so its tick needs no
+  hop through this node;
+* ``/reference``: every ``/clock`` tick ``t_k`` is answered with one message (one point
+  with q_d, q_d', q_d'' stamped ``t_k``, ``time_from_start = 0``) sampled from the same
+  knots, so it is bit for bit what the controller used: the bag's record of the reference,
+  and the input of a controller of your own that reads it per tick.
 
 Goals at run time: a trajectory_msgs/JointTrajectory on ``~/joint_trajectory`` (as
 ros2_controllers' joint trajectory controller takes it; ``time_from_start`` counted from
-the last published tick) replaces the path from that tick on, planned by
-:func:`trajectory.goals.plan_goal` from the current reference state through its points
-within the arm's limits (the URDF's, or the joints file's). Each goal gets one answer on
-``~/goal_status`` (std_msgs/String, JSON: ``accepted``, ``reason``, ``start_s``,
-``end_s``); a rejected goal leaves the path as it was and logs the reason.
+the takeover time ``t_s`` = the last published tick + :data:`trajectory.plans.GOAL_LEAD_S`,
+so every consumer holds the new plan before it applies) replaces the path from ``t_s`` on,
+planned by :func:`trajectory.goals.plan_goal` from the current plan's state at ``t_s``
+through its points within the arm's limits (the URDF's, or the joints file's). Each goal
+gets one answer on ``~/goal_status`` (std_msgs/String, JSON: ``accepted``, ``reason``,
+``start_s`` = ``t_s``, ``end_s``); a rejected goal leaves the path as it was and logs the
+reason.
 """
 
 import json
@@ -32,13 +40,14 @@ from twin_description.arm import ROBOT_SCHEMA, arm_from_params
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from trajectory.goals import Goal, GoalRejectedError, JointLimits, plan_goal
+from trajectory.plans import GOAL_LEAD_S, ReferencePlans, canonical, knots
 from trajectory.reference import (
     JOINT_NAMES_SCHEMA,
     REFERENCE_SCHEMA,
     ReferenceConfig,
     ReferenceGenerator,
-    seconds_from_stamp,
 )
+from trajectory.ros_plans import to_msg
 
 NODE_NAME = 'reference_node'
 
@@ -78,19 +87,25 @@ class ReferenceNode(Node):
             self._limits = JointLimits(
                 np.full(n, -2 * math.pi), np.full(n, 2 * math.pi), v_max, a_max
             )
-        self._now_s = 0.0
-        self._generator = ReferenceGenerator(config)
+        self._now_ns = 0
+        # Every sample comes from the knots, as the controller's.
+        self._plans = ReferencePlans()
+        self._plans.add(0, canonical(ReferenceGenerator(config)))
         self._joint_names = list(config.joint_names)
         self._publisher = self.create_publisher(
             JointTrajectory, '/reference', topic_qos('/reference')
         )
+        self._plan_publisher = self.create_publisher(
+            JointTrajectory, '/reference_trajectory', topic_qos('/reference_trajectory')
+        )
+        self._plan_publisher.publish(to_msg(knots(self._plans.plan_at(0), 0)))
         self.hot_subscriptions = [
             self.create_subscription(Clock, '/clock', self._on_clock, topic_qos('/clock'))
         ]
         goal_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_goal, goal_qos)
         self._status = self.create_publisher(String, '~/goal_status', goal_qos)
-        gen = self._generator
+        gen = self._plans.plan_at(0)
         self.get_logger().info(
             f'{config.waypoints_rad.shape[0]} waypoints, rule {config.interior_rule}, '
             f't = {gen.start_time_s:.3f} .. {gen.end_time_s:.3f} s, segment times '
@@ -98,7 +113,8 @@ class ReferenceNode(Node):
         )
 
     def _on_goal(self, msg: JointTrajectory) -> None:
-        now = self._now_s
+        takeover_ns = self._now_ns + round(GOAL_LEAD_S * 1e9)
+        now = takeover_ns / 1e9
         answer = {'accepted': False, 'reason': '', 'start_s': now}
         try:
             points = msg.points
@@ -121,25 +137,27 @@ class ReferenceNode(Node):
                     else None
                 ),
             )
-            state = np.array(self._generator.sample(now))
-            self._generator = plan_goal(goal, self._joint_names, now, state, self._limits)
+            state = np.array(self._plans.sample_at(takeover_ns))
+            plan = canonical(plan_goal(goal, self._joint_names, now, state, self._limits))
         except (GoalRejectedError, ValueError) as exc:
             answer['reason'] = f'rejected: {exc}'
             self.get_logger().warning(f'goal at t = {now:.3f} s {answer["reason"]}')
         else:
+            self._plans.add(takeover_ns, plan)
+            self._plan_publisher.publish(to_msg(knots(plan, takeover_ns)))
             answer.update(
                 accepted=True,
-                end_s=self._generator.end_time_s,
+                end_s=plan.end_time_s,
                 reason=f'accepted: {len(msg.points)} points, t = {now:.3f} .. '
-                f'{self._generator.end_time_s:.3f} s',
+                f'{plan.end_time_s:.3f} s',
             )
             self.get_logger().info(f'goal {answer["reason"]}')
         self._status.publish(String(data=json.dumps(answer)))
 
     def _on_clock(self, msg: Clock) -> None:
         stamp = msg.clock
-        self._now_s = seconds_from_stamp(stamp.sec, stamp.nanosec)
-        q_des, qd_des, qdd_des = self._generator.sample(self._now_s)
+        self._now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        q_des, qd_des, qdd_des = self._plans.sample_at(self._now_ns)
         out = JointTrajectory(joint_names=self._joint_names)
         out.header.stamp = stamp
         out.points = [

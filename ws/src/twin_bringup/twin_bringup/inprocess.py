@@ -5,8 +5,8 @@ function calls, driven by the plant node's own tick protocol
 (:class:`twin_plant.lockstep.TickProtocol`). For ticks ``k = 0 .. N-1``:
 
 1. the plant's state at ``t_k`` (``/joint_states``, ``/motor_states``);
-2. ``reference(t_k)``, read from the precomputed :class:`~trajectory.reference.ReferenceTable`
-   (bitwise the generator's ``sample(t_k)``; ``/reference``);
+2. ``reference(t_k)``, from the plan's knots as the controller node samples them
+   (:class:`~trajectory.plans.ReferencePlans`; ``/reference``);
 3. ``tau_k = ComputedTorqueController.command(t_k, q, qd, q_des, qd_des, qdd_des,
    thetad=thd)`` (``/effort_command``, ``/controller/adaptation``; ``thd`` from
    ``/motor_states``, used by the flexible-joint term only);
@@ -31,7 +31,8 @@ from pathlib import Path
 import time
 
 import numpy as np
-from trajectory.reference import ReferenceConfig, ReferenceGenerator, ReferenceTable
+from trajectory.plans import ReferencePlans, canonical
+from trajectory.reference import ReferenceConfig, ReferenceGenerator
 from twin_common.params_file import ParamsError, read_node_params
 from twin_common.stamps import seconds
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
@@ -230,7 +231,9 @@ def run_inprocess(
     }
     t = np.zeros(n)
     a = arrays
-    table = ReferenceTable(reference, period_ns)
+    # The controller's view of the reference: the plan's knots, as /reference_trajectory.
+    table = ReferencePlans(period_ns)
+    table.add(0, canonical(reference))
     (
         q_rows,
         qd_rows,

@@ -44,6 +44,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from twin_common.dds import dds_env
 from twin_common.params_file import read_node_params, write_params_file
+from twin_common.realtime import DEFAULT_PRIORITY, PRIORITY_ENV, fifo_permitted
 from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
 
@@ -59,10 +60,12 @@ from twin_bringup.processes import (
 )
 
 STALL_TIMEOUT_S = 30.0
-# A real-time run with more than this fraction of its periods in the safe mode (or late)
-# failed: the controller did not control the plant (issue 17 found 1989 of 2000). A few
-# percent come from load spikes on a shared 2-core machine (2 % measured at load 12).
-DEGRADED_FRACTION = 0.05
+# A real-time run with more than this fraction of its periods in the safe mode or late
+# failed: the plant did not keep pace or the controller did not control it (issue 17 found
+# 1989 of 2000 safe-mode periods reported as success).
+DEGRADED_FRACTION = 0.01
+# Real time: the processes on the control path run SCHED_FIFO at this priority.
+REALTIME_NODES = ('plant_node', 'controller_node', 'reference_node', 'composed_node')
 # Signals that stop the graph in order (SIGHUP: the terminal was closed).
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -75,7 +78,7 @@ class LaunchOptions:
     record: Path | None = None
     storage: str = 'mcap'
     realtime: bool = False
-    processes: str = 'separate'
+    processes: str | None = None  # None: 'one' in real time, 'separate' in lockstep
     log_dir: Path | None = None
     quiet: bool = False
     extra_args: dict[str, object] = field(default_factory=dict)
@@ -138,6 +141,7 @@ class GraphLauncher:
         self.duration_s = options.duration_s or self.plan.duration_s
         self.period_s = cores.plant.config.control_period_s
         self.n_ticks = int(round(self.duration_s / self.period_s))
+        self._period_ns = cores.plant.config.period_ns
         if self.n_ticks < 1:
             raise ValueError(
                 f'--duration {self.duration_s}: expected at least one control '
@@ -168,16 +172,19 @@ class GraphLauncher:
         self._published_topics: set[str] = set(TICK_TOPICS)
 
     @property
+    def processes(self) -> str:
+        """The layout: ``--processes``, by default ``one`` in real time (a state and its
+        command cross no process boundary: between processes that round trip alone takes
+        ~0.6 ms of the 1 ms period here) and ``separate`` in lockstep."""
+        if self.options.processes is not None:
+            return self.options.processes
+        return 'one' if self.options.realtime else 'separate'
+
+    @property
     def composed(self) -> bool:
-        """Whether the nodes run composed in one process: ``--processes one`` in lockstep
-        with the shipped controller. The real-time plant keeps its own process (its tick
-        timer needs the executor every period, which the shared hot loop of the composed
-        process gives only every 10 ms), and so does a user's controller executable."""
-        return (
-            self.options.processes == 'one'
-            and not self.options.realtime
-            and self._controller_exe is None
-        )
+        """Whether the nodes run composed in one process: the layout ``one`` with the
+        shipped controller (a user's controller executable keeps its own process)."""
+        return self.processes == 'one' and self._controller_exe is None
 
     # -- processes -------------------------------------------------------------------
     def _node(
@@ -489,20 +496,36 @@ class GraphLauncher:
             node.create_subscription(String, RECORDER_STATUS_TOPIC, on_status, 10)
         else:
 
-            def on_clock(_msg):
-                self._clock_ticks += 1
+            def on_clock(msg):
+                # Ticks from the stamp, not a count: a launcher starved of CPU by the
+                # real-time nodes may lose messages of its own subscription.
+                stamp = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+                self._clock_ticks = max(self._clock_ticks, stamp // self._period_ns + 1)
 
             node.create_subscription(Clock, '/clock', on_clock, qos)
         self._watch_contract(node, qos)
-        for proc in first:
+        realtime_env = dict(env)
+        if options.realtime:
+            realtime_env[PRIORITY_ENV] = str(DEFAULT_PRIORITY)
+            self._say(
+                f'[twin launch] real time: {", ".join(REALTIME_NODES[:3])} at SCHED_FIFO '
+                f'{DEFAULT_PRIORITY}'
+                if fifo_permitted()
+                else '[twin launch] warning: SCHED_FIFO is not permitted here (not root, no '
+                'CAP_SYS_NICE): the real-time nodes run at normal priority and periods may '
+                'start late under load'
+            )
+
+        def start(proc):
             self.nodes.append(proc)
-            proc.start(env)
+            proc.start(realtime_env if proc.name in REALTIME_NODES else env)
+
+        for proc in first:
+            start(proc)
         composed = self.composed
         if composed:
             self._refuse_second_clock(node)
-            plant = self._composed_node(node)
-            self.nodes.append(plant)
-            plant.start(env)
+            start(self._composed_node(node))
         recorder = {'recorder_node'} if recording else set()
         self._wait_for(
             executor,
@@ -523,9 +546,7 @@ class GraphLauncher:
         )
         if not composed:
             self._refuse_second_clock(node)
-            plant = self._plant_node(node)
-            self.nodes.append(plant)
-            plant.start(env)
+            start(self._plant_node(node))
         if self.plan.disturbance is not None:
             d = self.plan.disturbance
             accepted, reason = call_disturbance(
@@ -585,9 +606,24 @@ class GraphLauncher:
         command is never integrated, so the run would only stall; this says why."""
         names = sorted(self.joint_names)
 
+        pending: list[int] = []  # command stamps newer than every tick seen so far
+
+        def check_stamps():
+            # /joint_states goes out before /clock, so a command may arrive here before
+            # the /clock of its tick: a stamp is judged once a later tick was seen.
+            newest = max(self._clock_stamps, default=-1)
+            for stamp in [s for s in pending if s <= newest]:
+                pending.remove(stamp)
+                if stamp not in self._clock_stamps and self._contract_problem is None:
+                    self._contract_problem = (
+                        f'/effort_command stamped {stamp / 1e9:.6f} s, not '
+                        'the stamp of a tick the plant published'
+                    )
+
         def on_clock(msg):
             if len(self._clock_stamps) < 4 * self.CONTRACT_TICKS:
                 self._clock_stamps.add(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+            check_stamps()
 
         def on_command(msg):
             if self._checked_commands >= self.CONTRACT_TICKS or self._contract_problem:
@@ -603,11 +639,9 @@ class GraphLauncher:
                 self._contract_problem = (
                     f'/effort_command has {len(msg.effort)} efforts for {len(names)} joints'
                 )
-            elif not self.options.realtime and stamp not in self._clock_stamps:
-                self._contract_problem = (
-                    f'/effort_command stamped {stamp / 1e9:.6f} s, not '
-                    'the stamp of a tick the plant published'
-                )
+            elif not self.options.realtime:
+                pending.append(stamp)
+                check_stamps()
 
         self._contract_subscriptions = [
             node.create_subscription(Clock, '/clock', on_clock, qos),

@@ -15,11 +15,16 @@ TICK_TOPICS = {
     '/effort_command': 'sensor_msgs/msg/JointState',
     '/controller/adaptation': 'sensor_msgs/msg/JointState',
 }
-LATCHED_TOPICS = {'/robot_description': 'std_msgs/msg/String'}
+# Latched: published when they change, every late joiner gets the last message.
+# /reference_trajectory: the reference plan as quintic knots (trajectory.plans).
+LATCHED_TOPICS = {
+    '/robot_description': 'std_msgs/msg/String',
+    '/reference_trajectory': 'trajectory_msgs/msg/JointTrajectory',
+}
 GRAPH_TOPICS = {**TICK_TOPICS, **LATCHED_TOPICS}
 RECORDER_STATUS_TOPIC = '/recorder/status'
 # Topics whose CDR starts with a builtin_interfaces/Time (a Header or Clock).
-STAMPED_TOPICS = frozenset(TICK_TOPICS)
+STAMPED_TOPICS = frozenset({*TICK_TOPICS, '/reference_trajectory'})
 
 # QoS kinds. tick: reliable, volatile, keep last TICK_QUEUE_DEPTH, deep enough that a
 # subscriber (the recorder) falling behind for seconds loses nothing. latched: reliable,

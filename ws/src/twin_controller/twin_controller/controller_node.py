@@ -1,26 +1,32 @@
-"""Lockstep controller node: the command of tick ``k`` from the state and reference of ``k``.
+"""Controller node: the command of tick ``k`` from the state of ``k`` and the reference plan.
 
-Subscribes ``/joint_states`` (sensor_msgs/JointState: q, qd) and ``/reference``
-(trajectory_msgs/JointTrajectory, one point: q_des, qd_des, qdd_des); publishes
-``/effort_command`` (JointState, effort = tau_cmd) and ``/controller/adaptation``
-(JointState: position ``||theta_hat_i||``, velocity 1.0 where ``|e_i| > delta`` else 0.0,
-effort ``tau_reg_i``), both stamped with the tick's stamp (docs/CONTRACTS.md). With a
-non-zero ``controller.motor_damping`` (the flexible-joint term, beyond the paper) it also
-subscribes ``/motor_states`` (velocity = thd) and tick ``k`` needs that message too.
+Subscribes ``/joint_states`` (sensor_msgs/JointState: q, qd) and ``/reference_trajectory``
+(trajectory_msgs/JointTrajectory: the reference plan as quintic knots, transient local,
+:mod:`trajectory.plans`); publishes ``/effort_command`` (JointState, effort = tau_cmd) and
+``/controller/adaptation`` (JointState: position ``||theta_hat_i||``, velocity 1.0 where
+``|e_i| > delta`` else 0.0, effort ``tau_reg_i``), both stamped with the tick's stamp
+(docs/CONTRACTS.md). With a non-zero ``controller.motor_damping`` (the flexible-joint term,
+beyond the paper) it also subscribes ``/motor_states`` (velocity = thd) and tick ``k`` needs
+that message too.
 
-Messages are buffered by ``header.stamp``; tick ``k`` is computed by
-:meth:`twin_controller.computed_torque.ComputedTorqueController.command` as soon as both
-halves stamped ``t_k`` are present, so the result does not depend on arrival order.
+The reference of tick ``k`` (q_des, qd_des, qdd_des) is sampled here from the plan that
+holds at ``t_k`` (a goal's plan takes over at its ``header.stamp``), bit for bit what the
+reference node publishes on ``/reference`` for the record: the tick waits for no other
+node. States are buffered by ``header.stamp`` until the plan is in; tick ``k`` is computed
+by :meth:`twin_controller.computed_torque.ComputedTorqueController.command` as soon as its
+state (and motor state) is present. Of several states waiting, only the newest is answered
+(real time: never a queue of old ticks; in lockstep there is only one).
 
 Bad input (rule: never use it, never crash, never go silent in lockstep):
 
 * a message with a stamp not after the last handled tick (stale) is dropped, nothing is
   published for it;
-* a state or reference of tick ``k`` with NaN/inf, a wrong length or unknown joint names is
-  not used: when both halves of tick ``k`` are in, the node publishes its *last safe
-  command* (the last computed ``tau_cmd``; zero before the first) re-stamped ``t_k``, so
-  the plant's lockstep goes on; the integral and the estimates do not change (the core
-  never sees tick ``k``).
+* a state of tick ``k`` with NaN/inf, a wrong length or unknown joint names is not used:
+  the node publishes its *last safe command* (the last computed ``tau_cmd``; zero before
+  the first) re-stamped ``t_k``, so the plant's lockstep goes on; the integral and the
+  estimates do not change (the core never sees tick ``k``);
+* a plan message that is malformed is not used (the previous plan stays), logged; a plan
+  that arrives after its takeover tick was computed is used from the next tick, logged.
 
 A burst of bad messages is logged once (its first reason), and its end once with a count.
 """
@@ -30,6 +36,8 @@ import sys
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from trajectory.plans import ReferencePlans
+from trajectory.ros_plans import from_msg
 from trajectory_msgs.msg import JointTrajectory
 from twin_common.ros.node import run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
@@ -81,10 +89,12 @@ class ControllerNode(Node):
         reject_unknown_overrides(self, *PARAMETER_SET_SCHEMAS, argv=argv)
         config = ControllerConfig.from_params(values, structure, origin=origin)
         self._core = ComputedTorqueController(config, structure)
+        _warm_up(config, structure)
         self._names = list(structure.joint_names)
         self._index = {name: i for i, name in enumerate(self._names)}
         self._states: dict[int, tuple | str] = {}
-        self._references: dict[int, tuple | str] = {}
+        self._period_ns = round(config.control_period_s * 1e9)
+        self._plans = ReferencePlans(self._period_ns)
         self._motors: dict[int, tuple | str] | None = {} if config.uses_motor_state else None
         self._last_ns = -1
         self._safe_tau = np.zeros(len(self._names))
@@ -107,12 +117,19 @@ class ControllerNode(Node):
                 ),
             )
         )
-        self.hot_subscriptions = motor + (
+        states = motor + (
             self.create_subscription(
                 JointState, '/joint_states', self._on_state, topic_qos('/joint_states')
             ),
+        )
+        self.newest_only = states
+        self.hot_subscriptions = (
+            *states,
             self.create_subscription(
-                JointTrajectory, '/reference', self._on_reference, topic_qos('/reference')
+                JointTrajectory,
+                '/reference_trajectory',
+                self._on_plan,
+                topic_qos('/reference_trajectory'),
             ),
         )
         poles = config.error_dynamics_poles
@@ -161,22 +178,29 @@ class ControllerNode(Node):
         self._motors[stamp] = self._vectors('motor state', msg.name, ('velocity', msg.velocity))
         self._try_tick(stamp)
 
-    def _on_reference(self, msg: JointTrajectory) -> None:
-        stamp = stamp_ns(msg.header.stamp)
-        if self._stale(stamp, 'reference'):
-            return
-        if len(msg.points) != 1:
-            self._references[stamp] = f'reference: expected 1 point, found {len(msg.points)}'
-        else:
-            point = msg.points[0]
-            self._references[stamp] = self._vectors(
-                'reference',
-                msg.joint_names,
-                ('positions', point.positions),
-                ('velocities', point.velocities),
-                ('accelerations', point.accelerations),
+    def _on_plan(self, msg: JointTrajectory) -> None:
+        try:
+            knots = from_msg(msg, self._names)
+            self._plans.add_knots(knots)
+        except ValueError as exc:
+            self.get_logger().error(
+                f'/reference_trajectory not used ({" ".join(str(exc).split())}); '
+                + ('keeping the previous plan' if len(self._plans) else 'no plan yet')
             )
-        self._try_tick(stamp)
+            return
+        takeover = knots.takeover_ns
+        if takeover <= self._last_ns:
+            self.get_logger().warning(
+                f'reference plan for t >= {takeover / 1e9:.6f} s arrived after tick '
+                f'{self._last_ns / 1e9:.6f} s: used from the next tick'
+            )
+        else:
+            self.get_logger().info(
+                f'reference plan: {len(knots.times_ns)} knots, takes over at '
+                f'{takeover / 1e9:.6f} s'
+            )
+        for stamp in sorted(self._states):  # states that waited for the first plan
+            self._try_tick(stamp)
 
     def _stale(self, stamp: int, what: str) -> bool:
         if stamp > self._last_ns:
@@ -187,18 +211,22 @@ class ControllerNode(Node):
         return True
 
     # -- one tick -------------------------------------------------------------------------
+    def _reference(self, stamp: int) -> tuple:
+        k, offset = divmod(stamp, self._period_ns)
+        return self._plans.sample_tick(k) if offset == 0 else self._plans.sample_at(stamp)
+
     def _try_tick(self, stamp: int) -> None:
         if (
             stamp not in self._states
-            or stamp not in self._references
+            or not self._plans
             or (self._motors is not None and stamp not in self._motors)
         ):
             return
-        state, reference = self._states.pop(stamp), self._references.pop(stamp)
+        state, reference = self._states.pop(stamp), self._reference(stamp)
         motor = None if self._motors is None else self._motors.pop(stamp)
         t = stamp / 1e9
         adapting = None
-        reason = next((r for r in (state, reference, motor) if isinstance(r, str)), None)
+        reason = next((r for r in (state, motor) if isinstance(r, str)), None)
         if reason is None:
             try:
                 tau = self._core.command(
@@ -214,7 +242,7 @@ class ControllerNode(Node):
         if reason is not None:
             self._burst.bad(f'tick t = {t:.6f} s: {reason}; holding the last safe command')
         self._last_ns = stamp
-        for buffer in (self._states, self._references, self._motors or {}):
+        for buffer in (self._states, self._motors or {}):
             for old in [s for s in buffer if s <= stamp]:
                 del buffer[old]
         header_stamp = time_msg(stamp)
@@ -231,6 +259,16 @@ class ControllerNode(Node):
         )
         adaptation.header.stamp = header_stamp
         self._adaptation_pub.publish(adaptation)
+
+
+def _warm_up(config: ControllerConfig, structure) -> None:
+    """One command of a scratch core, so the compiled kernels are loaded before tick 0
+    (the first call costs tens of ms: a real-time plant would count it)."""
+    n = len(structure.joint_names)
+    zeros = np.zeros(n)
+    ComputedTorqueController(config, structure).command(
+        0.0, zeros, zeros, zeros, zeros, zeros, thetad=zeros
+    )
 
 
 def main(args=None):

@@ -27,11 +27,15 @@ plant_node:
       # 0 = run forever.
       end_time_s: 0.0
       # lockstep: tick k+1 only after the /effort_command stamped t_k (deterministic).
-      # realtime: wall-clock timer every Ts, latest valid command, staleness watchdog.
+      # realtime: period k starts at the wall-clock deadline t0 + k Ts (sim time follows
+      # the wall clock), integrated with the latest valid command; staleness watchdog.
       mode: lockstep
       # realtime: a command older than this (sim time of the tick minus its stamp) [s]
       # puts the plant in the safe mode until a fresh one arrives.
       staleness_s: 0.01
+      # realtime: a period that starts more than this after its deadline is late [s];
+      # a run with more than 1 % late or safe-mode periods fails (twin launch, exit 4).
+      late_tolerance_s: 0.0005
       # Safe mode: brake = zero motor torque + motor-side brake damping (below);
       # hold = holding brake, motor shaft locked (theta' = 0).
       safe_mode: brake

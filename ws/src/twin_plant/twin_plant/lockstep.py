@@ -8,6 +8,9 @@ share, so both run ticks in the same order and count the same things:
 * lockstep: only a command stamped exactly that ``t_k`` advances the plant; real time: the
   newest command stamped at most ``t_k`` is held, and a period whose command is older than
   the staleness bound runs in the safe mode;
+* real time also counts the periods whose command is older than the period start (stale,
+  but within the bound) and the periods the plant itself started late (its wall-clock
+  deadline missed by more than the tolerance), with the largest lateness;
 * every rejected command and every safe period is counted; the start and end of a burst
   are reported as return values (the node logs them once);
 * the run ends after ``n_ticks`` published ticks (0 = never), or on divergence.
@@ -60,6 +63,10 @@ class TickProtocol:
         self.rejected = 0
         self.first_rejection = ''
         self.safe_periods = 0
+        self.stale_periods = 0
+        self.late_periods = 0
+        self.max_lateness_ns = 0
+        self.scheduling = ''
         self.divergence: Divergence | None = None
         self._reject_burst = 0
         self._safe_burst = False
@@ -120,8 +127,11 @@ class TickProtocol:
     def period_is_safe(self, now_ns: int, command_stamp_ns: int) -> tuple[bool, str | None]:
         """Whether the period starting at ``now_ns`` runs in the safe mode, and the change
         to report (``'enter'``, ``'leave'`` or None)."""
-        safe = now_ns - command_stamp_ns > self.staleness_ns
+        age = now_ns - command_stamp_ns
+        safe = age > self.staleness_ns
         change = None
+        if age > 0 and not safe:
+            self.stale_periods += 1
         if safe:
             self.safe_periods += 1
             if not self._safe_burst:
@@ -130,6 +140,14 @@ class TickProtocol:
             change = 'leave'
         self._safe_burst = safe
         return safe, change
+
+    def period_started(self, lateness_ns: int, tolerance_ns: int) -> bool:
+        """Count a real-time period that started ``lateness_ns`` after its wall-clock
+        deadline; True (and counted late) if that is more than ``tolerance_ns``."""
+        self.max_lateness_ns = max(self.max_lateness_ns, int(lateness_ns))
+        late = lateness_ns > tolerance_ns
+        self.late_periods += late
+        return late
 
     # -- record ---------------------------------------------------------------------------
     def record(self) -> dict:
@@ -150,6 +168,13 @@ class TickProtocol:
             'rejected_commands': self.rejected,
             'safe_periods': self.safe_periods,
         }
+        if self.mode == REALTIME:
+            record.update(
+                stale_periods=self.stale_periods,
+                late_periods=self.late_periods,
+                max_lateness_s=seconds(self.max_lateness_ns),
+                scheduling=self.scheduling,
+            )
         if self.rejected:
             record['first_rejection'] = self.first_rejection
         if self.divergence is not None:
@@ -166,7 +191,14 @@ class TickProtocol:
     def summary(self) -> str:
         """The plant node's last line."""
         last = max(self.published - 1, 0)
-        return (
+        line = (
             f'plant_node: stopped at tick {last} (t={seconds(last * self.period_ns):.3f} '
             f's): {self.rejected} commands rejected, {self.safe_periods} safe-mode periods'
         )
+        if self.mode == REALTIME:
+            line += (
+                f', {self.late_periods} late and {self.stale_periods} stale periods '
+                f'(largest lateness {seconds(self.max_lateness_ns) * 1e3:.3f} ms, '
+                f'{self.scheduling or "normal scheduling"})'
+            )
+        return line

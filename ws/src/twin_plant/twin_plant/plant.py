@@ -121,6 +121,14 @@ PLANT_SCHEMA = Schema(
             'positive',
         ),
         Param(
+            'plant.late_tolerance_s',
+            'double',
+            's',
+            'real time: a period that starts later than its wall-clock deadline by more '
+            'than this counts as late',
+            'positive',
+        ),
+        Param(
             'plant.safe_mode',
             'string',
             '-',
@@ -290,6 +298,7 @@ class PlantConfig:
     end_time_s: float
     mode: str
     staleness_s: float
+    late_tolerance_s: float
     safe_mode: str
     brake_damping_nms_per_rad: np.ndarray
     wait_for_subscribers: int

@@ -24,11 +24,23 @@ Lockstep: publish tick k; wait for a valid ``/effort_command`` stamped exactly `
 ``plant.end_time_s = N Ts`` ticks 0..N-1 are published; the command of tick N-1 is
 integrated, then the plant idles (services still answer) until SIGINT.
 
-Real time: a wall-clock timer every Ts integrates with the latest valid command; if its
-stamp is older than ``plant.staleness_s`` (sim time of the tick minus the stamp), the
-period runs in the safe mode (``plant.safe_mode``). Before the first command the start-up
-torque ``G(q0)`` counts as a command stamped 0. A period that takes longer than Ts to
-compute delays the timer: the plant then runs slower than real time (no catch-up steps).
+Real time: sim time follows the wall clock from ``w0``: the moment the command of tick 0
+arrives (with ``plant.wait_for_publishers`` > 0; else the moment tick 0 is published), so
+the first answer of every node (loading compiled kernels, the first message of each type)
+is not counted against the run. Period ``[t_(k-1), t_k]`` is integrated at the deadline
+``w0 + k Ts`` with the latest
+valid command (stamped at most ``t_(k-1)``) and tick ``k`` is published. The deadline and
+the command subscription share one wait set (:func:`twin_common.ros.spin.spin_hot`; no
+rclpy timer), so a command that arrives within the period is the one used, exactly as in
+lockstep. A command older than ``plant.staleness_s`` (sim time of the period start minus
+its stamp) puts the period in the safe mode (``plant.safe_mode``); before the first command
+the start-up torque ``G(q0)`` counts as a command stamped 0. A period that starts more
+than ``plant.late_tolerance_s`` after its deadline is late; a plant that fell behind runs
+the missed periods at once (no tick is skipped, so sim time catches up with the wall
+clock). Late, stale (older than the period start, within the bound) and safe-mode periods
+are counted, with the largest lateness and the scheduling policy (SCHED_FIFO when the
+launcher asked for it and it was permitted: :mod:`twin_common.realtime`), in the last log
+line and the run record.
 
 Rejected commands (NaN/Inf, wrong length, unknown or repeated names, wrong stamp) are
 counted; the first of a burst is logged with its reason, the end of a burst with the
@@ -56,6 +68,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from twin_common.atomic_files import write_json_atomic
+from twin_common.realtime import describe as describe_scheduling
 from twin_common.ros.node import EXIT_PARAMS, fail_line, run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
@@ -111,9 +124,19 @@ class PlantNode(Node):
         self.command_subscription = self.create_subscription(
             JointState, '/effort_command', self._on_command, topic_qos('/effort_command')
         )
-        # Lockstep: the command subscription is taken by the hot loop (run_node); real time
-        # keeps the executor, whose tick timer must run every period.
-        self.hot_subscriptions = [self.command_subscription] if c.mode == 'lockstep' else []
+        # The hot loop (run_node) takes the commands; in real time it also keeps the deadline.
+        self.hot_subscriptions = [self.command_subscription]
+        self.deadline = self if c.mode == 'realtime' else None
+        self._start_wall_ns = None  # w0; None until the real-time clock starts
+        self._late_tolerance_ns = round(c.late_tolerance_s * 1e9)
+        if c.mode == 'realtime':
+            warm_up(self.config)
+            self.protocol.scheduling = describe_scheduling()
+            if not self.protocol.scheduling.startswith('SCHED_FIFO'):
+                self.get_logger().warning(
+                    f'real time under {self.protocol.scheduling} (no SCHED_FIFO): periods '
+                    'may start late when the machine is loaded'
+                )
         self.create_service(SetParameters, '/set_disturbance', self._on_set_disturbance)
         self.create_service(Trigger, '/start', self._on_start)
         names = list(self.plant.joint_names)
@@ -124,7 +147,6 @@ class PlantNode(Node):
             JointState(name=names),
         )
         self._ready_timer = self.create_timer(_READY_POLL_S, self._on_ready_poll)
-        self._tick_timer = None
         self.get_logger().info(
             f'{c.mode}, Ts = {c.control_period_s * 1e3:g} ms, {c.substeps} {c.integrator} '
             f'sub-steps (h = {c.substep_s * 1e6:.4g} us), '
@@ -187,10 +209,8 @@ class PlantNode(Node):
         self.protocol.start()
         self.get_logger().info('subscribers matched: publishing tick 0')
         self._publish_tick()
-        if self.config.mode == 'realtime':
-            self._tick_timer = self.create_timer(
-                self.config.control_period_s, self._on_realtime_tick
-            )
+        if self.config.wait_for_publishers == 0:
+            self._start_wall_ns = time.monotonic_ns()
 
     def _on_start(self, _request, response):
         self._start_requested = True
@@ -204,10 +224,10 @@ class PlantNode(Node):
 
     # -- ticks ------------------------------------------------------------------------
     def _publish_tick(self) -> None:
+        # The controller's inputs first (/joint_states, /motor_states): its answer is on the
+        # critical path; /clock and /disturbance are for the reference node and the record.
         plant = self.plant
         stamp = time_msg(plant.time_ns)
-        self._clock_msg.clock = stamp
-        self._clock_pub.publish(self._clock_msg)
         msg = self._joint_msg
         msg.header.stamp = stamp
         msg.position, msg.velocity, msg.effort = (
@@ -224,6 +244,8 @@ class PlantNode(Node):
             plant.tau_motor.tolist(),
         )
         self._motor_pub.publish(msg)
+        self._clock_msg.clock = stamp
+        self._clock_pub.publish(self._clock_msg)
         msg = self._disturbance_msg
         msg.header.stamp = stamp
         msg.effort = plant.disturbance_torque().tolist()
@@ -253,8 +275,6 @@ class PlantNode(Node):
 
     def _stop(self, code: int | None) -> None:
         """No further tick; ``code``: end the node with it (None: idle until SIGINT)."""
-        if self._tick_timer is not None:
-            self._tick_timer.cancel()
         if code is not None:
             self.done.set_result(code)
 
@@ -286,12 +306,27 @@ class PlantNode(Node):
             )
         if protocol.mode == 'lockstep':
             self._advance(tau)
-        else:
-            self._command, self._command_stamp_ns = tau, stamp_ns(msg.header.stamp)
-
-    def _on_realtime_tick(self) -> None:
-        if self.protocol.finished:
             return
+        self._command, self._command_stamp_ns = tau, stamp_ns(msg.header.stamp)
+        if self._start_wall_ns is None:  # tick 0 answered: the wall clock starts now
+            self._start_wall_ns = time.monotonic_ns()
+            self.get_logger().info('first command in: real time from now on')
+
+    # -- real time: the deadline of the hot loop ---------------------------------------
+    def next_deadline_ns(self) -> int | None:
+        """Wall-clock (``time.monotonic_ns``) deadline of the next period, None before
+        tick 0 and after the run."""
+        protocol = self.protocol
+        if self._start_wall_ns is None or protocol.finished:
+            return None
+        return self._start_wall_ns + protocol.published * protocol.period_ns
+
+    def on_deadline(self, now_ns: int) -> None:
+        """Integrate the period that ends now and publish its tick."""
+        due = self.next_deadline_ns()
+        if due is None:
+            return
+        self.protocol.period_started(now_ns - due, self._late_tolerance_ns)
         safe, change = self.protocol.period_is_safe(self.plant.time_ns, self._command_stamp_ns)
         if change == 'enter':
             self.get_logger().warning(
@@ -335,6 +370,17 @@ class PlantNode(Node):
         print(self.protocol.summary(), file=sys.stderr, flush=True)
         if self.config.run_record_file:
             write_json_atomic(Path(self.config.run_record_file), self.protocol.record(), indent=2)
+
+
+def warm_up(config: PlantConfig) -> None:
+    """Run one period of a scratch plant, so the compiled kernels are loaded before the
+    real-time clock starts (the first call costs ~0.1 s)."""
+    scratch = FlexibleJointPlant(config)
+    try:
+        scratch.step(scratch.equilibrium_torque)
+        scratch.step_safe()
+    except PlantDivergenceError:  # a tight test bound: the kernels are loaded all the same
+        pass
 
 
 def main(args=None):

@@ -59,10 +59,10 @@ def add_parser(subparsers) -> None:
     launch.add_argument(
         '--processes',
         choices=('one', 'separate'),
-        default='separate',
+        default=None,
         help='one: plant, reference, controller and recorder as separate '
-        'nodes composed in one process on one wait set (faster); '
-        'separate: one OS process per node',
+        'nodes composed in one process on one wait set (faster; the default with '
+        '--realtime); separate: one OS process per node (the default in lockstep)',
     )
     launch.add_argument(
         '--param-file',

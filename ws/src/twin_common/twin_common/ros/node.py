@@ -7,6 +7,9 @@ a node class may provide, read by duck typing:
 * ``hot_subscriptions``: the lockstep tick subscriptions, taken by
   :func:`twin_common.ros.spin.spin_hot` without the executor's per-message overhead;
 * ``done``: a ``rclpy.task.Future`` whose result (an int) ends the spin and is the exit code;
+* ``deadline``: a wall-clock schedule (real time: the plant's periods), served by the same
+  loop as the hot subscriptions (:func:`twin_common.ros.spin.spin_hot`);
+* ``newest_only``: hot subscriptions whose callback gets only the newest waiting message;
 * ``on_shutdown()``: called before the node is destroyed (close a bag, print a summary).
 """
 
@@ -21,6 +24,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 
+from twin_common.realtime import apply_requested, settle
 from twin_common.ros.spin import spin_hot
 
 EXIT_OK, EXIT_PARAMS = 0, 2
@@ -65,8 +69,13 @@ def run_nodes(
     wait set for all their hot subscriptions (a component container's shape; ``twin launch
     --processes one``). The spin ends when any node's ``done`` completes (its result is the
     exit code) or on SIGINT / SIGTERM; then every node's ``on_shutdown`` runs in the order
-    of ``makers``. ``run`` (one node only) as in :func:`run_node`.
+    of ``makers``. ``run`` (one node only) as in :func:`run_node`. When the environment asks
+    for real-time scheduling (:mod:`twin_common.realtime`), it is applied before
+    ``rclpy.init`` (a warning line if not permitted).
     """
+    warning = apply_requested()
+    if warning is not None:
+        print(f'{name}: warning: {warning}', file=sys.stderr, flush=True)
     try:
         rclpy.init(args=args)
     except _rclpy.RCLError as exc:  # e.g. a params file that rcl cannot parse
@@ -87,12 +96,24 @@ def run_nodes(
         for node in nodes:
             executor.add_node(node)
         hot = [sub for node in nodes for sub in (getattr(node, 'hot_subscriptions', ()) or ())]
+        newest = [sub for node in nodes for sub in (getattr(node, 'newest_only', ()) or ())]
+        deadlines = [d for d in (getattr(node, 'deadline', None) for node in nodes) if d]
+        if len(deadlines) > 1:
+            raise ValueError(f'{name}: {len(deadlines)} nodes with a deadline in one process')
+        if deadlines:
+            settle()
         futures = [f for f in (getattr(node, 'done', None) for node in nodes) if f is not None]
         done = futures[0] if len(futures) == 1 else (_first_of(futures) if futures else None)
         if run is not None:
             code = int(run(nodes[0], executor) or 0)
         elif hot:
-            spin_hot(executor, hot, done=done)
+            spin_hot(
+                executor,
+                hot,
+                done=done,
+                deadline=deadlines[0] if deadlines else None,
+                newest_only=newest,
+            )
         elif done is not None:
             executor.spin_until_future_complete(done)
         else:

@@ -12,8 +12,18 @@ thread (as the single-threaded executor would). The executor keeps everything el
 (timers, services, other subscriptions, the hot ones too): it gets a non-blocking turn
 whenever a wait of ``wait_s`` ends without a hot message and at least every
 ``service_period_s``. So services and timers answer within about ``wait_s`` plus
-``service_period_s`` (10 ms each by default), which is why a node whose timer must run
-every control period (the plant in real-time mode) keeps the plain executor.
+``service_period_s`` (10 ms each by default).
+
+Real time: a node with a wall-clock schedule (the plant) passes it as ``deadline``, an object
+with ``next_deadline_ns()`` (``time.monotonic_ns`` of the next period, None while not
+running) and ``on_deadline(now_ns)``. The wait then ends at the earlier of a hot message and
+the deadline, so the period starts on time although it shares the wait set with the
+command subscription (no rclpy timer, whose executor turn costs more than the period's
+compute); executor turns are taken only while the next deadline is more than
+``slack_s`` away, and at most every :data:`DEADLINE_SERVICE_PERIOD_S` (services and
+timers then answer within about 50 ms). ``newest_only`` subscriptions deliver only the
+newest of the messages waiting (a real-time consumer answers the latest state, never a
+queue of old ones).
 """
 
 from collections.abc import Sequence
@@ -26,6 +36,10 @@ from rclpy.task import Future
 
 WAIT_S = 0.01
 SERVICE_PERIOD_S = 0.01
+SLACK_S = 0.0005
+# With a deadline the executor's turn (a wait set of every service, timer and parameter
+# service of the process's nodes: ~0.5 ms for the composed graph) comes this often at most.
+DEADLINE_SERVICE_PERIOD_S = 0.05
 
 
 def spin_hot(
@@ -34,6 +48,9 @@ def spin_hot(
     done: Future | None = None,
     wait_s: float = WAIT_S,
     service_period_s: float = SERVICE_PERIOD_S,
+    deadline=None,
+    newest_only: Sequence[Subscription] = (),
+    slack_s: float = SLACK_S,
 ) -> None:
     """Spin until ``done`` completes (or forever), the hot ``subscriptions`` taken directly.
 
@@ -47,6 +64,12 @@ def spin_hot(
         Return once it is done.
     wait_s, service_period_s : float
         Longest wait for a hot message [s]; longest interval between executor turns [s].
+    deadline : object, optional
+        The wall-clock schedule (module docstring).
+    newest_only : sequence of Subscription
+        Hot subscriptions whose callback gets only the newest waiting message.
+    slack_s : float
+        With a deadline: an executor turn only when the next deadline is further away.
 
     Raises
     ------
@@ -54,7 +77,16 @@ def spin_hot(
         The context was shut down (SIGINT / SIGTERM), as ``executor.spin`` raises it.
     """
     try:
-        _spin_hot(executor, list(subscriptions), done, wait_s, service_period_s)
+        _spin_hot(
+            executor,
+            list(subscriptions),
+            done,
+            wait_s,
+            service_period_s,
+            deadline,
+            {id(sub) for sub in newest_only},
+            int(slack_s * 1e9),
+        )
     except _rclpy.RCLError:
         # A signal shut the context down between the ok() check and an rcl call.
         if not executor.context.ok():
@@ -68,34 +100,55 @@ def _spin_hot(
     done: Future | None,
     wait_s: float,
     service_period_s: float,
+    deadline,
+    newest_only: set[int],
+    slack_ns: int,
 ) -> None:
     context = executor.context
     with context.handle:
         wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
-    wait_ns = int(wait_s * 1e9)
-    next_turn = time.monotonic() + service_period_s
+    if deadline is not None:
+        service_period_s = max(service_period_s, DEADLINE_SERVICE_PERIOD_S)
+    wait_ns, turn_ns = int(wait_s * 1e9), int(service_period_s * 1e9)
+    clock = time.monotonic_ns
+    next_turn = clock() + turn_ns
+    due = None
     while True:
         if not context.ok():
             raise ExternalShutdownException()
         if done is not None and done.done():
             return
+        if deadline is not None:
+            due = deadline.next_deadline_ns()
+            if due is not None:
+                now = clock()
+                if now >= due:
+                    deadline.on_deadline(now)
+                    continue
         wait_set.clear_entities()
         for sub in subscriptions:
             with sub.handle:
                 wait_set.add_subscription(sub.handle)
-        wait_set.wait(wait_ns)
+        wait_set.wait(wait_ns if due is None else max(0, min(wait_ns, due - clock())))
         took = False
         for index, sub in enumerate(subscriptions):
             if not wait_set.is_ready('subscription', index):
                 continue
+            newest = id(sub) in newest_only
+            last = None
             while True:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
                 if taken is None:
                     break
                 took = True
-                sub.callback(taken[0])
-        now = time.monotonic()
-        if not took or now >= next_turn:
+                if newest:
+                    last = taken
+                else:
+                    sub.callback(taken[0])
+            if last is not None:
+                sub.callback(last[0])
+        now = clock()
+        if (not took or now >= next_turn) and (due is None or due - now > slack_ns):
             executor.spin_once(timeout_sec=0.0)
-            next_turn = now + service_period_s
+            next_turn = now + turn_ns

@@ -1,0 +1,77 @@
+"""Real-time scheduling of a node process (pure: no rclpy).
+
+``twin launch --realtime`` asks for it through the environment variable
+:data:`PRIORITY_ENV` (a SCHED_FIFO priority, 1-99) in the processes that hold the plant and
+the controller. :func:`apply_requested` runs before ``rclpy.init``, so every thread the
+middleware starts afterwards (Fast DDS's receive and event threads) inherits the policy.
+Without the permission (not root, no ``CAP_SYS_NICE`` or ``RLIMIT_RTPRIO``) the process
+stays at normal priority and says so in one warning line; the plant records the policy it
+ran under in its run record, and its late periods are counted either way.
+
+Linux's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default)
+keeps a runaway SCHED_FIFO thread from locking the machine.
+"""
+
+from collections.abc import Mapping
+import gc
+import os
+
+PRIORITY_ENV = 'TWIN_RT_PRIORITY'
+DEFAULT_PRIORITY = 80
+
+
+def apply_requested(environ: Mapping[str, str] = os.environ) -> str | None:
+    """Switch this process to SCHED_FIFO at the priority :data:`PRIORITY_ENV` asks for.
+
+    Returns
+    -------
+    str or None
+        None if nothing was asked (or it worked); else the warning line to print.
+    """
+    value = environ.get(PRIORITY_ENV, '').strip()
+    if not value:
+        return None
+    try:
+        priority = int(value)
+    except ValueError:
+        return f'{PRIORITY_ENV}={value!r}: expected an integer priority 1-99; normal scheduling'
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        return (
+            f'SCHED_FIFO priority {priority} not permitted ({exc.strerror or exc}): normal '
+            'scheduling, so periods may start late when the machine is loaded '
+            '(run as root or grant CAP_SYS_NICE / an RLIMIT_RTPRIO)'
+        )
+    return None
+
+
+def settle() -> None:
+    """After start-up: move every object made so far out of the garbage collector's
+    generations (``gc.freeze``), so a collection during the run scans only new objects."""
+    gc.collect()
+    gc.freeze()
+
+
+def describe() -> str:
+    """The scheduling policy of this process, e.g. ``'SCHED_FIFO 80'`` or ``'SCHED_OTHER'``."""
+    policy = os.sched_getscheduler(0)
+    if policy == os.SCHED_FIFO:
+        return f'SCHED_FIFO {os.sched_getparam(0).sched_priority}'
+    if policy == os.SCHED_RR:
+        return f'SCHED_RR {os.sched_getparam(0).sched_priority}'
+    return 'SCHED_OTHER'
+
+
+def fifo_permitted() -> bool:
+    """Whether this process may switch to SCHED_FIFO (checked by asking for priority 1 in a
+    child, so the caller's own policy is not changed)."""
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - child
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+        except OSError:
+            os._exit(1)
+        os._exit(0)
+    _, status = os.waitpid(pid, 0)
+    return os.waitstatus_to_exitcode(status) == 0
