@@ -17,6 +17,12 @@ table that ``twin bench`` prints and writes as JSON:
   (:class:`twin_bringup.launcher.GraphLauncher`, the default ``--processes one``: the nodes
   composed in one process), without and with the bag recorder;
   ``graph_rtf_recording_separate``: recording, one OS process per node;
+* ``realtime_late_fraction``, ``realtime_safe_fraction``, ``realtime_stale_fraction``:
+  ``twin launch --realtime`` at 1 kHz (composed, SCHED_FIFO when permitted;
+  :func:`bench_realtime`), from the plant's run record: periods that started more than
+  ``plant.late_tolerance_s`` after their wall-clock deadline, that ran in the safe mode,
+  and whose command was older than the period start (more than one period old when
+  applied), each over the periods of the run;
 * ``rclpy_roundtrip_us``: median and p90 of a ping-pong of a ``sensor_msgs/JointState`` (6
   joints) between two processes (:func:`bench_roundtrip`), the floor of one lockstep hop;
 * ``fe_modal_s``: the FE modal analysis of the parametric arm, mesh to frequencies, by
@@ -284,6 +290,39 @@ def bench_graph(
     }
 
 
+def bench_realtime(seconds: float = 5.0, param_files=None) -> dict:
+    """``twin launch --realtime`` for ``seconds`` (the default layout: composed, SCHED_FIFO
+    when permitted): the plant's run record as fractions of its periods. A degraded run
+    (exit 4) is a measurement too; any other failure raises."""
+    from twin_bringup.launcher import EXIT_DEGRADED, GraphLauncher, LaunchOptions
+    from twin_bringup.scenarios import param_files as scenario_files
+
+    files = param_files or scenario_files(None, 'no_load')
+    with tempfile.TemporaryDirectory(prefix='twin-bench-rt-') as tmp:
+        result = GraphLauncher(
+            LaunchOptions(
+                list(files), duration_s=seconds, realtime=True, log_dir=Path(tmp), quiet=True
+            )
+        ).run()
+    record = result.plant or {}
+    if result.exit_code not in (0, EXIT_DEGRADED) or not record.get('ticks'):
+        raise RuntimeError(
+            f'twin bench: the real-time graph failed (code {result.exit_code}): '
+            f'{result.message[-2000:]}'
+        )
+    ticks = int(record['ticks'])
+    return {
+        'late_fraction': record['late_periods'] / ticks,
+        'safe_fraction': record['safe_periods'] / ticks,
+        'stale_fraction': record['stale_periods'] / ticks,
+        'max_lateness_ms': record['max_lateness_s'] * 1e3,
+        'scheduling': record['scheduling'],
+        'ticks': ticks,
+        'exit_code': result.exit_code,
+        'rtf': result.rtf,
+    }
+
+
 # -- rclpy round trip --------------------------------------------------------------------
 def _echo_main(count_limit_s: float = 120.0) -> int:
     """The echo side of :func:`bench_roundtrip`: republish every ping as a pong."""
@@ -433,6 +472,7 @@ FULL = {
     'mujoco_s': 1.0,
     'inprocess_s': 5.0,
     'graph_s': 5.0,
+    'realtime_s': 5.0,
     'roundtrips': 2000,
     'fe_targets': (12_000, 50_000, 100_000),
     'fe_free_targets': (100_000,),
@@ -444,6 +484,7 @@ QUICK = {
     'mujoco_s': 0.3,
     'inprocess_s': 2.0,
     'graph_s': 0.5,
+    'realtime_s': 0.5,
     'roundtrips': 100,
     'fe_targets': (2000, 3000),
     'fe_free_targets': (2000,),
@@ -532,6 +573,7 @@ def run_bench(
         'graph_recording_separate',
         lambda: bench_graph(p['graph_s'], record=True, processes='separate'),
     )
+    realtime = attempt('realtime', lambda: bench_realtime(p['realtime_s']))
     roundtrip = attempt(
         'rclpy_roundtrip', lambda: bench_roundtrip(p['roundtrips'], warmup=20 if quick else 100)
     )
@@ -558,6 +600,9 @@ def run_bench(
         'graph_rtf': get(graph, 'rtf'),
         'graph_rtf_recording': get(graph_rec, 'rtf'),
         'graph_rtf_recording_separate': get(graph_rec_separate, 'rtf'),
+        'realtime_late_fraction': get(realtime, 'late_fraction'),
+        'realtime_safe_fraction': get(realtime, 'safe_fraction'),
+        'realtime_stale_fraction': get(realtime, 'stale_fraction'),
         'rclpy_roundtrip_us': None
         if roundtrip is None
         else {'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
@@ -574,6 +619,7 @@ def run_bench(
             'graph': graph,
             'graph_recording': graph_rec,
             'graph_recording_separate': graph_rec_separate,
+            'realtime': realtime,
             'rclpy_roundtrip': roundtrip,
             'fe_modal': fe,
         },
@@ -726,6 +772,22 @@ def format_table(result: dict) -> str:
                 num(result[name]),
                 notes.get(key)
                 or f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick',
+            )
+        )
+    rt_run = d.get('realtime')
+    for key, label in (
+        ('realtime_late_fraction', 'real time 1 kHz: late periods'),
+        ('realtime_safe_fraction', 'real time 1 kHz: safe-mode periods'),
+        ('realtime_stale_fraction', 'real time 1 kHz: commands > 1 period old'),
+    ):
+        rows.append(
+            (
+                label,
+                num(result.get(key), '{:.4f}'),
+                notes.get('realtime')
+                or f'fraction of {rt_run["ticks"]} periods; largest lateness '
+                f'{rt_run["max_lateness_ms"]:.2f} ms, {rt_run["scheduling"]}, exit '
+                f'{rt_run["exit_code"]}',
             )
         )
     rt = result['rclpy_roundtrip_us']

@@ -44,7 +44,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from twin_common.dds import dds_env
 from twin_common.params_file import read_node_params, write_params_file
-from twin_common.realtime import DEFAULT_PRIORITY, PRIORITY_ENV, fifo_permitted
+from twin_common.realtime import DEFAULT_PRIORITY, PRIORITY_ENV, fifo_permitted, fifo_while
 from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
 
@@ -78,7 +78,10 @@ class LaunchOptions:
     record: Path | None = None
     storage: str = 'mcap'
     realtime: bool = False
-    processes: str | None = None  # None: 'one' in real time, 'separate' in lockstep
+    # 'separate' also in real time: the graph's serial work per tick (~0.8 ms of message
+    # traffic in one thread) leaves no margin in a 1 ms period on one core; separate
+    # processes spread it over the cores (docs/performance.md, real time).
+    processes: str = 'separate'
     log_dir: Path | None = None
     quiet: bool = False
     extra_args: dict[str, object] = field(default_factory=dict)
@@ -172,19 +175,10 @@ class GraphLauncher:
         self._published_topics: set[str] = set(TICK_TOPICS)
 
     @property
-    def processes(self) -> str:
-        """The layout: ``--processes``, by default ``one`` in real time (a state and its
-        command cross no process boundary: between processes that round trip alone takes
-        ~0.6 ms of the 1 ms period here) and ``separate`` in lockstep."""
-        if self.options.processes is not None:
-            return self.options.processes
-        return 'one' if self.options.realtime else 'separate'
-
-    @property
     def composed(self) -> bool:
         """Whether the nodes run composed in one process: the layout ``one`` with the
         shipped controller (a user's controller executable keeps its own process)."""
-        return self.processes == 'one' and self._controller_exe is None
+        return self.options.processes == 'one' and self._controller_exe is None
 
     # -- processes -------------------------------------------------------------------
     def _node(
@@ -374,6 +368,15 @@ class GraphLauncher:
             return self._run_in_domain()
 
     def _run_in_domain(self) -> LaunchResult:
+        if not self.options.realtime:
+            return self._run_watched()
+        # Real time: the launcher's own subscriptions share Fast DDS's shared-memory ports
+        # with the graph; starved by other load while holding one, it would stall the
+        # SCHED_FIFO nodes (priority inversion). It runs just below them.
+        with fifo_while(DEFAULT_PRIORITY - 10):
+            return self._run_watched()
+
+    def _run_watched(self) -> LaunchResult:
         previous = {s: signal.signal(s, self._on_signal) for s in HANDLED_SIGNALS}
         env = dds_env(os.environ, self.domain)
         context = Context()

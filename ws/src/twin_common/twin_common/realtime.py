@@ -12,7 +12,8 @@ Linux's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by 
 keeps a runaway SCHED_FIFO thread from locking the machine.
 """
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 import gc
 import os
 
@@ -44,6 +45,23 @@ def apply_requested(environ: Mapping[str, str] = os.environ) -> str | None:
             '(run as root or grant CAP_SYS_NICE / an RLIMIT_RTPRIO)'
         )
     return None
+
+
+@contextmanager
+def fifo_while(priority: int) -> Iterator[bool]:
+    """This thread at SCHED_FIFO ``priority`` inside the block (yields whether it worked),
+    its former policy restored after: a process that only watches a real-time graph (the
+    launcher) must not be starved while it holds a lock the graph's threads wait on."""
+    before = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        os.sched_setscheduler(0, before[0], before[1])
 
 
 def settle() -> None:

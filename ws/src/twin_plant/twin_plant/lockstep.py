@@ -66,6 +66,7 @@ class TickProtocol:
         self.stale_periods = 0
         self.late_periods = 0
         self.max_lateness_ns = 0
+        self.clock_slip_ns = 0  # real time: how far sim time fell behind the wall clock
         self.scheduling = ''
         self.divergence: Divergence | None = None
         self._reject_burst = 0
@@ -173,6 +174,7 @@ class TickProtocol:
                 stale_periods=self.stale_periods,
                 late_periods=self.late_periods,
                 max_lateness_s=seconds(self.max_lateness_ns),
+                clock_slip_s=seconds(self.clock_slip_ns),
                 scheduling=self.scheduling,
             )
         if self.rejected:

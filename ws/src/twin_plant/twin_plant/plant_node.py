@@ -28,19 +28,21 @@ Real time: sim time follows the wall clock from ``w0``: the moment the command o
 arrives (with ``plant.wait_for_publishers`` > 0; else the moment tick 0 is published), so
 the first answer of every node (loading compiled kernels, the first message of each type)
 is not counted against the run. Period ``[t_(k-1), t_k]`` is integrated at the deadline
-``w0 + k Ts`` with the latest
-valid command (stamped at most ``t_(k-1)``) and tick ``k`` is published. The deadline and
+``w0 + k Ts`` with the latest valid command (stamped at most ``t_(k-1)``) and tick ``k``
+is published. The deadline and
 the command subscription share one wait set (:func:`twin_common.ros.spin.spin_hot`; no
 rclpy timer), so a command that arrives within the period is the one used, exactly as in
 lockstep. A command older than ``plant.staleness_s`` (sim time of the period start minus
 its stamp) puts the period in the safe mode (``plant.safe_mode``); before the first command
 the start-up torque ``G(q0)`` counts as a command stamped 0. A period that starts more
-than ``plant.late_tolerance_s`` after its deadline is late; a plant that fell behind runs
-the missed periods at once (no tick is skipped, so sim time catches up with the wall
-clock). Late, stale (older than the period start, within the bound) and safe-mode periods
-are counted, with the largest lateness and the scheduling policy (SCHED_FIFO when the
-launcher asked for it and it was permitted: :mod:`twin_common.realtime`), in the last log
-line and the run record.
+than ``plant.late_tolerance_s`` after its deadline is late; a plant more than a whole
+period behind does not integrate the missed periods back to back (the controller would get
+no turn between them: a delay of several periods in the loop): its clock slips, the
+deadlines move by the overrun, and the total slip is counted (``clock_slip_s``). Late,
+stale (older than the period start, within the bound) and safe-mode periods are counted,
+with the largest lateness and the scheduling policy (SCHED_FIFO when the launcher asked for
+it and it was permitted: :mod:`twin_common.realtime`), in the last log line and the run
+record.
 
 Rejected commands (NaN/Inf, wrong length, unknown or repeated names, wrong stamp) are
 counted; the first of a burst is logged with its reason, the end of a burst with the
@@ -326,7 +328,11 @@ class PlantNode(Node):
         due = self.next_deadline_ns()
         if due is None:
             return
-        self.protocol.period_started(now_ns - due, self._late_tolerance_ns)
+        protocol = self.protocol
+        protocol.period_started(now_ns - due, self._late_tolerance_ns)
+        if now_ns - due > protocol.period_ns:  # fell behind: slip, do not run periods blind
+            protocol.clock_slip_ns += now_ns - due
+            self._start_wall_ns += now_ns - due
         safe, change = self.protocol.period_is_safe(self.plant.time_ns, self._command_stamp_ns)
         if change == 'enter':
             self.get_logger().warning(

@@ -59,10 +59,11 @@ def add_parser(subparsers) -> None:
     launch.add_argument(
         '--processes',
         choices=('one', 'separate'),
-        default=None,
+        default='separate',
         help='one: plant, reference, controller and recorder as separate '
-        'nodes composed in one process on one wait set (faster; the default with '
-        '--realtime); separate: one OS process per node (the default in lockstep)',
+        'nodes composed in one process on one wait set (faster in lockstep); '
+        'separate: one OS process per node (the default; in real time it spreads the '
+        "graph's work over the cores)",
     )
     launch.add_argument(
         '--param-file',
