@@ -6,7 +6,8 @@ when it equals the ``/effort_command`` stamped ``t_k``, the controller's answer 
 ``k`` arrived within its period (at most one period old when applied). The test asserts a
 tolerant share of such periods on a shared machine (the benchmark `twin bench` has the hard
 figures: ``realtime_stale_fraction``, ``realtime_late_fraction``) and that the plant's run
-record counts exactly the periods the bag shows as not fresh.
+record counts exactly the periods the bag shows as not fresh, and travels in the bag's
+metadata.yaml.
 """
 
 import json
@@ -17,6 +18,7 @@ import subprocess
 from conftest import TWIN, domain_env, hold_ros_domain
 import numpy as np
 import pytest
+from rosbags.rosbag2 import Reader
 from twin_bringup.bag import read_topics
 
 pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
@@ -54,6 +56,9 @@ def test_realtime_periods_are_driven_by_the_command_of_their_own_tick(env, tmp_p
         assert 'real-time run degraded' in run.stderr
     if os.geteuid() == 0:
         assert record['scheduling'].startswith('SCHED_FIFO'), record
+
+    with Reader(bag) as reader:  # the counts travel with the bag
+        assert json.loads(reader.custom_data['twin.plant_run']) == record
 
     series = read_topics(bag, ['/motor_states', '/effort_command'])
     motor, command = series['/motor_states'], series['/effort_command']

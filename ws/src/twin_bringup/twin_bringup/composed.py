@@ -26,6 +26,7 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog=NAME, description=__doc__.split('\n')[0])
     parser.add_argument('--record', default=None, help='bag directory (recorder_node)')
     parser.add_argument('--storage', default='mcap')
+    parser.add_argument('--plant-record', type=Path, default=None)
     return parser.parse_args(argv)
 
 
@@ -50,7 +51,11 @@ def makers(args: list[str] | None) -> list:
         bag = Path(options.record)
         if bag.exists():
             raise SystemExit(f'{NAME}: error: bag {bag}: exists already, not overwriting')
-        out.append(lambda: RecorderNode(bag, options.storage, dict(GRAPH_TOPICS)))
+        out.append(
+            lambda: RecorderNode(
+                bag, options.storage, dict(GRAPH_TOPICS), plant_record=options.plant_record
+            )
+        )
     return out
 
 

@@ -281,7 +281,14 @@ class GraphLauncher:
         record = (
             []
             if not recording
-            else ['--record', str(self.options.record), '--storage', self.options.storage]
+            else [
+                '--record',
+                str(self.options.record),
+                '--storage',
+                self.options.storage,
+                '--plant-record',
+                str(self.plant_record_path),
+            ]
         )
         return self._node(
             'twin_bringup',
@@ -306,7 +313,13 @@ class GraphLauncher:
                     'twin_bringup',
                     'recorder_node',
                     overrides,
-                    [str(self.options.record), '--storage', self.options.storage],
+                    [
+                        str(self.options.record),
+                        '--storage',
+                        self.options.storage,
+                        '--plant-record',
+                        str(self.plant_record_path),
+                    ],
                 )
             )
         return first

@@ -10,7 +10,11 @@ everything up to the last flush but no ``metadata.yaml``: ``twin info`` reads a 
 file directly and says of an MCAP file "unclosed, N messages recoverable";
 ``twin bag recover`` rewrites either as a closed bag. Counts of received and written
 messages (and this process's pid, so a launcher counts only its own recorder) are
-published on ``/recorder/status`` (std_msgs/String, JSON) and reported at close.
+published on ``/recorder/status`` (std_msgs/String, JSON) and reported at close. With
+``--plant-record FILE`` (the launcher passes the plant's run record), the record as the plant
+wrote it at its exit goes into the bag's ``metadata.yaml`` as ``custom_data``
+``twin.plant_run`` (JSON: status, ticks, rejected, and in real time the late, stale and
+safe-mode periods).
 
 Recording ``/robot_description`` and ``/joint_states``, the recorder also writes ``/tf``
 (one tf2_msgs/TFMessage per joint state, from forward kinematics of the recorded URDF,
@@ -69,9 +73,15 @@ class RecorderNode(Node):
     """Subscribes raw to ``topics`` ({name: type}) and writes every message to ``bag``."""
 
     def __init__(
-        self, bag: Path, storage: str, topics: dict[str, str], flush_period_s: float = 0.25
+        self,
+        bag: Path,
+        storage: str,
+        topics: dict[str, str],
+        flush_period_s: float = 0.25,
+        plant_record: Path | None = None,
     ):
         super().__init__('recorder_node')
+        self._plant_record = plant_record
         if storage not in _PLUGINS:
             raise ValueError(f'storage: expected one of {sorted(_PLUGINS)}, found {storage!r}')
         self._bag = bag
@@ -178,6 +188,9 @@ class RecorderNode(Node):
         """Close the bag (metadata.yaml written) and return the counts."""
         for topic in self._received:
             self._writer.set_custom_data(f'twin.received{topic}', str(self._received[topic]))
+        if self._plant_record is not None and self._plant_record.is_file():
+            record = json.loads(self._plant_record.read_text())
+            self._writer.set_custom_data('twin.plant_run', json.dumps(record, sort_keys=True))
         self._writer.close()
         return {'received': dict(self._received), 'written': dict(self._written)}
 
@@ -192,12 +205,18 @@ class RecorderNode(Node):
         print(json.dumps({'bag': str(self._bag), **counts, 'lost': lost}), flush=True)
 
 
-def _parse(argv: list[str]) -> tuple[Path, str, dict[str, str]]:
+def _parse(argv: list[str]) -> tuple[Path, str, dict[str, str], Path | None]:
     import argparse
 
     parser = argparse.ArgumentParser(prog='recorder_node', description=__doc__.split('\n')[0])
     parser.add_argument('bag', type=Path)
     parser.add_argument('--storage', choices=sorted(_PLUGINS), default='mcap')
+    parser.add_argument(
+        '--plant-record',
+        type=Path,
+        default=None,
+        help="the plant's run record file, copied into metadata.yaml at close",
+    )
     parser.add_argument(
         'topics',
         nargs='*',
@@ -220,10 +239,14 @@ def _parse(argv: list[str]) -> tuple[Path, str, dict[str, str]]:
         topics[name] = msgtype
     if args.bag.exists():
         parser.error(f'bag {args.bag}: exists already, not overwriting')
-    return args.bag, args.storage, topics
+    return args.bag, args.storage, topics, args.plant_record
 
 
 def main(args=None):
     argv = rclpy.utilities.remove_ros_args(args if args is not None else sys.argv)[1:]
-    bag, storage, topics = _parse(argv)
-    run_node('recorder_node', lambda: RecorderNode(bag, storage, topics), args)
+    bag, storage, topics, plant_record = _parse(argv)
+    run_node(
+        'recorder_node',
+        lambda: RecorderNode(bag, storage, topics, plant_record=plant_record),
+        args,
+    )
