@@ -60,6 +60,60 @@ def test_rosenbrock_kernels_equal_reference(safe):
     assert np.abs(plant.q - POSE).max() > 1e-3  # it moved
 
 
+@pytest.mark.parametrize('side', ['link', 'motor'])
+def test_plant_glue_kernels_equal_numpy(side):
+    """The held inputs, the joint torque and the measurement rows of the compiled glue
+    (twin_plant.plant_kernels) equal the plant's numpy formulas bit for bit; a non-finite
+    torque is refused without writing anything."""
+    from twin_plant import plant_kernels
+
+    flat = read_node_params([PAPER_PARAMS, PLANT_YAML], 'plant_node')
+    flat.update({'plant.initial_q_rad': POSE, 'plant.disturbance_side': side})
+    plant = FlexibleJointPlant(PlantConfig.from_params(flat, 'test'))
+    plant.reset(theta=plant.theta + 0.02, thetad=np.full(6, 0.3), qd=np.full(6, -0.1))
+    rng = np.random.default_rng(3)
+    tau, external = rng.normal(size=6), rng.normal(size=6)
+    A = plant._A_torque.copy()
+    held = np.zeros(6)
+    assert plant_kernels.hold_inputs(A, tau, external, plant._inv_J, side == 'motor', held)
+    thd, one, tau_rows = slice(18, 24), 24, slice(25, 31)
+    expected = plant._A_torque.copy()
+    expected[thd, one] = tau * plant._inv_J
+    if side == 'motor':
+        expected[thd, one] += external * plant._inv_J
+        expected[tau_rows, one] = 0.0
+    else:
+        expected[tau_rows, one] = external
+    np.testing.assert_array_equal(A, expected)
+    np.testing.assert_array_equal(held, tau)
+    bad = tau.copy()
+    bad[2] = np.inf
+    before = A.copy()
+    assert not plant_kernels.hold_inputs(A, bad, external, plant._inv_J, False, held)
+    np.testing.assert_array_equal(A, before)
+    K, D = plant._K, plant._D
+    q, theta, qd, thd = plant.q, plant.theta, plant.qd, plant.thetad
+    torque = K * (theta - q) + D * (thd - qd)
+    np.testing.assert_array_equal(plant.joint_torque, torque)
+    rows = plant.measurements(np.zeros((5, 6)))
+    np.testing.assert_array_equal(rows, [q, qd, torque, theta, thd])
+
+
+def test_rosenbrock_structure_check():
+    """The block elimination of the ROS2 kernels needs diagonal coupling blocks: the plant's
+    matrices have them, a coupled spring does not pass."""
+    from twin_plant.rosenbrock import check_structure
+
+    flat = read_node_params([PAPER_PARAMS, PLANT_YAML], 'plant_node')
+    plant = FlexibleJointPlant(PlantConfig.from_params(flat, 'test'))
+    for A in (plant._A_torque, plant._A_brake, plant._A_hold):
+        check_structure(A)
+    A = plant._A_torque.copy()
+    A[26, 0] = 1.0  # joint 2's link torque from joint 1's angle
+    with pytest.raises(ValueError, match='expected diagonal blocks in row block 4'):
+        check_structure(A)
+
+
 def _controller(mode: str, compiled: bool, torque_limit: float) -> ComputedTorqueController:
     from twin_description.structure import StructuralParams
 
@@ -109,6 +163,12 @@ def test_controller_kernel_equals_reference(mode):
         for name in ('saturated', 'integrating', 'adapting'):
             np.testing.assert_array_equal(getattr(da, name), getattr(db, name), err_msg=name)
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+        rows = compiled.adaptation_outputs(np.zeros((3, 6)))
+        np.testing.assert_allclose(
+            rows[0], np.linalg.norm(da.theta_hat, axis=1), rtol=1e-12, atol=1e-300
+        )
+        np.testing.assert_array_equal(rows[0], compiled.theta_norms())
+        np.testing.assert_array_equal(rows[1:], [da.adapting.astype(float), da.tau_reg])
         saturated += int(da.saturated.any())
         adapting += int(da.adapting.any())
     assert 0 < saturated < 300

@@ -95,6 +95,24 @@ class InprocessResult:
         return self.qd_des - self.qd
 
 
+#: The per-tick fields of :class:`InprocessResult` after ``t``, in the order of its rows.
+_ROWS = (
+    'q',
+    'qd',
+    'joint_torque',
+    'theta',
+    'thetad',
+    'q_des',
+    'qd_des',
+    'qdd_des',
+    'tau_cmd',
+    'disturbance',
+    'theta_norm',
+    'adapting',
+    'tau_reg',
+)
+
+
 @dataclass(frozen=True)
 class InprocessCores:
     """The three cores of a run, built from the params files as the nodes build them."""
@@ -211,92 +229,38 @@ def run_inprocess(
             disturbance.start_s,
             disturbance.duration_s,
         )
-    arrays = {
-        name: np.zeros((n, len(plant.joint_names)))
-        for name in (
-            'q',
-            'qd',
-            'joint_torque',
-            'theta',
-            'thetad',
-            'q_des',
-            'qd_des',
-            'qdd_des',
-            'tau_cmd',
-            'disturbance',
-            'theta_norm',
-            'adapting',
-            'tau_reg',
-        )
-    }
+    # One record row per tick, (13, J): the fields of InprocessResult in order, so the cores
+    # write a tick's outputs with a few calls (rows 0-4 the plant's measurements, 10-12 the
+    # controller's adaptation outputs); the fields are copied out after the loop.
+    record = np.zeros((n, len(_ROWS), len(plant.joint_names)))
     t = np.zeros(n)
-    a = arrays
     # The controller's view of the reference: the plan's knots, as /reference_trajectory.
     table = ReferencePlans(period_ns)
     table.add(0, canonical(reference))
-    (
-        q_rows,
-        qd_rows,
-        torque_rows,
-        theta_rows,
-        thetad_rows,
-        q_des_rows,
-        qd_des_rows,
-        qdd_des_rows,
-        tau_rows,
-        disturbance_rows,
-        norm_rows,
-        adapting_rows,
-        reg_rows,
-    ) = (
-        a[name]
-        for name in (
-            'q',
-            'qd',
-            'joint_torque',
-            'theta',
-            'thetad',
-            'q_des',
-            'qd_des',
-            'qdd_des',
-            'tau_cmd',
-            'disturbance',
-            'theta_norm',
-            'adapting',
-            'tau_reg',
-        )
-    )
+    measurements, sample, command = plant.measurements, table.sample_tick, controller.command
+    disturbance_torque, adaptation = plant.disturbance_torque, controller.adaptation_outputs
     # The plant node's tick protocol, driven by function calls instead of messages.
     protocol = TickProtocol(period_ns, n, 'lockstep', period_ns)
     protocol.start()
     start, start_cpu = time.perf_counter(), time.process_time()
     while not protocol.finished:
         k = protocol.tick_published()  # state of t_k "published"
-        t_k = seconds(plant.time_ns)
-        t[k] = t_k
-        q, qd = plant.q, plant.qd
-        q_rows[k], qd_rows[k] = q, qd
-        torque_rows[k], theta_rows[k], thetad_rows[k] = (
-            plant.joint_torque,
-            plant.theta,
-            plant.thetad,
-        )
-        q_des, qd_des, qdd_des = table.sample_tick(k)
-        q_des_rows[k], qd_des_rows[k], qdd_des_rows[k] = q_des, qd_des, qdd_des
-        tau = controller.command(
-            t_k, q, qd, q_des, qd_des, qdd_des, out=tau_rows[k], thetad=thetad_rows[k]
-        )
-        controller.theta_norms(out=norm_rows[k])
-        adapting_rows[k] = controller.adapting
-        reg_rows[k] = controller.tau_reg
-        disturbance_rows[k] = plant.disturbance_torque()
-        problem = protocol.command_problem(plant.time_ns)  # the command is stamped t_k
+        t_ns = plant.time_ns
+        t[k] = t_k = seconds(t_ns)
+        row = record[k]
+        q, qd, _, _, thetad = measurements(row[:5])
+        row[5], row[6], row[7] = q_des, qd_des, qdd_des = sample(k)
+        tau = command(t_k, q, qd, q_des, qd_des, qdd_des, out=row[8], thetad=thetad)
+        disturbance_torque(out=row[9])
+        adaptation(row[10:])
+        problem = protocol.command_problem(t_ns)  # the command is stamped t_k
         if problem is not None:  # pragma: no cover - the loop above stamps every command t_k
             raise RuntimeError(f'in-process tick {k}: {problem}')
         protocol.accept()
         plant.step(tau)
         protocol.run_complete()
     loop_wall, loop_cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    arrays = {name: np.ascontiguousarray(record[:, i]) for i, name in enumerate(_ROWS)}
     for array in (t, *arrays.values()):
         array.setflags(write=False)
     return InprocessResult(

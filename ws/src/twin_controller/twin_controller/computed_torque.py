@@ -428,14 +428,19 @@ class ComputedTorqueController:
             self._tau_unsat,
             self._tau_cmd,
             self._tau_gravity,
+            self._tau_offset,
         ) = self._vectors
         self._masks = np.zeros((3, n), dtype=bool)
         self._saturated, self._integrating, self._adapting = self._masks
         self._tmp = np.zeros(n)
-        self._phi = np.zeros((n, N_REGRESSORS))
-        self._theta_hat = np.zeros((n, N_REGRESSORS))
-        self._gains = np.array([config.kp, config.kv, config.ki])
-        self._limits = np.array([config.integral_limit_rad_s, config.torque_limit_nm])
+        self._regression = np.zeros((3, n, N_REGRESSORS))
+        self._phi, self._theta_hat, gamma = self._regression
+        gamma[:] = self._gamma
+        self._gains = np.array(
+            [config.kp, config.kv, config.ki, config.integral_limit_rad_s, config.torque_limit_nm]
+        )
+        # Pinocchio's M, C, g as numpy views of the data, made once (the calls write them).
+        self._mcg = (self.data.M, self.data.C, self.data.g)
         omega1, omega2 = config.modal_omega_rad_s
         self._scalars = np.array(
             [
@@ -449,7 +454,6 @@ class ComputedTorqueController:
                 1.0 if config.adapts else 0.0,
             ]
         )
-        self._tau_offset = np.zeros(n)
         self._blocked = np.zeros(n, dtype=bool)
         self._work = (np.zeros(n), np.zeros((n, N_REGRESSORS)))
         self._t_last: float | None = None
@@ -564,24 +568,21 @@ class ComputedTorqueController:
         pin.crba(model, data, q)
         pin.computeCoriolisMatrix(model, data, q, qd)
         pin.computeGeneralizedGravity(model, data, q)
+        M, C, g = self._mcg
         bad = law_kernel.law(
             q,
             qd,
             q_des,
             qd_des,
             qdd_des,
-            data.M,
-            data.C,
-            data.g,
+            M,
+            C,
+            g,
             self._gains,
-            self._limits,
             self._scalars,
             self._vectors,
             self._masks,
-            self._phi,
-            self._theta_hat,
-            self._gamma,
-            self._tau_offset,
+            self._regression,
         )
         if bad >= 0:
             self._check(t, dict(zip(_INPUT_NAMES, inputs, strict=True)))
@@ -732,5 +733,14 @@ class ComputedTorqueController:
 
     def theta_norms(self, out: np.ndarray | None = None) -> np.ndarray:
         """``||theta_hat_i||`` per joint, shape (6,); the one formula the node and the
-        in-process runner both publish, so their numbers agree bit for bit."""
-        return np.sqrt(np.einsum('ij,ij->i', self._theta_hat, self._theta_hat), out=out)
+        in-process runner both publish (:func:`~twin_controller.law_kernel.row_norms`), so
+        their numbers agree bit for bit."""
+        out = np.empty(self._n) if out is None else out
+        law_kernel.row_norms(self._theta_hat, out)
+        return out
+
+    def adaptation_outputs(self, out: np.ndarray) -> np.ndarray:
+        """``/controller/adaptation`` of the last tick into the rows of ``out`` (3, 6) and
+        return it: :meth:`theta_norms`, :attr:`adapting` as 1.0/0.0, :attr:`tau_reg`."""
+        law_kernel.adaptation_outputs(self._theta_hat, self._adapting, self._tau_reg, out)
+        return out

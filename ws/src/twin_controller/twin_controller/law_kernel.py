@@ -9,25 +9,41 @@ errors (eq. 16), the integral with anti-windup (eq. 17), ``a_eq`` (eq. 18), ``ta
 (eq. 24) and the estimate update (eq. 23). About 40 small numpy calls become one call;
 results agree to round-off (tests/test_controller_kernel.py, 1e-12).
 
-Packed arguments (so one call passes few objects):
+Packed arguments (so one call passes few objects; each array argument costs the call
+about 0.1-0.2 us to type-check):
 
-* ``gains`` (3, 6): ``kp, kv, ki``; ``limits`` (2, 6): ``integral_limit, torque_limit``;
+* ``gains`` (5, 6): ``kp, kv, ki, integral_limit, torque_limit`` (rows, :data:`GAINS`);
 * ``scalars`` (8,): ``Ts, alpha_reg (effective), omega1, omega2, zeta, sigma, delta,
   adapts (0/1)``;
-* ``vectors`` (9, 6), read and written: ``e, ed, e_int, a_eq, tau_base, tau_reg,
-  tau_unsat, tau_cmd, tau_gravity`` (rows, :data:`ROWS`); ``masks`` (3, 6) bool:
-  ``saturated, integrating, adapting``; ``phi``, ``theta_hat``, ``gamma`` (6, 7);
-* ``tau_offset`` (6,): a torque added before the limit (zeros for the paper's law; a
-  controller extension puts its extra term there).
+* ``vectors`` (10, 6), read and written: ``e, ed, e_int, a_eq, tau_base, tau_reg,
+  tau_unsat, tau_cmd, tau_gravity`` and ``tau_offset``, a torque added before the limit
+  (zeros for the paper's law; a controller extension puts its extra term there) (rows,
+  :data:`ROWS`); ``masks`` (3, 6) bool: ``saturated, integrating, adapting``;
+* ``regression`` (3, 6, 7): ``phi``, ``theta_hat`` (both written), ``gamma``.
 
 Returns -1, or the flat index ``5 * 6 > i >= 0`` of the first non-finite value of
 ``(q, qd, q_des, qd_des, qdd_des)``; then nothing has been written.
+
+:func:`adaptation_outputs` gives the ``/controller/adaptation`` rows (``||theta_hat_i||``,
+``adapting`` as 1.0/0.0, ``tau_reg``) in one call; :func:`row_norms` is the norm alone.
 """
 
 import numba
 import numpy as np
 
-ROWS = ('e', 'ed', 'e_int', 'a_eq', 'tau_base', 'tau_reg', 'tau_unsat', 'tau_cmd', 'tau_gravity')
+GAINS = ('kp', 'kv', 'ki', 'integral_limit', 'torque_limit')
+ROWS = (
+    'e',
+    'ed',
+    'e_int',
+    'a_eq',
+    'tau_base',
+    'tau_reg',
+    'tau_unsat',
+    'tau_cmd',
+    'tau_gravity',
+    'tau_offset',
+)
 SCALARS = ('ts', 'alpha', 'omega1', 'omega2', 'zeta', 'sigma', 'dead_zone', 'adapts')
 
 
@@ -42,14 +58,10 @@ def law(
     C,
     g,
     gains,
-    limits,
     scalars,
     vectors,
     masks,
-    phi,
-    theta_hat,
-    gamma,
-    tau_offset,
+    regression,
 ):  # pragma: no cover - compiled
     n = q.shape[0]
     for i in range(n):
@@ -67,10 +79,11 @@ def law(
     zeta, sigma, dead_zone, adapts = scalars[4], scalars[5], scalars[6], scalars[7]
     e, ed, e_int, a_eq = vectors[0], vectors[1], vectors[2], vectors[3]
     tau_base, tau_reg, tau_unsat = vectors[4], vectors[5], vectors[6]
-    tau_cmd, tau_gravity = vectors[7], vectors[8]
+    tau_cmd, tau_gravity, tau_offset = vectors[7], vectors[8], vectors[9]
     saturated, integrating, adapting = masks[0], masks[1], masks[2]
     kp, kv, ki = gains[0], gains[1], gains[2]
-    integral_limit, torque_limit = limits[0], limits[1]
+    integral_limit, torque_limit = gains[3], gains[4]
+    phi, theta_hat, gamma = regression[0], regression[1], regression[2]
     for i in range(n):
         e[i] = q_des[i] - q[i]
         ed[i] = qd_des[i] - qd[i]
@@ -127,3 +140,23 @@ def law(
             for j in range(phi.shape[1]):
                 theta_hat[i, j] = theta_hat[i, j] * leak + phi[i, j] * gamma[i, j] * step
     return -1
+
+
+@numba.njit(cache=True)
+def row_norms(theta_hat, out):  # pragma: no cover - compiled
+    """``out_i = ||theta_hat_i||`` (the rows' Euclidean norms, summed in index order)."""
+    for i in range(theta_hat.shape[0]):
+        acc = 0.0
+        for j in range(theta_hat.shape[1]):
+            acc += theta_hat[i, j] * theta_hat[i, j]
+        out[i] = np.sqrt(acc)
+
+
+@numba.njit(cache=True)
+def adaptation_outputs(theta_hat, adapting, tau_reg, out):  # pragma: no cover - compiled
+    """Rows of ``out`` (3, 6): :func:`row_norms` of ``theta_hat``, ``adapting`` as 1.0/0.0
+    and ``tau_reg``."""
+    row_norms(theta_hat, out[0])
+    for i in range(adapting.shape[0]):
+        out[1, i] = 1.0 if adapting[i] else 0.0
+        out[2, i] = tau_reg[i]

@@ -66,7 +66,7 @@ from twin_description.arm import ElasticArm, arm_from_params
 from twin_description.robot_description import Payload, build_model
 from twin_description.structure import StructuralParams
 
-from twin_plant import rosenbrock
+from twin_plant import plant_kernels, rosenbrock
 from twin_plant.command import CommandError
 from twin_plant.disturbance import DisturbanceSchedule, check_disturbance_torque, seconds_to_ns
 from twin_plant.integration import SUBSTEP_CHECKS, SubstepError, expm, linearised_spectrum
@@ -495,6 +495,7 @@ class FlexibleJointPlant:
         self._A_hold = self._system_matrix(np.zeros(self._n), locked=True)
         # Tableau rows: y, k1..k4; stage-state and final weights of classical RK4.
         self._Y = np.zeros((5, self._WIDTH))
+        self._state_row = self._Y[0, : 4 * self._n]  # (q, theta, qd, thd), a view
         self._stage = np.zeros(self._WIDTH)
         self._increment = np.zeros(self._WIDTH)
         self._friction = np.zeros(self._n)
@@ -509,6 +510,8 @@ class FlexibleJointPlant:
         self._c4 = np.array([1.0, 0.0, 0.0, h, 0.0])
         self._weights = np.array([h / 6, h / 3, h / 3, h / 6])
         self._tau_ext = np.zeros(self._n)
+        self._tau_motor = np.zeros(self._n)  # held over the last period
+        self._joint_torque = np.zeros(self._n)
         self._motor_side = config.disturbance_side == 'motor'
         self._has_tip_force = bool(np.any(config.tip_force_n != 0))
         self._tool_frame = self.model.getFrameId('tool0')
@@ -560,7 +563,7 @@ class FlexibleJointPlant:
         y[self._THD] = 0.0 if thetad is None else thetad
         y[self._ONE] = 1.0
         self._tick = 0
-        self._tau_motor = gravity
+        self._tau_motor[:] = gravity
         self._safe = False
         self._schedule = DisturbanceSchedule(self._n)
         self._check(0)
@@ -607,8 +610,16 @@ class FlexibleJointPlant:
     @property
     def joint_torque(self) -> np.ndarray:
         """Measured joint (spring) torque ``K (theta - q) + D (thd - qd)`` [N m]."""
-        y = self._Y[0]
-        return self._K * (y[self._TH] - y[self._Q]) + self._D * (y[self._THD] - y[self._QD])
+        out = np.empty(self._n)
+        plant_kernels.joint_torque(self._Y[0], self._K, self._D, out)
+        return out
+
+    def measurements(self, out: np.ndarray) -> np.ndarray:
+        """Write what a tick publishes into the rows of ``out`` (5, n) and return it:
+        ``q``, ``qd``, :attr:`joint_torque` (``/joint_states``), ``theta``, ``thetad``
+        (``/motor_states``): the same values as the properties, in one call."""
+        plant_kernels.measurements(self._Y[0], self._K, self._D, out)
+        return out
 
     @property
     def tau_motor(self) -> np.ndarray:
@@ -696,10 +707,13 @@ class FlexibleJointPlant:
         """End the disturbance (all joints, or one) at ``at_s``; default: remove it now."""
         self._schedule.clear(at_s, joint_index0)
 
-    def disturbance_torque(self, t_s: float | None = None) -> np.ndarray:
-        """``tau_ext`` [N m] held over the control period starting at ``t_s`` (default now)."""
+    def disturbance_torque(
+        self, t_s: float | None = None, out: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``tau_ext`` [N m] held over the control period starting at ``t_s`` (default now),
+        in ``out`` if given."""
         t_ns = self.time_ns if t_s is None else seconds_to_ns(t_s)
-        return self._schedule.torque_at_ns(t_ns)
+        return self._schedule.torque_at_ns(t_ns, out)
 
     # -- integration ------------------------------------------------------------------
     def step(self, tau_motor: np.ndarray) -> None:
@@ -720,11 +734,13 @@ class FlexibleJointPlant:
         tau = np.asarray(tau_motor, dtype=float)
         if tau.shape != (self._n,):
             raise CommandError(f'tau_motor: expected shape ({self._n},), found {tau.shape}')
-        if not np.all(np.isfinite(tau)):
-            raise CommandError(f'tau_motor: expected finite values, found {tau}')
         A = self._A_torque
-        A[self._THD, self._ONE] = tau * self._inv_J
-        self._tau_motor = tau.copy()
+        external = self._schedule.torque_at_ns(self._tick * self._period_ns, self._tau_ext)
+        # The zero-order hold of step_safe's numpy below, for a torque, in one kernel.
+        if not plant_kernels.hold_inputs(
+            A, tau, external, self._inv_J, self._motor_side, self._tau_motor
+        ):
+            raise CommandError(f'tau_motor: expected finite values, found {tau}')
         self._safe = False
         self._advance(A)
 
@@ -736,11 +752,6 @@ class FlexibleJointPlant:
         else:
             A = self._A_brake
             A[self._THD, self._ONE] = 0.0
-        self._tau_motor = np.zeros(self._n)
-        self._safe = True
-        self._advance(A)
-
-    def _advance(self, A: np.ndarray) -> None:
         external = self._schedule.torque_at_ns(self._tick * self._period_ns, self._tau_ext)
         if self._motor_side:  # J thdd = tau_m + tau_ext - ... (not with the shaft locked)
             if A is not self._A_hold:
@@ -748,6 +759,11 @@ class FlexibleJointPlant:
             A[self._TAU, self._ONE] = 0.0
         else:
             A[self._TAU, self._ONE] = external
+        self._tau_motor.fill(0.0)
+        self._safe = True
+        self._advance(A)
+
+    def _advance(self, A: np.ndarray) -> None:
         if self._has_tip_force:  # J_tool(q_k)^T F, held over the period like tau_ext
             A[self._TAU, self._ONE] += self.tip_force_torque(self._Y[0, self._Q])
         if self._rosenbrock:
@@ -758,7 +774,6 @@ class FlexibleJointPlant:
             self._integrate_coulomb(A)
         else:
             self._integrate(A)
-        self._Y[0, self._TAU] = 0.0
         self._tick += 1
         self._check(self._tick)
 
@@ -787,6 +802,7 @@ class FlexibleJointPlant:
             copyto(a4, aba(model, data, qs, vs, t4))
             dot(weights, slopes, out=incr)
             y0 += incr
+        y0[self._TAU] = 0.0  # the stage tau slots summed into y; y keeps none
 
     def _integrate_coulomb(self, A: np.ndarray) -> None:
         # As _integrate, plus tau_link -= c tanh(qd / v_s) before each ABA.
@@ -816,6 +832,7 @@ class FlexibleJointPlant:
                 copyto(a, aba(model, data, q, v, t))
             dot(weights, slopes, out=incr)
             y0 += incr
+        y0[self._TAU] = 0.0
 
     def _init_exponential(self, h: float) -> None:
         w = self._ONE + 1  # the exponential integrator's state (q, theta, qd, thd, 1)
@@ -899,7 +916,10 @@ class FlexibleJointPlant:
         w, m = self._ONE + 1, 4 * self._n
         self._h = h
         self._gamma_h = rosenbrock.GAMMA * h
-        self._lu, self._pivots = np.zeros((m, m)), np.zeros(m, dtype=np.int64)
+        self._lu = np.zeros(rosenbrock.factors_shape(self._n))
+        self._pivots = np.zeros(self._n, dtype=np.int64)
+        for A in (self._A_torque, self._A_brake, self._A_hold):
+            rosenbrock.check_structure(A)
         self._rw_s1, self._rw_s2 = np.zeros(self._WIDTH), np.zeros(self._WIDTH)
         self._rw_z = np.zeros(w)
         self._rw_k1, self._rw_k2 = np.zeros(m), np.zeros(m)
@@ -907,24 +927,24 @@ class FlexibleJointPlant:
         Q, QD, TAU = self._Q, self._QD, self._TAU
         # Views made once: the hot loop passes them to pin.aba without slicing.
         self._rw_views = (y[Q], y[QD], z[Q], z[QD], self._rw_s1[TAU], self._rw_s2[TAU])
+        self._rw_arrays = (y, z, self._rw_s1, self._rw_s2, self._rw_k1, self._rw_k2)
+        self._rw_arrays += (self._lu, self._pivots)
 
     def _integrate_rosenbrock(self, A: np.ndarray) -> None:
         """One period of ROS2 (:mod:`twin_plant.rosenbrock`): ``W`` factored once, then per
         sub-step two ``pin.aba`` calls, each followed by one compiled kernel."""
         model, data, h, aba = self.model, self.data, self._h, pin.aba
-        y, z, s1, s2 = self._Y[0], self._rw_z, self._rw_s1, self._rw_s2
-        k1, k2, lu, pivots = self._rw_k1, self._rw_k2, self._lu, self._pivots
+        y, z, s1, s2, k1, k2, lu, pivots = self._rw_arrays
         yq, yv, zq, zv, t1, t2 = self._rw_views
         stage1, stage2 = rosenbrock.stage1, rosenbrock.stage2
-        rosenbrock.prepare(A, pin.computeMinverse(model, data, yq), self._gamma_h, lu, pivots)
-        rosenbrock.slope(A, y, s1)
+        rosenbrock.begin(A, pin.computeMinverse(model, data, yq), self._gamma_h, lu, pivots, y, s1)
         for _ in range(self._substeps):
             stage1(lu, pivots, s1, aba(model, data, yq, yv, t1), h, y, z, k1, s2, A)
             stage2(lu, pivots, s2, aba(model, data, zq, zv, t2), h, y, k1, k2, s1, A)
 
     def _check(self, tick: int) -> None:
         n = self._n
-        y = self._Y[0, : 4 * n]
+        y = self._state_row
         if rosenbrock.state_within(y, self._max_position, self._max_velocity):
             return
         names = ('q', 'theta', 'qd', 'thetad')

@@ -25,17 +25,34 @@ Jacobian with the link inertia frozen at the period start ``q_k``:
 ``T`` the linear map from the state to the link torque ``tau_link = K (theta - q) +
 D (thd - qd) - B_v qd`` and the motor rows those of ``J thdd = tau_m - K (theta - q) -
 D (thd - qd) - B_m thd`` (the rows of the plant's tableau matrix ``A``). Coriolis and the
-gravity stiffness are left to the explicit part (they are slow). ``W`` is inverted once per
-control period (LU with partial pivoting); each sub-step costs two evaluations of ``F``
-(two ``pin.aba``) and two solves with the factors.
+gravity stiffness are left to the explicit part (they are slow). ``W`` is factored once per
+control period; each sub-step costs two evaluations of ``F`` (two ``pin.aba``) and two
+solves with the factors.
+
+The kernels factor ``W`` by block elimination instead of a dense ``4n x 4n`` LU: every row
+of ``A`` but the ``qd`` rows, and every ``tau`` row, couples a joint only to itself
+(diagonal blocks; :func:`check_structure`). For joint ``i`` the rows ``q, theta, thd`` of
+``W x = b`` give ``(q, theta, thd)_i = e_i + f_i qd_i`` (``R_i e_i = b_i``, ``R_i f_i = -r_i``
+with the 3 x 3 block ``R_i`` and the ``qd`` column ``r_i``), so the link torque is
+``tau_i = alpha_i + beta_i qd_i`` and the ``qd`` rows are the ``n x n`` system
+
+.. math::
+
+    (I - \\gamma h M_k^{-1} \\operatorname{diag}\\beta)\\, \\dot q
+        = b_{\\dot q} + \\gamma h M_k^{-1} \\alpha,
+
+LU-factored with partial pivoting; then ``(q, theta, thd)_i = e_i + f_i qd_i``. The same
+solution as a dense LU of ``W`` to round-off, with about ``2 n^2 + 20 n`` operations per
+solve instead of ``16 n^2`` and ``n^3 / 3`` per factorisation instead of ``21 n^3``.
 
 Two implementations of the same arithmetic:
 
 * :func:`rosenbrock_w_reference`: readable numpy, the definition (used by the tests);
-* the compiled kernels (:func:`prepare`, :func:`slope`, :func:`stage1`, :func:`stage2`,
-  numba, cached on disk) that :class:`~twin_plant.plant.FlexibleJointPlant` calls between its
-  ``pin.aba`` calls (Pinocchio stays the one source of the link dynamics). They agree to
-  round-off (tests/test_plant_kernels.py, 1e-12).
+* the compiled kernels (:func:`prepare` and :func:`slope`, both in one call
+  :func:`begin`, then :func:`stage1`, :func:`stage2`; numba, cached on disk) that
+  :class:`~twin_plant.plant.FlexibleJointPlant` calls between its ``pin.aba`` calls
+  (Pinocchio stays the one source of the link dynamics). They agree to round-off
+  (tests/test_kernels.py, 1e-12).
 
 Layout of a tableau row (as in :mod:`twin_plant.plant`, ``n`` joints):
 ``y = (q, theta, qd, thd, 1, tau)`` (``5 n + 1`` entries, ``tau`` the link-torque slots);
@@ -103,67 +120,147 @@ def rosenbrock_w_reference(
     return x
 
 
+def check_structure(A: np.ndarray) -> None:
+    """Raise ``ValueError`` unless the tableau matrix ``A`` has the block structure the
+    kernels' elimination needs (module docstring): every ``n x n`` block of the rows
+    ``q, theta, thd, tau`` over the state columns is diagonal."""
+    n = (A.shape[0] - 1) // 5
+    off_diagonal = ~np.eye(n, dtype=bool)
+    for row in (0, 1, 3, 4):
+        rows = slice(row * n, row * n + n) if row < 4 else slice(4 * n + 1, 5 * n + 1)
+        for col in range(4):
+            block = A[rows, col * n : col * n + n]
+            if np.any(block[off_diagonal] != 0.0):
+                raise ValueError(
+                    f'tableau matrix: expected diagonal blocks in row block {row}, column '
+                    f'block {col}, found {block}'
+                )
+
+
 # -- compiled kernels (cache=True: compiled once per machine, loaded from __pycache__) ----
 # The joint count n comes from the tableau's shape: (5 n + 1) rows (q, theta, qd, thd, 1, tau).
+# Columns of the factors (``factors``, shape (n, 2 n + 16)), one row per joint i:
+#   [0, n) the LU of I - gamma h M^-1 diag(beta) (row i), [n, 2 n) gamma h M^-1 (row i),
+#   [2 n, 2 n + 9) R_i^-1 (row-major), [2 n + 9, 2 n + 12) f_i, [2 n + 12, 2 n + 15) the tau
+#   row's coefficients of (q, theta, thd)_i, 2 n + 15 scratch (beta_i while factoring, alpha_i
+#   in a solve).
+_BLOCKS = (0, 1, 3)  # the row / column blocks q, theta, thd of a joint's local system
+
+
+def factors_shape(n: int) -> tuple[int, int]:
+    """Shape of the ``factors`` array of an ``n``-joint arm (see :func:`prepare`)."""
+    return (n, 2 * n + 16)
+
+
 @numba.njit(cache=True)
-def prepare(A, minv_upper, gamma_h, lu, pivots):  # pragma: no cover - compiled
-    """LU factors (partial pivoting, in ``lu`` and ``pivots``) of ``W = I - gamma h A_W``
-    from the tableau matrix and the upper triangle of ``M_k^-1`` (Pinocchio's
-    ``computeMinverse`` fills only that)."""
+def prepare(A, minv_upper, gamma_h, factors, pivots):  # pragma: no cover - compiled
+    """Factors of ``W = I - gamma h A_W`` by block elimination (module docstring) into
+    ``factors`` (:func:`factors_shape`) and ``pivots`` (n,), from the tableau matrix and the
+    upper triangle of ``M_k^-1`` (Pinocchio's ``computeMinverse`` fills only that)."""
     nj = (A.shape[0] - 1) // 5
-    n, qd0, tau0 = 4 * nj, 2 * nj, 4 * nj + 1
-    w = lu
-    for i in range(n):
-        for j in range(n):
-            w[i, j] = -gamma_h * A[i, j]
-        w[i, i] += 1.0
+    c = gamma_h
+    rinv, fcol, tcol = 2 * nj, 2 * nj + 9, 2 * nj + 12
+    tau0, qd0 = 4 * nj + 1, 2 * nj
     for i in range(nj):
-        for j in range(n):
-            acc = 0.0
-            for m in range(nj):
-                mij = minv_upper[i, m] if i <= m else minv_upper[m, i]
-                acc += mij * A[tau0 + m, j]
-            w[qd0 + i, j] = -gamma_h * acc
-        w[qd0 + i, qd0 + i] += 1.0
-    for k in range(n):
+        for m in range(nj):
+            mij = minv_upper[i, m] if i <= m else minv_upper[m, i]
+            factors[i, nj + m] = c * mij
+        # R (3 x 3, the rows / columns q, theta, thd of W at joint i) and r (the qd column).
+        r00, r01, r02 = 1.0 - c * A[i, i], -c * A[i, nj + i], -c * A[i, 3 * nj + i]
+        r10 = -c * A[nj + i, i]
+        r11 = 1.0 - c * A[nj + i, nj + i]
+        r12 = -c * A[nj + i, 3 * nj + i]
+        r20 = -c * A[3 * nj + i, i]
+        r21 = -c * A[3 * nj + i, nj + i]
+        r22 = 1.0 - c * A[3 * nj + i, 3 * nj + i]
+        v0, v1, v2 = -c * A[i, qd0 + i], -c * A[nj + i, qd0 + i], -c * A[3 * nj + i, qd0 + i]
+        # R^-1 = adj(R) / det(R).
+        a00, a01, a02 = r11 * r22 - r12 * r21, r02 * r21 - r01 * r22, r01 * r12 - r02 * r11
+        a10, a11, a12 = r12 * r20 - r10 * r22, r00 * r22 - r02 * r20, r02 * r10 - r00 * r12
+        a20, a21, a22 = r10 * r21 - r11 * r20, r01 * r20 - r00 * r21, r00 * r11 - r01 * r10
+        inv_det = 1.0 / (r00 * a00 + r01 * a10 + r02 * a20)
+        inv = (a00, a01, a02, a10, a11, a12, a20, a21, a22)
+        for j in range(9):
+            factors[i, rinv + j] = inv[j] * inv_det
+        t = (A[tau0 + i, i], A[tau0 + i, nj + i], A[tau0 + i, 3 * nj + i])
+        beta = A[tau0 + i, qd0 + i]
+        for a in range(3):
+            f = -(
+                factors[i, rinv + 3 * a] * v0
+                + factors[i, rinv + 3 * a + 1] * v1
+                + factors[i, rinv + 3 * a + 2] * v2
+            )
+            factors[i, fcol + a] = f
+            factors[i, tcol + a] = t[a]
+            beta += t[a] * f
+        factors[i, 2 * nj + 15] = beta
+    # G = I - gamma h M^-1 diag(beta), then its LU in place (columns 0 .. n-1).
+    for i in range(nj):
+        for m in range(nj):
+            factors[i, m] = -factors[i, nj + m] * factors[m, 2 * nj + 15]
+        factors[i, i] += 1.0
+    for k in range(nj):
         p = k
-        big = abs(w[k, k])
-        for i in range(k + 1, n):
-            if abs(w[i, k]) > big:
-                big, p = abs(w[i, k]), i
+        big = abs(factors[k, k])
+        for i in range(k + 1, nj):
+            if abs(factors[i, k]) > big:
+                big, p = abs(factors[i, k]), i
         pivots[k] = p
         if p != k:
-            for j in range(n):
-                w[k, j], w[p, j] = w[p, j], w[k, j]
-        inv = 1.0 / w[k, k]
-        for i in range(k + 1, n):
-            f = w[i, k] * inv
-            w[i, k] = f
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    w[i, j] -= f * w[k, j]
+            for j in range(nj):
+                factors[k, j], factors[p, j] = factors[p, j], factors[k, j]
+        inv = 1.0 / factors[k, k]
+        for i in range(k + 1, nj):
+            f = factors[i, k] * inv
+            factors[i, k] = f
+            for j in range(k + 1, nj):
+                factors[i, j] -= f * factors[k, j]
 
 
 @numba.njit(cache=True)
-def _solve(lu, pivots, b, x):  # pragma: no cover - compiled
-    """``x = W^-1 b`` from the factors of :func:`prepare` (``b`` is not changed)."""
-    n = lu.shape[0]
-    for i in range(n):
-        x[i] = b[i]
-    for k in range(n):
+def _solve(factors, pivots, b, x):  # pragma: no cover - compiled
+    """``x = W^-1 b`` from the factors of :func:`prepare` (``b`` is not changed; both of
+    length >= 4 n, the state part)."""
+    nj = factors.shape[0]
+    rinv, fcol, tcol, scratch = 2 * nj, 2 * nj + 9, 2 * nj + 12, 2 * nj + 15
+    qd0 = 2 * nj
+    # e_i = R_i^-1 b_i into x's (q, theta, thd) slots, alpha_i into the scratch column.
+    for i in range(nj):
+        b0, b1, b2 = b[i], b[nj + i], b[3 * nj + i]
+        alpha = 0.0
+        for a in range(3):
+            e = (
+                factors[i, rinv + 3 * a] * b0
+                + factors[i, rinv + 3 * a + 1] * b1
+                + factors[i, rinv + 3 * a + 2] * b2
+            )
+            x[_BLOCKS[a] * nj + i] = e
+            alpha += factors[i, tcol + a] * e
+        factors[i, scratch] = alpha
+    # qd: G qd = b_qd + gamma h M^-1 alpha (then the row swaps and the two triangles).
+    for i in range(nj):
+        acc = b[qd0 + i]
+        for m in range(nj):
+            acc += factors[i, nj + m] * factors[m, scratch]
+        x[qd0 + i] = acc
+    for k in range(nj):
         p = pivots[k]
         if p != k:
-            x[k], x[p] = x[p], x[k]
-    for i in range(n):
-        acc = x[i]
+            x[qd0 + k], x[qd0 + p] = x[qd0 + p], x[qd0 + k]
+    for i in range(nj):
+        acc = x[qd0 + i]
         for j in range(i):
-            acc -= lu[i, j] * x[j]
-        x[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = x[i]
-        for j in range(i + 1, n):
-            acc -= lu[i, j] * x[j]
-        x[i] = acc / lu[i, i]
+            acc -= factors[i, j] * x[qd0 + j]
+        x[qd0 + i] = acc
+    for i in range(nj - 1, -1, -1):
+        acc = x[qd0 + i]
+        for j in range(i + 1, nj):
+            acc -= factors[i, j] * x[qd0 + j]
+        x[qd0 + i] = acc / factors[i, i]
+    for i in range(nj):
+        v = x[qd0 + i]
+        for a in range(3):
+            x[_BLOCKS[a] * nj + i] += factors[i, fcol + a] * v
 
 
 @numba.njit(cache=True)
@@ -184,14 +281,21 @@ def slope(A, y, s):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def stage1(lu, pivots, s, qdd, h, y, z, k1, s_next, A):  # pragma: no cover - compiled
+def begin(A, minv_upper, gamma_h, factors, pivots, y, s):  # pragma: no cover - compiled
+    """:func:`prepare`, then :func:`slope` of the period start (one call per period)."""
+    prepare(A, minv_upper, gamma_h, factors, pivots)
+    _slope(A, y, s)
+
+
+@numba.njit(cache=True)
+def stage1(factors, pivots, s, qdd, h, y, z, k1, s_next, A):  # pragma: no cover - compiled
     """``k1 = W^-1 F(y)`` (``s`` = slope with ``qdd`` filled in), ``z = y + h k1`` and the
     slope ``s_next = A z`` of the second stage."""
     nj = qdd.shape[0]
     n = 4 * nj
     for i in range(nj):
         s[2 * nj + i] = qdd[i]
-    _solve(lu, pivots, s, k1)
+    _solve(factors, pivots, s, k1)
     for i in range(n):
         z[i] = y[i] + h * k1[i]
     z[n] = 1.0
@@ -199,7 +303,7 @@ def stage1(lu, pivots, s, qdd, h, y, z, k1, s_next, A):  # pragma: no cover - co
 
 
 @numba.njit(cache=True)
-def stage2(lu, pivots, s2, qdd, h, y, k1, k2, s_next, A):  # pragma: no cover - compiled
+def stage2(factors, pivots, s2, qdd, h, y, k1, k2, s_next, A):  # pragma: no cover - compiled
     """``k2 = W^-1 (F(z) - 2 k1)``, ``y += h (3/2 k1 + 1/2 k2)`` and the next sub-step's
     first slope ``s_next = A y``."""
     nj = qdd.shape[0]
@@ -208,7 +312,7 @@ def stage2(lu, pivots, s2, qdd, h, y, k1, k2, s_next, A):  # pragma: no cover - 
         s2[2 * nj + i] = qdd[i]
     for i in range(n):
         s2[i] -= 2.0 * k1[i]
-    _solve(lu, pivots, s2, k2)
+    _solve(factors, pivots, s2, k2)
     for i in range(n):
         y[i] += h * (1.5 * k1[i] + 0.5 * k2[i])
     _slope(A, y, s_next)
