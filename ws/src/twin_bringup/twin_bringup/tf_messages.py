@@ -9,6 +9,7 @@ Foxglove's 3D panel places the URDF's links (it does no forward kinematics itsel
 import struct
 
 import numpy as np
+from twin_common.cdr import decode_joint_state
 from twin_description.tf_tree import TfTree, Transform
 
 from twin_bringup.bag import TYPESTORE
@@ -100,6 +101,5 @@ class TfPublisher:
 
     def from_joint_state(self, cdr: bytes) -> tuple[int, bytes]:
         """``(stamp_ns, TFMessage CDR)`` of the joint state ``cdr``."""
-        msg = TYPESTORE.deserialize_cdr(cdr, 'sensor_msgs/msg/JointState')
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        return stamp_ns, self.message(stamp_ns, self.tree.positions_from(msg.name, msg.position))
+        stamp_ns, names, position, _, _ = decode_joint_state(cdr)
+        return stamp_ns, self.message(stamp_ns, self.tree.positions_from(names, position))

@@ -39,10 +39,11 @@ from sensor_msgs.msg import JointState
 from trajectory.plans import ReferencePlans
 from trajectory.ros_plans import from_msg
 from trajectory_msgs.msg import JointTrajectory
+from twin_common.cdr import JointStateEncoder
 from twin_common.ros.node import run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
-from twin_common.ros.stamps import stamp_ns, time_msg
+from twin_common.ros.stamps import stamp_ns
 from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
@@ -100,6 +101,11 @@ class ControllerNode(Node):
         self._safe_tau = np.zeros(len(self._names))
         self._safe_tau_reg = np.zeros(len(self._names))
         self._burst = _Burst(self.get_logger())
+        # The two outputs of a tick are published as CDR bytes (twin_common.cdr).
+        n = len(self._names)
+        self._command_cdr = JointStateEncoder(self._names, (0, 0, n))
+        self._adaptation_cdr = JointStateEncoder(self._names, (n, n, n))
+        self._not_adapting = [0.0] * n
         self._command_pub = self.create_publisher(
             JointState, '/effort_command', topic_qos('/effort_command')
         )
@@ -235,9 +241,8 @@ class ControllerNode(Node):
             except ControllerInputError as exc:
                 reason = str(exc)
             else:
-                diag = self._core.diagnostics
-                self._safe_tau, self._safe_tau_reg = tau, diag.tau_reg
-                adapting = diag.adapting
+                self._safe_tau, self._safe_tau_reg = tau, self._core.tau_reg.copy()
+                adapting = self._core.adapting.astype(float).tolist()
                 self._burst.good(t)
         if reason is not None:
             self._burst.bad(f'tick t = {t:.6f} s: {reason}; holding the last safe command')
@@ -245,20 +250,15 @@ class ControllerNode(Node):
         for buffer in (self._states, self._motors or {}):
             for old in [s for s in buffer if s <= stamp]:
                 del buffer[old]
-        header_stamp = time_msg(stamp)
-        command = JointState(name=self._names, effort=self._safe_tau.tolist())
-        command.header.stamp = header_stamp
-        self._command_pub.publish(command)
-        adaptation = JointState(
-            name=self._names,
-            position=self._core.theta_norms().tolist(),
-            velocity=(
-                np.zeros(len(self._names)) if adapting is None else adapting.astype(float)
-            ).tolist(),
-            effort=self._safe_tau_reg.tolist(),
+        self._command_pub.publish(self._command_cdr.encode(stamp, self._safe_tau.tolist()))
+        self._adaptation_pub.publish(
+            self._adaptation_cdr.encode(
+                stamp,
+                self._core.theta_norms().tolist(),
+                self._not_adapting if adapting is None else adapting,
+                self._safe_tau_reg.tolist(),
+            )
         )
-        adaptation.header.stamp = header_stamp
-        self._adaptation_pub.publish(adaptation)
 
 
 def _warm_up(config: ControllerConfig, structure) -> None:

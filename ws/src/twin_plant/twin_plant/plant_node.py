@@ -61,6 +61,7 @@ from pathlib import Path
 import sys
 import time
 
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
@@ -70,11 +71,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from twin_common.atomic_files import write_json_atomic
+from twin_common.cdr import JointStateEncoder, clock_cdr
 from twin_common.realtime import describe as describe_scheduling
 from twin_common.ros.node import EXIT_PARAMS, fail_line, run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
-from twin_common.ros.stamps import stamp_ns, time_msg
+from twin_common.ros.stamps import stamp_ns
 from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
@@ -141,13 +143,12 @@ class PlantNode(Node):
                 )
         self.create_service(SetParameters, '/set_disturbance', self._on_set_disturbance)
         self.create_service(Trigger, '/start', self._on_start)
-        names = list(self.plant.joint_names)
-        self._clock_msg = Clock()
-        self._joint_msg, self._motor_msg, self._disturbance_msg = (
-            JointState(name=names),
-            JointState(name=names),
-            JointState(name=names),
-        )
+        # The tick messages are published as CDR bytes (twin_common.cdr: no message objects).
+        n = len(self.plant.joint_names)
+        self._state_cdr = JointStateEncoder(self.plant.joint_names, (n, n, n))
+        self._disturbance_cdr = JointStateEncoder(self.plant.joint_names, (0, 0, n))
+        self._rows = np.zeros((5, n))  # q, qd, joint torque, theta, thd
+        self._tau_ext = np.zeros(n)
         self._ready_timer = self.create_timer(_READY_POLL_S, self._on_ready_poll)
         self.get_logger().info(
             f'{c.mode}, Ts = {c.control_period_s * 1e3:g} ms, {c.substeps} {c.integrator} '
@@ -229,29 +230,15 @@ class PlantNode(Node):
         # The controller's inputs first (/joint_states, /motor_states): its answer is on the
         # critical path; /clock and /disturbance are for the reference node and the record.
         plant = self.plant
-        stamp = time_msg(plant.time_ns)
-        msg = self._joint_msg
-        msg.header.stamp = stamp
-        msg.position, msg.velocity, msg.effort = (
-            plant.q.tolist(),
-            plant.qd.tolist(),
-            plant.joint_torque.tolist(),
+        t_ns = plant.time_ns
+        q, qd, joint_torque, theta, thetad = plant.measurements(self._rows).tolist()
+        self._joint_pub.publish(self._state_cdr.encode(t_ns, q, qd, joint_torque))
+        self._motor_pub.publish(
+            self._state_cdr.encode(t_ns, theta, thetad, plant.tau_motor.tolist())
         )
-        self._joint_pub.publish(msg)
-        msg = self._motor_msg
-        msg.header.stamp = stamp
-        msg.position, msg.velocity, msg.effort = (
-            plant.theta.tolist(),
-            plant.thetad.tolist(),
-            plant.tau_motor.tolist(),
-        )
-        self._motor_pub.publish(msg)
-        self._clock_msg.clock = stamp
-        self._clock_pub.publish(self._clock_msg)
-        msg = self._disturbance_msg
-        msg.header.stamp = stamp
-        msg.effort = plant.disturbance_torque().tolist()
-        self._disturbance_pub.publish(msg)
+        self._clock_pub.publish(clock_cdr(t_ns))
+        tau_ext = plant.disturbance_torque(out=self._tau_ext)
+        self._disturbance_pub.publish(self._disturbance_cdr.encode(t_ns, tau_ext.tolist()))
         self.protocol.tick_published()
 
     def _advance(self, tau) -> None:
