@@ -80,6 +80,10 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
     for layer in ('plant', 'plant_accurate', 'mujoco', 'inprocess'):
         spread = result['details'][layer]['spread']
         assert spread['runs'] >= 3 and spread['min'] <= spread['median'] <= spread['max']
+    for layer in ('graph', 'graph_recording', 'graph_recording_separate'):
+        graph = result['details'][layer]
+        if graph is not None:  # a null figure has its note (checked above)
+            assert graph['spread']['runs'] >= 1 and len(graph['load_average_1min']) == 2
     # The study ran (reduced with --quick) and names the default the budget picks.
     study = result['integrator_study']
     assert study['default'] == 'rosenbrock_w/1', study

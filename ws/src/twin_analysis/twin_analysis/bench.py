@@ -14,9 +14,10 @@ table that ``twin bench`` prints and writes as JSON:
   controller cores (:func:`twin_bringup.inprocess.run_inprocess`, no DDS), the tick loop
   alone (building the cores is not timed);
 * ``graph_rtf`` / ``graph_rtf_recording``: the lockstep node graph at 1 kHz
-  (:class:`twin_bringup.launcher.GraphLauncher`, the default ``--processes one``: the nodes
-  composed in one process), without and with the bag recorder;
-  ``graph_rtf_recording_separate``: recording, one OS process per node;
+  (:class:`twin_bringup.launcher.GraphLauncher`, ``--processes one``: the nodes composed in
+  one process), without and with the bag recorder; ``graph_rtf_recording_separate``:
+  recording, ``--processes separate`` (one OS process per node); each the median of
+  ``graph_repeats`` launches with the spread and the load average;
 * ``realtime_late_fraction``, ``realtime_safe_fraction``, ``realtime_stale_fraction``:
   ``twin launch --realtime`` at 1 kHz (composed, SCHED_FIFO when permitted;
   :func:`bench_realtime`), from the plant's run record: periods that started more than
@@ -253,40 +254,54 @@ def bench_inprocess(
 
 # -- node graph --------------------------------------------------------------------------
 def bench_graph(
-    seconds: float = 5.0, record: bool = False, param_files=None, processes: str = 'one'
+    seconds: float = 5.0,
+    record: bool = False,
+    param_files=None,
+    processes: str = 'one',
+    repeats: int = 1,
 ) -> dict:
     """The lockstep graph (``twin launch --processes one|separate``) for ``seconds`` of sim
-    time; the launcher's real-time factor (first tick to the last tick answered, and
-    recorded when recording)."""
+    time, ``repeats`` launches: the median of the launcher's real-time factors (first tick
+    to the last tick answered, and recorded when recording) with their spread and the
+    1-minute load average before and after."""
     from twin_bringup.launcher import GraphLauncher, LaunchOptions
     from twin_bringup.scenarios import param_files as scenario_files
 
     files = param_files or scenario_files(None, 'no_load')
-    with tempfile.TemporaryDirectory(prefix='twin-bench-') as tmp:
-        bag = Path(tmp) / 'bag' if record else None
-        launcher = GraphLauncher(
-            LaunchOptions(
-                list(files),
-                duration_s=seconds,
-                record=bag,
-                log_dir=Path(tmp) / 'logs',
-                quiet=True,
-                processes=processes,
+    load = [os.getloadavg()[0]]
+    runs = []
+    for _ in range(max(1, repeats)):
+        with tempfile.TemporaryDirectory(prefix='twin-bench-') as tmp:
+            bag = Path(tmp) / 'bag' if record else None
+            launcher = GraphLauncher(
+                LaunchOptions(
+                    list(files),
+                    duration_s=seconds,
+                    record=bag,
+                    log_dir=Path(tmp) / 'logs',
+                    quiet=True,
+                    processes=processes,
+                )
             )
-        )
-        result = launcher.run()
-        if result.exit_code != 0:
-            raise RuntimeError(
-                f'twin bench: the graph failed (code {result.exit_code}): {result.message[-2000:]}'
-            )
+            result = launcher.run()
+            if result.exit_code != 0:
+                raise RuntimeError(
+                    f'twin bench: the graph failed (code {result.exit_code}): '
+                    f'{result.message[-2000:]}'
+                )
+        runs.append(result)
+    load.append(os.getloadavg()[0])
+    median = sorted(runs, key=lambda r: r.rtf)[len(runs) // 2]
     return {
-        'rtf': result.rtf,
-        'ticks': result.ticks,
-        'sim_s': result.sim_s,
-        'wall_s': result.wall_s,
+        'rtf': statistics.median(r.rtf for r in runs),
+        'ticks': median.ticks,
+        'sim_s': median.sim_s,
+        'wall_s': median.wall_s,
         'recording': record,
         'processes': processes,
-        'us_per_tick': result.wall_s / max(result.ticks, 1) * 1e6,
+        'us_per_tick': median.wall_s / max(median.ticks, 1) * 1e6,
+        'spread': spread([r.rtf for r in runs]),
+        'load_average_1min': load,
     }
 
 
@@ -472,6 +487,7 @@ FULL = {
     'mujoco_s': 1.0,
     'inprocess_s': 5.0,
     'graph_s': 5.0,
+    'graph_repeats': 3,
     'realtime_s': 5.0,
     'roundtrips': 2000,
     'fe_targets': (12_000, 50_000, 100_000),
@@ -484,6 +500,7 @@ QUICK = {
     'mujoco_s': 0.3,
     'inprocess_s': 2.0,
     'graph_s': 0.5,
+    'graph_repeats': 1,
     'realtime_s': 0.5,
     'roundtrips': 100,
     'fe_targets': (2000, 3000),
@@ -567,11 +584,19 @@ def run_bench(
             layer='inprocess_accurate',
         ),
     )
-    graph = attempt('graph', lambda: bench_graph(p['graph_s'], record=False))
-    graph_rec = attempt('graph_recording', lambda: bench_graph(p['graph_s'], record=True))
+    graph_repeats = p.get('graph_repeats', 1)
+    graph = attempt(
+        'graph', lambda: bench_graph(p['graph_s'], record=False, repeats=graph_repeats)
+    )
+    graph_rec = attempt(
+        'graph_recording',
+        lambda: bench_graph(p['graph_s'], record=True, repeats=graph_repeats),
+    )
     graph_rec_separate = attempt(
         'graph_recording_separate',
-        lambda: bench_graph(p['graph_s'], record=True, processes='separate'),
+        lambda: bench_graph(
+            p['graph_s'], record=True, processes='separate', repeats=graph_repeats
+        ),
     )
     realtime = attempt('realtime', lambda: bench_realtime(p['realtime_s']))
     roundtrip = attempt(
@@ -771,7 +796,9 @@ def format_table(result: dict) -> str:
                 label,
                 num(result[name]),
                 notes.get(key)
-                or f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick',
+                or f'{g["ticks"]} ticks in {g["wall_s"]:.2f} s, {g["us_per_tick"]:.0f} us/tick, '
+                f'load {g["load_average_1min"][0]:.1f}-{g["load_average_1min"][1]:.1f}'
+                f'{_range(g)}',
             )
         )
     rt_run = d.get('realtime')
