@@ -14,6 +14,7 @@ a node class may provide, read by duck typing:
 """
 
 from collections.abc import Callable, Sequence
+import gc
 import sys
 import traceback
 
@@ -95,6 +96,9 @@ def run_nodes(
         executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)
+        # Everything built so far lives to the end: out of the collector's sight, so the
+        # full collections that the per-message garbage triggers do not walk it each time.
+        gc.freeze()
         hot = [sub for node in nodes for sub in (getattr(node, 'hot_subscriptions', ()) or ())]
         newest = [sub for node in nodes for sub in (getattr(node, 'newest_only', ()) or ())]
         deadlines = [d for d in (getattr(node, 'deadline', None) for node in nodes) if d]
