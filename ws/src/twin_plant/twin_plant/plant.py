@@ -766,8 +766,9 @@ class FlexibleJointPlant:
     def _advance(self, A: np.ndarray) -> None:
         if self._has_tip_force:  # J_tool(q_k)^T F, held over the period like tau_ext
             A[self._TAU, self._ONE] += self.tip_force_torque(self._Y[0, self._Q])
+        within = False  # the rosenbrock kernels check the bounds themselves
         if self._rosenbrock:
-            self._integrate_rosenbrock(A)
+            within = self._integrate_rosenbrock(A)
         elif self._exponential:
             self._integrate_exponential(A)
         elif self._has_coulomb:
@@ -775,7 +776,8 @@ class FlexibleJointPlant:
         else:
             self._integrate(A)
         self._tick += 1
-        self._check(self._tick)
+        if not within:
+            self._check(self._tick)
 
     def _integrate(self, A: np.ndarray) -> None:
         # Hot loop: locals only, preallocated views, one pin.aba per RK4 stage.
@@ -913,34 +915,33 @@ class FlexibleJointPlant:
             yv += (h / 6) * k4
 
     def _init_rosenbrock(self, h: float) -> None:
-        w, m = self._ONE + 1, 4 * self._n
         self._h = h
         self._gamma_h = rosenbrock.GAMMA * h
         self._lu = np.zeros(rosenbrock.factors_shape(self._n))
         self._pivots = np.zeros(self._n, dtype=np.int64)
         for A in (self._A_torque, self._A_brake, self._A_hold):
             rosenbrock.check_structure(A)
-        self._rw_s1, self._rw_s2 = np.zeros(self._WIDTH), np.zeros(self._WIDTH)
-        self._rw_z = np.zeros(w)
-        self._rw_k1, self._rw_k2 = np.zeros(m), np.zeros(m)
-        y, z = self._Y[0], self._rw_z
+        self._rw_work = np.zeros((5, self._WIDTH))  # rows s1, s2, z, k1, k2
+        y, (s1, s2, z, _, _) = self._Y[0], self._rw_work
         Q, QD, TAU = self._Q, self._QD, self._TAU
         # Views made once: the hot loop passes them to pin.aba without slicing.
-        self._rw_views = (y[Q], y[QD], z[Q], z[QD], self._rw_s1[TAU], self._rw_s2[TAU])
-        self._rw_arrays = (y, z, self._rw_s1, self._rw_s2, self._rw_k1, self._rw_k2)
-        self._rw_arrays += (self._lu, self._pivots)
+        self._rw_views = (y[Q], y[QD], z[Q], z[QD], s1[TAU], s2[TAU])
 
-    def _integrate_rosenbrock(self, A: np.ndarray) -> None:
+    def _integrate_rosenbrock(self, A: np.ndarray) -> bool:
         """One period of ROS2 (:mod:`twin_plant.rosenbrock`): ``W`` factored once, then per
-        sub-step two ``pin.aba`` calls, each followed by one compiled kernel."""
+        sub-step two ``pin.aba`` calls, each followed by one compiled kernel. Returns
+        whether the new state is within the divergence bounds (the fast check)."""
         model, data, h, aba = self.model, self.data, self._h, pin.aba
-        y, z, s1, s2, k1, k2, lu, pivots = self._rw_arrays
+        y, work, lu, pivots = self._Y[0], self._rw_work, self._lu, self._pivots
         yq, yv, zq, zv, t1, t2 = self._rw_views
         stage1, stage2 = rosenbrock.stage1, rosenbrock.stage2
-        rosenbrock.begin(A, pin.computeMinverse(model, data, yq), self._gamma_h, lu, pivots, y, s1)
+        bounds = self._max_position, self._max_velocity
+        minv = pin.computeMinverse(model, data, yq)
+        rosenbrock.begin(A, minv, self._gamma_h, lu, pivots, y, work)
         for _ in range(self._substeps):
-            stage1(lu, pivots, s1, aba(model, data, yq, yv, t1), h, y, z, k1, s2, A)
-            stage2(lu, pivots, s2, aba(model, data, zq, zv, t2), h, y, k1, k2, s1, A)
+            stage1(lu, pivots, work, aba(model, data, yq, yv, t1), h, y, A)
+            within = stage2(lu, pivots, work, aba(model, data, zq, zv, t2), h, y, A, *bounds)
+        return within
 
     def _check(self, tick: int) -> None:
         n = self._n

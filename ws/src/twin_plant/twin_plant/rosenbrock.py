@@ -281,16 +281,18 @@ def slope(A, y, s):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def begin(A, minv_upper, gamma_h, factors, pivots, y, s):  # pragma: no cover - compiled
-    """:func:`prepare`, then :func:`slope` of the period start (one call per period)."""
+def begin(A, minv_upper, gamma_h, factors, pivots, y, work):  # pragma: no cover - compiled
+    """:func:`prepare`, then :func:`slope` of the period start into ``work[0]`` (one call
+    per period). ``work`` (5, 5 n + 1): the rows ``s1, s2, z, k1, k2`` of the stages."""
     prepare(A, minv_upper, gamma_h, factors, pivots)
-    _slope(A, y, s)
+    _slope(A, y, work[0])
 
 
 @numba.njit(cache=True)
-def stage1(factors, pivots, s, qdd, h, y, z, k1, s_next, A):  # pragma: no cover - compiled
-    """``k1 = W^-1 F(y)`` (``s`` = slope with ``qdd`` filled in), ``z = y + h k1`` and the
-    slope ``s_next = A z`` of the second stage."""
+def stage1(factors, pivots, work, qdd, h, y, A):  # pragma: no cover - compiled
+    """``k1 = W^-1 F(y)`` (``s1`` = slope with ``qdd`` filled in), ``z = y + h k1`` and the
+    slope ``s2 = A z`` of the second stage (``work`` as in :func:`begin`)."""
+    s, s_next, z, k1 = work[0], work[1], work[2], work[3]
     nj = qdd.shape[0]
     n = 4 * nj
     for i in range(nj):
@@ -303,9 +305,12 @@ def stage1(factors, pivots, s, qdd, h, y, z, k1, s_next, A):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def stage2(factors, pivots, s2, qdd, h, y, k1, k2, s_next, A):  # pragma: no cover - compiled
-    """``k2 = W^-1 (F(z) - 2 k1)``, ``y += h (3/2 k1 + 1/2 k2)`` and the next sub-step's
-    first slope ``s_next = A y``."""
+def stage2(
+    factors, pivots, work, qdd, h, y, A, max_position, max_velocity
+):  # pragma: no cover - compiled
+    """``k2 = W^-1 (F(z) - 2 k1)``, ``y += h (3/2 k1 + 1/2 k2)``, the next sub-step's first
+    slope ``s1 = A y``; returns :func:`state_within` of the new state."""
+    s2, s_next, k1, k2 = work[1], work[0], work[3], work[4]
     nj = qdd.shape[0]
     n = 4 * nj
     for i in range(nj):
@@ -316,6 +321,7 @@ def stage2(factors, pivots, s2, qdd, h, y, k1, k2, s_next, A):  # pragma: no cov
     for i in range(n):
         y[i] += h * (1.5 * k1[i] + 0.5 * k2[i])
     _slope(A, y, s_next)
+    return state_within(y[:n], max_position, max_velocity)
 
 
 @numba.njit(cache=True)
