@@ -165,6 +165,7 @@ def _free_port() -> int:
 
 def _receive(port: int, process, timeout_s: float, enough) -> tuple[dict, dict]:
     """Connect, subscribe to every advertised channel, collect messages until ``enough``."""
+    from websockets.exceptions import ConnectionClosed
     from websockets.sync.client import connect
 
     deadline = time.monotonic() + timeout_s
@@ -188,6 +189,12 @@ def _receive(port: int, process, timeout_s: float, enough) -> tuple[dict, dict]:
                 frame = ws.recv(timeout=1.0)
             except TimeoutError:
                 continue
+            except ConnectionClosed:  # the bridge ended: say why, with its process's errors
+                process.wait(60)
+                counts = {channels[s]['topic']: len(m) for s, m in received.items()}
+                raise AssertionError(
+                    f'bridge closed at {counts}: {process.stderr.read()[-3000:]}'
+                ) from None
             if isinstance(frame, str):
                 op = json.loads(frame)
                 if op['op'] == 'advertise':
@@ -319,11 +326,6 @@ def test_bridge_serves_the_graph_with_tf_and_the_bags_values(env, bag):
 
 
 @pytest.mark.graph
-@pytest.mark.xfail(
-    strict=False,
-    reason='on a fresh clone the bridge closed before the client got 100 messages (2 of 2 '
-    'fresh-clone CI runs, 2026-12-15; passes in a used checkout); under investigation',
-)
 def test_launch_foxglove_serves_the_running_graph(env):
     """``twin launch --foxglove PORT``: the bridge runs beside the graph, which completes."""
     port = _free_port()

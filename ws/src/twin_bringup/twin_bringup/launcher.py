@@ -170,7 +170,7 @@ class GraphLauncher:
         self.nodes: list[NodeProcess] = []
         self.domain: int | None = None
         self._interrupted = 0
-        self._clock_ticks = 0
+        self._ticks_seen = 0
         self._recorder_status: dict | None = None
         self._published_topics: set[str] = set(TICK_TOPICS)
 
@@ -467,7 +467,7 @@ class GraphLauncher:
     def _ticks(self) -> int:
         if self._recorder_status is not None:
             return int(self._recorder_status['received'].get('/effort_command', 0))
-        return self._clock_ticks
+        return self._ticks_seen
 
     def _spin(self, executor, timeout: float) -> None:
         if self._interrupted:
@@ -510,15 +510,25 @@ class GraphLauncher:
                     self._recorder_status = status
 
             node.create_subscription(String, RECORDER_STATUS_TOPIC, on_status, 10)
-        else:
+        elif options.realtime:
 
             def on_clock(msg):
                 # Ticks from the stamp, not a count: a launcher starved of CPU by the
                 # real-time nodes may lose messages of its own subscription.
                 stamp = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-                self._clock_ticks = max(self._clock_ticks, stamp // self._period_ns + 1)
+                self._ticks_seen = max(self._ticks_seen, stamp // self._period_ns + 1)
 
             node.create_subscription(Clock, '/clock', on_clock, qos)
+        else:
+            # Lockstep: a tick counts once the controller answered it. Counting /clock
+            # ended the run on the last tick's clock, before its command: the plant got
+            # SIGINT while still publishing that tick and its record said N-1 of N ticks.
+            # From the stamp too (the tick it answers), as /clock in real time.
+            def on_answer(msg):
+                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+                self._ticks_seen = max(self._ticks_seen, stamp // self._period_ns + 1)
+
+            node.create_subscription(JointState, '/effort_command', on_answer, qos)
         self._watch_contract(node, qos)
         realtime_env = dict(env)
         if options.realtime:
@@ -594,7 +604,7 @@ class GraphLauncher:
             elif now - last_change > STALL_TIMEOUT_S:
                 raise self._fail(
                     f'the graph stalled at tick {ticks} of {self.n_ticks} '
-                    f'(no progress for {STALL_TIMEOUT_S:g} s)'
+                    f'(no progress for {STALL_TIMEOUT_S:g} s){self._stall_detail()}'
                 )
             if now - last_progress >= 1.0:
                 last_progress = now
@@ -613,6 +623,14 @@ class GraphLauncher:
                 break
         wall = time.monotonic() - start_wall
         return LaunchResult(0, ticks, ticks * self.period_s, wall, None)
+
+    def _stall_detail(self) -> str:
+        """Which tick topic stopped first, from the recorder's counts (when recording)."""
+        if self._recorder_status is None:
+            return ''
+        received = self._recorder_status['received']
+        counts = ', '.join(f'{t} {received.get(t, 0)}' for t in TICK_TOPICS if t in received)
+        return f'; the recorder holds {counts}'
 
     CONTRACT_TICKS = 20  # the first commands checked by the launcher itself
 
