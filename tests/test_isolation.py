@@ -102,11 +102,6 @@ def test_a_foreign_clock_in_the_domain_stops_the_launch_before_its_plant(tmp_pat
     assert 'sim t =' not in run.stderr
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason='flaky on a cold fresh clone: one of the two concurrent launches stalled waiting '
-    'for its recorder (1 of 2 fresh-clone CI runs, 2026-12-15); under investigation',
-)
 def test_two_unpinned_launches_at_once_give_the_bags_of_solo_runs(tmp_path, unpinned_env):
     args = ('--duration', str(RUN_S), '--controller', 'regression')
     pair = [_launch(unpinned_env, *args, '--record', str(tmp_path / name)) for name in ('a', 'b')]

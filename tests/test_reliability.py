@@ -253,3 +253,24 @@ def test_plant_and_controller_periods_must_agree(env, tmp_path):
     assert run.returncode == 2
     lines = [ln for ln in run.stderr.splitlines() if not ln.startswith('[setup]')]
     assert len(lines) == 1 and 'controller.control_period_s' in lines[0], run.stderr
+
+
+CRASH_AT_EXIT = """#!{python}
+# The shipped controller, which then dies by SIGSEGV as its process exits (as the plant
+# did in rclpy's signal thread before twin_common.ros.node ended that thread first).
+import atexit, os, signal
+from twin_controller.controller_node import main
+atexit.register(lambda: os.kill(os.getpid(), signal.SIGSEGV))
+main()
+"""
+
+
+def test_a_node_dying_while_it_stops_fails_the_launch(env, tmp_path):
+    """A node killed by a signal during the graph's shutdown used to go unnoticed (the plant
+    then left no run record, a recorder an unclosed bag): the launch names node and signal."""
+    controller = tmp_path / 'crashing_controller'
+    controller.write_text(CRASH_AT_EXIT.format(python=sys.executable))
+    controller.chmod(0o755)
+    run = _twin(env, 'launch', '--duration', '0.05', '--controller-node', str(controller))
+    assert run.returncode == 1, run.stderr
+    assert 'controller_node died while stopping (SIGSEGV' in run.stderr, run.stderr

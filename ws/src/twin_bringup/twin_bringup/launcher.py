@@ -60,6 +60,11 @@ from twin_bringup.processes import (
 )
 
 STALL_TIMEOUT_S = 30.0
+# The first two ticks load (or, with a cold numba cache, compile) the controller's and the
+# plant's kernels, seconds each on a loaded machine (11 s measured, docs/RELIABILITY.md):
+# they get longer before the graph counts as stalled.
+FIRST_TICKS = 2
+FIRST_TICKS_TIMEOUT_S = 120.0
 # A real-time run with more than this fraction of its periods in the safe mode or late
 # failed: the plant did not keep pace or the controller did not control it (issue 17 found
 # 1989 of 2000 safe-mode periods reported as success).
@@ -429,13 +434,31 @@ class GraphLauncher:
                     result.exit_code = EXIT_DIVERGED
                     result.message = result.plant['divergence']['message']
                 elif result.exit_code == 0:
-                    self._check_plant_record(result)
+                    self._check_clean_exits(result)
+                    if result.exit_code == 0:
+                        self._check_plant_record(result)
             executor.shutdown()
             node.destroy_node()
             rclpy.try_shutdown(context=context)
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
         return result
+
+    def _check_clean_exits(self, result: LaunchResult) -> None:
+        """A node that died while it stopped (a signal such as SIGSEGV, an error code) fails
+        the run: its run record or its bag may be incomplete."""
+        died = [n for n in self.nodes if n.failed]
+        if died:
+            result.exit_code = 1
+            result.message = '; '.join(
+                f'{n.name} died while stopping ({exit_description(n.returncode)}; log '
+                f'{n.log_path})'
+                for n in died
+            ) + (
+                f'; the bag may be unclosed: twin bag recover {self.options.record}'
+                if self.options.record is not None and any(n.name == 'recorder_node' for n in died)
+                else ''
+            )
 
     def _check_plant_record(self, result: LaunchResult) -> None:
         """A run counts as done only when its own plant says so: every tick, and (real
@@ -599,12 +622,19 @@ class GraphLauncher:
                 self._contract_subscriptions = []
             ticks = self._ticks()
             now = time.monotonic()
+            limit = STALL_TIMEOUT_S if ticks >= FIRST_TICKS else FIRST_TICKS_TIMEOUT_S
             if ticks != last_ticks:
                 last_ticks, last_change = ticks, now
-            elif now - last_change > STALL_TIMEOUT_S:
+            elif now - last_change > limit:
                 raise self._fail(
                     f'the graph stalled at tick {ticks} of {self.n_ticks} '
-                    f'(no progress for {STALL_TIMEOUT_S:g} s){self._stall_detail()}'
+                    f'(no progress for {limit:g} s){self._stall_detail()}'
+                    + (
+                        '; the first ticks load the numba kernels: if they compiled, '
+                        'run scripts/setup (it caches them)'
+                        if ticks < FIRST_TICKS
+                        else ''
+                    )
                 )
             if now - last_progress >= 1.0:
                 last_progress = now
@@ -736,6 +766,18 @@ class GraphLauncher:
                         recorder_counts = json.loads(line)
                         break
         return recorder_counts
+
+
+def exit_description(code: int | None) -> str:
+    """``exit code 1``, ``SIGSEGV`` (a negative Popen return code)."""
+    if code is None:
+        return 'still running'
+    if code < 0:
+        try:
+            return signal.Signals(-code).name
+        except ValueError:
+            return f'signal {-code}'
+    return f'exit code {code}'
 
 
 def degraded_message(record: dict, n_ticks: int, max_fraction: float = DEGRADED_FRACTION) -> str:

@@ -11,10 +11,17 @@ a node class may provide, read by duck typing:
   loop as the hot subscriptions (:func:`twin_common.ros.spin.spin_hot`);
 * ``newest_only``: hot subscriptions whose callback gets only the newest waiting message;
 * ``on_shutdown()``: called before the node is destroyed (close a bag, print a summary).
+
+Shutdown first ends rclpy's signal handling (:func:`end_signal_handling`): rclpy hands a
+signal to a thread of its own that triggers every executor's SIGINT guard condition without
+a lock, and destroying the executor meanwhile freed a guard condition under that thread
+(a SIGSEGV in ``rcl_trigger_guard_condition`` at the end of a run on a loaded machine: the
+plant left no run record, silently; docs/RELIABILITY.md).
 """
 
 from collections.abc import Callable, Sequence
 import gc
+import signal
 import sys
 import traceback
 
@@ -23,6 +30,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.signals import uninstall_signal_handlers
 from rclpy.task import Future
 
 from twin_common.realtime import apply_requested, settle
@@ -34,6 +42,17 @@ EXIT_OK, EXIT_PARAMS = 0, 2
 def fail_line(name: str, exc: BaseException | str) -> str:
     """The one line a node prints for bad start-up input."""
     return f'{name}: error: {" ".join(str(exc).split())}'
+
+
+def end_signal_handling() -> None:
+    """Before any guard condition is destroyed: uninstall rclpy's signal handlers (this
+    joins rclpy's signal thread, so none of its guard-condition triggers is still running),
+    then ignore SIGINT and SIGTERM, so a repeated signal cannot cut short the node's own
+    shutdown (the recorder closing its bag, the plant writing its run record); the
+    launcher's last resort, SIGKILL, still ends the process."""
+    uninstall_signal_handlers()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
 
 
 def run_node(
@@ -130,6 +149,7 @@ def run_nodes(
         traceback.print_exc()
         code = 1
     finally:
+        end_signal_handling()
         if executor is not None:
             executor.shutdown()
         for node in nodes:
