@@ -60,6 +60,9 @@ DEGENERATE_RATIO = 1e-8
 # mesh with gmsh's parallel HXT algorithm (see _mesh_to_target).
 LARGE_ELEMENTS = 16_000
 _DELAUNAY, _HXT = 1, 10
+# HXT at size h makes this fraction of the count predicted from its mesh at 2h (the arm at
+# 10⁵ elements: 96.3k, 96.6k, 96.6k of 100k; the boundary layer's share shrinks with h).
+_HXT_FINE_RATIO = 0.965
 
 
 class MeshError(ValueError):
@@ -688,7 +691,7 @@ def _mesh_to_target(
     if target_elements >= LARGE_ELEMENTS:
         algorithm = _HXT
         trial = _generate(gmsh, 2.0 * size, algorithm)
-        size *= (trial / (target_elements / 8.0)) ** (1.0 / 3.0)
+        size *= (_HXT_FINE_RATIO * trial / (target_elements / 8.0)) ** (1.0 / 3.0)
     for _ in range(3):
         ratio = _generate(gmsh, size, algorithm) / target_elements
         if 0.8 <= ratio <= 1.25:

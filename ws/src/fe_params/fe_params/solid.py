@@ -800,6 +800,7 @@ def bench_modal(
         Per target: ``target_elements``, ``n_elements``, ``n_dofs``, ``boundary``,
         ``mesh_s``, ``assemble_s``, ``solve_s``, ``total_s`` (mesh to frequencies),
         ``cpu_s`` (CPU time of this process, all threads), ``load_average`` (at the end),
+        ``load_average_start`` (before meshing),
         ``solver``, ``stages_s`` (mesh, assemble, factor, iterate), ``frequencies_hz``,
         ``rigid_body_modes``.
     """
@@ -816,6 +817,7 @@ def bench_modal(
     )
     rows = []
     for target in n_elements_targets:
+        load0 = list(os.getloadavg())
         t0 = time.perf_counter()
         cpu0 = time.process_time()
         mesh = arm_mesh(geometry, int(target))
@@ -847,6 +849,7 @@ def bench_modal(
                 'total_s': t3 - t0,
                 'cpu_s': time.process_time() - cpu0,
                 'load_average': list(os.getloadavg()),
+                'load_average_start': load0,
                 'solver': result.solver,
                 'stages_s': stages,
                 'rigid_body_modes': result.rigid_body_modes,

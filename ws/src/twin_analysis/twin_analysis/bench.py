@@ -691,7 +691,9 @@ def fe_rows(fe: dict | None, notes: dict) -> list[tuple[str, str, str]]:
                     f'{row["solver"]}, {row["n_dofs"]} DOFs; mesh {st["mesh"]:.1f}, '
                     f'assemble {st["assemble"]:.1f}, factor {st["factor"]:.1f}, iterate '
                     f'{st["iterate"]:.1f} s; CPU {row["cpu_s"]:.0f} s; peak RSS '
-                    f'{row["peak_rss_gb"]:.1f} GB; load {row["load_average"][0]:.1f}',
+                    f'{row["peak_rss_gb"]:.1f} GB; load '
+                    f'{row.get("load_average_start", row["load_average"])[0]:.1f} → '
+                    f'{row["load_average"][0]:.1f}',
                 )
             )
     return rows
