@@ -8,8 +8,9 @@ is what PARDISO (matrix type 2, real SPD) and CHOLMOD read; SuperLU gets the ful
 
 * ``pardiso``: Intel MKL PARDISO through the MKL runtime of the ``mkl`` wheel (found by
   ``pypardiso``), called directly: SPD Cholesky (mtype 2), METIS ordering, zero-based
-  indices, one factorisation (phase 12), solves with phase 33; threads = usable cores
-  from :data:`THREADED_MIN_DOFS` on (one thread below: faster on a shared machine).
+  indices, two-level parallel factorisation, one factorisation (phase 12), solves with
+  phase 33; threads = usable cores from :data:`THREADED_MIN_DOFS` on (one thread
+  below: faster on a shared machine).
 * ``cholmod``: SuiteSparse CHOLMOD (``scikit-sparse`` 0.4.16, built against Debian's
   ``libsuitesparse-dev``): supernodal Cholesky.
 * ``superlu``: SciPy's SuperLU in symmetric mode (always there; slow and memory-hungry
@@ -248,6 +249,9 @@ class _Pardiso(Factorisation):
         self._iparm[0] = 1  # iparm(1): our values below, defaults elsewhere
         self._iparm[1] = 2  # iparm(2): METIS nested dissection
         self._iparm[17] = -1  # iparm(18): report non-zeros of the factor
+        # iparm(24): two-level parallel factorisation; at 456k DOFs on 2 threads 81 and 73 s
+        # of CPU against 90 and 88 s of the default in two pairs of runs (0.5 % more fill).
+        self._iparm[23] = 1
         self._iparm[34] = 1  # iparm(35): zero-based ia, ja
         for index, value in (iparm or {}).items():
             self._iparm[index] = value
