@@ -69,8 +69,17 @@ FIRST_TICKS_TIMEOUT_S = 120.0
 # failed: the plant did not keep pace or the controller did not control it (issue 17 found
 # 1989 of 2000 safe-mode periods reported as success).
 DEGRADED_FRACTION = 0.01
-# Real time: the processes on the control path run SCHED_FIFO at this priority.
-REALTIME_NODES = ('plant_node', 'controller_node', 'reference_node', 'composed_node')
+# Real time: SCHED_FIFO priorities. The control path at DEFAULT_PRIORITY; the recorder (and
+# the launcher) just below: they read every tick topic through Fast DDS's shared-memory
+# ports, and one starved by other load while holding a port would stall the control path.
+REALTIME_NODES = {
+    'plant_node': DEFAULT_PRIORITY,
+    'controller_node': DEFAULT_PRIORITY,
+    'reference_node': DEFAULT_PRIORITY,
+    'composed_node': DEFAULT_PRIORITY,
+    'recorder_node': DEFAULT_PRIORITY - 10,
+}
+REALTIME_ANSWER_TOPICS = ('/effort_command', '/controller/adaptation')
 # Signals that stop the graph in order (SIGHUP: the terminal was closed).
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -489,7 +498,9 @@ class GraphLauncher:
 
     def _ticks(self) -> int:
         if self._recorder_status is not None:
-            return int(self._recorder_status['received'].get('/effort_command', 0))
+            # Real time: the plant's ticks (the controller may skip a state, never the plant).
+            topic = '/clock' if self.options.realtime else '/effort_command'
+            return int(self._recorder_status['received'].get(topic, 0))
         return self._ticks_seen
 
     def _spin(self, executor, timeout: float) -> None:
@@ -553,12 +564,10 @@ class GraphLauncher:
 
             node.create_subscription(JointState, '/effort_command', on_answer, qos)
         self._watch_contract(node, qos)
-        realtime_env = dict(env)
         if options.realtime:
-            realtime_env[PRIORITY_ENV] = str(DEFAULT_PRIORITY)
             self._say(
-                f'[twin launch] real time: {", ".join(REALTIME_NODES[:3])} at SCHED_FIFO '
-                f'{DEFAULT_PRIORITY}'
+                '[twin launch] real time: SCHED_FIFO '
+                + ', '.join(f'{name} {prio}' for name, prio in REALTIME_NODES.items())
                 if fifo_permitted()
                 else '[twin launch] warning: SCHED_FIFO is not permitted here (not root, no '
                 'CAP_SYS_NICE): the real-time nodes run at normal priority and periods may '
@@ -567,7 +576,8 @@ class GraphLauncher:
 
         def start(proc):
             self.nodes.append(proc)
-            proc.start(realtime_env if proc.name in REALTIME_NODES else env)
+            priority = REALTIME_NODES.get(proc.name) if options.realtime else None
+            proc.start(env if priority is None else {**env, PRIORITY_ENV: str(priority)})
 
         for proc in first:
             start(proc)
@@ -744,10 +754,13 @@ class GraphLauncher:
         if self._recorder_status is None:
             return True
         received = self._recorder_status['received']
+        # Real time: the controller answers the newest state only, so its topics may hold
+        # fewer messages than ticks (the plant counts those periods as stale).
+        answers = REALTIME_ANSWER_TOPICS if self.options.realtime else ()
         return all(
             received.get(t, self.n_ticks) >= self.n_ticks
             for t in TICK_TOPICS
-            if t in self._published_topics
+            if t in self._published_topics and t not in answers
         )
 
     def _shutdown(self) -> dict | None:
