@@ -145,6 +145,17 @@ def test_commands_equal_the_core_and_bad_input_is_not_used(ros_env, tmp_path, st
                     bad = to_msg(goal)
                     bad.points[1].velocities = bad.points[1].velocities[:5]
                     plan_pub.publish(bad)
+                    # depth 1 (transient local): the next plan would replace it unread
+                    assert spin_until(
+                        executor,
+                        lambda: (
+                            '/reference_trajectory not used'
+                            in (tmp_path / 'stderr').read_text()
+                            + (tmp_path / 'stdout').read_text()
+                        ),
+                        10.0,
+                        process,
+                    ), 'the malformed plan was not reported'
                     plan_pub.publish(to_msg(goal))
                     plans.add_knots(goal)
                     spin_until(executor, lambda: False, 0.3)  # both plan messages are in
