@@ -15,7 +15,6 @@ knot times travel as integer nanoseconds. :class:`ReferencePlans` is the sequenc
 of a run: tick ``k`` samples the newest plan with ``t_s <= t_k``.
 """
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -125,10 +124,3 @@ class ReferencePlans:
     def sample_tick(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q_des, qd_des, qdd_des)`` of tick ``k`` (read-only views; needs ``period_ns``)."""
         return self._entry(k * self.period_ns)[2].sample_tick(k)
-
-
-def check_names(k: Knots, joint_names: Sequence[str]) -> str | None:
-    """Why the plan ``k`` does not fit a consumer with ``joint_names``, or None."""
-    if list(k.joint_names) != list(joint_names):
-        return f'joint names {list(k.joint_names)}, expected {list(joint_names)}'
-    return None

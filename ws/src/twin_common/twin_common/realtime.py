@@ -14,7 +14,6 @@ keeps a runaway SCHED_FIFO thread from locking the machine.
 
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-import gc
 import os
 
 PRIORITY_ENV = 'TWIN_RT_PRIORITY'
@@ -62,13 +61,6 @@ def fifo_while(priority: int) -> Iterator[bool]:
         yield True
     finally:
         os.sched_setscheduler(0, before[0], before[1])
-
-
-def settle() -> None:
-    """After start-up: move every object made so far out of the garbage collector's
-    generations (``gc.freeze``), so a collection during the run scans only new objects."""
-    gc.collect()
-    gc.freeze()
 
 
 def describe() -> str:

@@ -33,7 +33,7 @@ from rclpy.node import Node
 from rclpy.signals import uninstall_signal_handlers
 from rclpy.task import Future
 
-from twin_common.realtime import apply_requested, settle
+from twin_common.realtime import apply_requested
 from twin_common.ros.spin import spin_hot
 
 EXIT_OK, EXIT_PARAMS = 0, 2
@@ -123,8 +123,6 @@ def run_nodes(
         deadlines = [d for d in (getattr(node, 'deadline', None) for node in nodes) if d]
         if len(deadlines) > 1:
             raise ValueError(f'{name}: {len(deadlines)} nodes with a deadline in one process')
-        if deadlines:
-            settle()
         futures = [f for f in (getattr(node, 'done', None) for node in nodes) if f is not None]
         done = futures[0] if len(futures) == 1 else (_first_of(futures) if futures else None)
         if run is not None:
