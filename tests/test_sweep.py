@@ -18,7 +18,7 @@ import pytest
 from twin_analysis import cli
 from twin_analysis.metrics import joint_metrics
 from twin_analysis.sweep.cases import case_overrides, make_tasks, run_case, write_override_file
-from twin_analysis.sweep.runner import run_sweep
+from twin_analysis.sweep.runner import CASE_GLOB, run_sweep
 from twin_analysis.sweep.spec import SweepSpec, SweepSpecError, expand_cases
 from twin_bringup.inprocess import run_inprocess
 from twin_common.params_file import read_node_params
@@ -67,7 +67,7 @@ def _same(a: list[float], b: list[float]) -> bool:
 def _case_files(out: Path) -> dict[str, tuple[int, int]]:
     return {
         p.name: (p.stat().st_ino, p.stat().st_mtime_ns)
-        for p in sorted((out / 'cases').glob('*.json'))
+        for p in sorted((out / 'cases').glob(CASE_GLOB))
     }
 
 
@@ -237,7 +237,7 @@ def test_sweep_rows_equal_single_runs_bitwise(tmp_path, cluster_client):
     out = tmp_path / 'out'
     outcome = run_sweep(spec, out, client=cluster_client, log=print)
     assert outcome.complete and outcome.n_run == 4 and outcome.n_skipped == 0
-    rows = {p.stem: json.loads(p.read_text()) for p in (out / 'cases').glob('*.json')}
+    rows = {p.stem: json.loads(p.read_text()) for p in (out / 'cases').glob(CASE_GLOB)}
     assert len(rows) == 4
     assert len({r['pid'] for r in rows.values()}) == 2  # both workers ran cases
     tasks = make_tasks(spec, expand_cases(spec))
@@ -309,7 +309,7 @@ def test_killing_a_worker_loses_no_case(tmp_path, cluster_client):
     )
     assert bool(resubmitted) == (allowed == 0)
     assert outcome.complete and outcome.n_run == 6
-    rows = [json.loads(p.read_text()) for p in (tmp_path / 'out' / 'cases').glob('*.json')]
+    rows = [json.loads(p.read_text()) for p in (tmp_path / 'out' / 'cases').glob(CASE_GLOB)]
     assert sorted(r['index'] for r in rows) == list(range(6))
     assert all(r['status'] == 'ok' for r in rows)
     cluster_client.wait_for_workers(2, timeout=30)  # the nanny restarted it
@@ -333,7 +333,7 @@ def test_killed_sweep_resumes_without_redoing_finished_cases(tmp_path):
     )
     try:
         deadline = time.monotonic() + 120
-        while not list((out / 'cases').glob('*.json')):
+        while not list((out / 'cases').glob(CASE_GLOB)):
             assert first.poll() is None, first.stderr.read().decode()
             assert time.monotonic() < deadline, 'no case finished in 120 s'
             time.sleep(0.05)
@@ -348,6 +348,7 @@ def test_killed_sweep_resumes_without_redoing_finished_cases(tmp_path):
     assert f'{len(before)} finished before' in second.stderr
     after = _case_files(out)
     assert len(after) == 8
+    assert not list((out / 'cases').glob('.*'))  # a half-written row of the kill: gone
     assert {name: after[name] for name in before} == before  # not rewritten
     frame = __import__('pandas').read_parquet(out / 'results.parquet')
     assert sorted(frame['index']) == list(range(8))

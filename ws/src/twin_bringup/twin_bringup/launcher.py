@@ -180,7 +180,7 @@ class GraphLauncher:
         )
         self._contract_problem: str | None = None
         self._checked_commands = 0
-        self._clock_stamps: set[int] = set()
+        self._newest_clock_ns = -1
         self.nodes: list[NodeProcess] = []
         self.domain: int | None = None
         self._interrupted = 0
@@ -681,22 +681,26 @@ class GraphLauncher:
         names = sorted(self.joint_names)
 
         pending: list[int] = []  # command stamps newer than every tick seen so far
+        period_ns = round(self.period_s * 1e9)
 
         def check_stamps():
             # /joint_states goes out before /clock, so a command may arrive here before
-            # the /clock of its tick: a stamp is judged once a later tick was seen.
-            newest = max(self._clock_stamps, default=-1)
+            # the /clock of its tick: a stamp is judged once a later tick was seen. The
+            # plant stamps tick k with k * period; this subscription may have matched after
+            # the first ticks (discovery under load), so the grid is the judge, not the set
+            # of /clock messages seen.
+            newest = self._newest_clock_ns
             for stamp in [s for s in pending if s <= newest]:
                 pending.remove(stamp)
-                if stamp not in self._clock_stamps and self._contract_problem is None:
+                if stamp % period_ns and self._contract_problem is None:
                     self._contract_problem = (
-                        f'/effort_command stamped {stamp / 1e9:.6f} s, not '
+                        f'/effort_command stamped {stamp / 1e9:.9f} s, not '
                         'the stamp of a tick the plant published'
                     )
 
         def on_clock(msg):
-            if len(self._clock_stamps) < 4 * self.CONTRACT_TICKS:
-                self._clock_stamps.add(msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+            stamp = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+            self._newest_clock_ns = max(self._newest_clock_ns, stamp)
             check_stamps()
 
         def on_command(msg):

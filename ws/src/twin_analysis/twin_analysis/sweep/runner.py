@@ -58,6 +58,8 @@ from twin_analysis.sweep.cases import (
 from twin_analysis.sweep.spec import SweepSpec, expand_cases
 
 MANIFEST = 'sweep.json'
+CASE_GLOB = '[!.]*.json'  # finished rows; '.<id>.*.tmp.json' is one being written
+CASE_TEMP_GLOB = '.*.tmp.json'
 CASES_DIR = 'cases'
 PARAMS_DIR = 'params'
 FIGURES_DIR = 'figures'
@@ -201,7 +203,7 @@ def prepare_out_dir(spec: SweepSpec, out_dir: str | Path) -> Path:
                 f'differs in: {", ".join(_differences(found, wanted))}); refusing to mix '
                 f'results: use another --out directory or remove this one'
             )
-    elif (out / CASES_DIR).is_dir() and any((out / CASES_DIR).glob('*.json')):
+    elif (out / CASES_DIR).is_dir() and any((out / CASES_DIR).glob(CASE_GLOB)):
         raise SweepOutDirError(
             f'--out {out}: has {CASES_DIR}/ but no {MANIFEST}; use another --out directory'
         )
@@ -413,6 +415,8 @@ def run_sweep(
     out = prepare_out_dir(spec, out_dir)
     with _locked(out):
         ids = [c.case_id for c in cases]
+        for partial in (out / CASES_DIR).glob(CASE_TEMP_GLOB):  # a killed run's half row
+            partial.unlink()
         before = finished_rows(out, ids)
         pending = [t for t in tasks if t.case.case_id not in before]
         for task in pending:
