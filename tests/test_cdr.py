@@ -9,7 +9,14 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from twin_common.cdr import JointStateEncoder, clock_cdr, decode_joint_state
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from twin_common.cdr import (
+    JointStateEncoder,
+    TrajectoryPointEncoder,
+    clock_cdr,
+    decode_clock,
+    decode_joint_state,
+)
 
 NAMES = [f'joint{i}' for i in range(1, 7)]
 
@@ -43,6 +50,32 @@ def test_clock_bytes_are_rmw_cdr():
         msg.clock.sec, msg.clock.nanosec = divmod(stamp, 10**9)
         assert serialize_message(msg).startswith(clock_cdr(stamp))
         assert deserialize_message(clock_cdr(stamp), Clock) == msg
+
+
+@pytest.mark.parametrize('names', [NAMES, ['a', 'bb', 'ccc'], []])
+@pytest.mark.parametrize('sizes', [(6, 6, 6, 0), (6, 0, 0, 0), (0, 0, 0, 6), (6, 6, 6, 6)])
+def test_one_point_trajectory_bytes_are_rmw_cdr(names, sizes):
+    rng = np.random.default_rng(len(names) + sum(sizes))
+    sizes = tuple(len(names) if s else 0 for s in sizes)
+    encoder = TrajectoryPointEncoder(names, sizes)
+    fields = ('positions', 'velocities', 'accelerations', 'effort')
+    for _ in range(20):
+        stamp = int(rng.integers(0, 10**12))
+        values = {f: rng.normal(size=n).tolist() for f, n in zip(fields, sizes, strict=True)}
+        msg = JointTrajectory(joint_names=list(names), points=[JointTrajectoryPoint(**values)])
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+        data = encoder.encode(stamp, *[v for v in values.values() if v])
+        assert len(data) == encoder.size <= len(serialize_message(msg))
+        assert deserialize_message(data, JointTrajectory) == msg
+
+
+def test_clock_bytes_decode_to_their_time():
+    for stamp in (0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(stamp, 10**9)
+        assert decode_clock(serialize_message(msg)) == decode_clock(clock_cdr(stamp)) == stamp
+    with pytest.raises(ValueError, match='malformed'):
+        decode_clock(clock_cdr(5)[:9])
 
 
 def test_malformed_joint_state_is_a_value_error():

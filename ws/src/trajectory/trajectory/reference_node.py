@@ -32,7 +32,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
+from twin_common.cdr import TrajectoryPointEncoder, decode_clock
 from twin_common.ros.node import run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
@@ -99,8 +100,13 @@ class ReferenceNode(Node):
             JointTrajectory, '/reference_trajectory', topic_qos('/reference_trajectory')
         )
         self._plan_publisher.publish(to_msg(knots(self._plans.plan_at(0), 0)))
+        # /reference as CDR bytes, /clock taken raw (twin_common.cdr)
+        n = len(self._joint_names)
+        self._reference_cdr = TrajectoryPointEncoder(self._joint_names, (n, n, n, 0))
         self.hot_subscriptions = [
-            self.create_subscription(Clock, '/clock', self._on_clock, topic_qos('/clock'))
+            self.create_subscription(
+                Clock, '/clock', self._on_clock, topic_qos('/clock'), raw=True
+            )
         ]
         goal_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_goal, goal_qos)
@@ -154,20 +160,15 @@ class ReferenceNode(Node):
             self.get_logger().info(f'goal {answer["reason"]}')
         self._status.publish(String(data=json.dumps(answer)))
 
-    def _on_clock(self, msg: Clock) -> None:
-        stamp = msg.clock
-        self._now_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+    def _on_clock(self, data: bytes) -> None:
+        self._now_ns = decode_clock(data)
         q_des, qd_des, qdd_des = self._plans.sample_at(self._now_ns)
-        out = JointTrajectory(joint_names=self._joint_names)
-        out.header.stamp = stamp
-        out.points = [
-            JointTrajectoryPoint(
-                positions=q_des.tolist(),
-                velocities=qd_des.tolist(),
-                accelerations=qdd_des.tolist(),
+        # one point, time_from_start 0: the point is at the stamp
+        self._publisher.publish(
+            self._reference_cdr.encode(
+                self._now_ns, q_des.tolist(), qd_des.tolist(), qdd_des.tolist()
             )
-        ]  # time_from_start 0: the point is at the stamp
-        self._publisher.publish(out)
+        )
 
 
 def main(args=None):

@@ -1,11 +1,12 @@
 """Tick messages as CDR bytes without rclpy's message objects (pure: struct, numpy).
 
-The lockstep graph moves six JointStates and a Clock per tick; building each as an rclpy
-message (checked setters) and converting it to C costs more than its 260 bytes are worth,
-and so does a typed take on the other side (docs/performance.md). The hot paths publish
-the bytes of :class:`JointStateEncoder` and :func:`clock_cdr` (``Publisher.publish(bytes)``)
-and take raw subscriptions parsed by :func:`decode_joint_state`; the wire format is
-unchanged.
+The lockstep graph moves six JointStates, a one-point JointTrajectory and a Clock per
+tick; building each as an rclpy message (checked setters) and converting it to C costs more
+than its 260 bytes are worth, and so does a typed take on the other side
+(docs/performance.md). The hot paths publish the bytes of :class:`JointStateEncoder`,
+:class:`TrajectoryPointEncoder` and :func:`clock_cdr` (``Publisher.publish(bytes)``) and
+take raw subscriptions parsed by :func:`decode_joint_state` and :func:`decode_clock`; the
+wire format is unchanged.
 
 ``sensor_msgs/JointState`` (XCDR1 little endian, as rmw_fastrtps serialises it; alignment
 counted from the byte after the 4-byte encapsulation header): ``header.stamp`` (int32
@@ -27,55 +28,65 @@ _ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR_LE
 _HEADER = 4  # alignment is counted from here
 
 
-class JointStateEncoder:
-    """CDR bytes of JointStates with fixed ``names``, empty ``frame_id`` and fixed array
-    lengths (``sizes``: position, velocity, effort; 0 = empty), e.g. ``/joint_states``
-    ``(6, 6, 6)``, ``/effort_command`` ``(0, 0, 6)``.
+class _FixedLayout:
+    """A message whose bytes between its float64 arrays never change (fixed names, empty
+    ``frame_id``, fixed array lengths): one ``struct`` layout packs it. Built field by
+    field after the stamp, with CDR's alignment."""
 
-    The bytes between the arrays never change, so one ``struct`` layout packs a message.
-    """
+    def __init__(self):
+        self.fmt = ['<4siI']
+        self.offset = 8  # payload bytes so far (stamp)
+        self.const = bytearray()  # the constant bytes up to the next array
+        self.consts: list[bytes] = []
 
-    def __init__(self, names: Sequence[str], sizes: tuple[int, int, int]):
-        self.names, self.sizes = tuple(names), tuple(int(s) for s in sizes)
-        fmt = ['<4siI']
-        offset = 8  # payload bytes so far (stamp)
-        const = bytearray()  # the constant bytes up to the next array
-        self._consts: list[bytes] = []
+    def align(self, n: int) -> None:
+        pad = -self.offset % n
+        self.const.extend(b'\0' * pad)
+        self.offset += pad
 
-        def align(n: int) -> None:
-            nonlocal offset
-            const.extend(b'\0' * (-offset % n))
-            offset += -offset % n
+    def put(self, data: bytes) -> None:
+        self.const.extend(data)
+        self.offset += len(data)
 
-        def put(data: bytes) -> None:
-            nonlocal offset
-            const.extend(data)
-            offset += len(data)
+    def uint32(self, value: int) -> None:
+        self.align(4)
+        self.put(struct.pack('<I', value))
 
-        put(struct.pack('<I', 1) + b'\0')  # frame_id ''
-        align(4)
-        put(struct.pack('<I', len(self.names)))
-        for name in self.names:
-            align(4)
-            encoded = name.encode() + b'\0'
-            put(struct.pack('<I', len(encoded)) + encoded)
-        for size in self.sizes:
-            align(4)
-            put(struct.pack('<I', size))
-            if size:
-                align(8)
-                fmt.append(f'{len(const)}s{size}d')
-                self._consts.append(bytes(const))
-                const.clear()
-                offset += 8 * size
-        fmt.append(f'{len(const)}s')
-        self._consts.append(bytes(const))
-        self._struct = struct.Struct(''.join(fmt))
+    def string(self, text: str) -> None:
+        encoded = text.encode() + b'\0'
+        self.uint32(len(encoded))
+        self.put(encoded)
+
+    def strings(self, texts: Sequence[str]) -> None:
+        self.uint32(len(texts))
+        for text in texts:
+            self.string(text)
+
+    def array(self, size: int) -> None:
+        """A ``float64[]`` of ``size`` values (0: empty), packed by ``encode``."""
+        self.uint32(size)
+        if size:
+            self.align(8)
+            self.fmt.append(f'{len(self.const)}s{size}d')
+            self.consts.append(bytes(self.const))
+            self.const.clear()
+            self.offset += 8 * size
+
+    def finish(self) -> tuple[struct.Struct, list[bytes]]:
+        self.fmt.append(f'{len(self.const)}s')
+        return struct.Struct(''.join(self.fmt)), [*self.consts, bytes(self.const)]
+
+
+class _FixedEncoder:
+    """``encode(stamp_ns, *arrays)`` of a :class:`_FixedLayout`."""
+
+    def _build(self, layout: _FixedLayout) -> None:
+        self._struct, self._consts = layout.finish()
         self.size = self._struct.size
 
     def encode(self, stamp_ns: int, *arrays: Sequence[float]) -> bytes:
         """The message stamped ``stamp_ns`` [ns] holding one array per non-zero size, in
-        the order position, velocity, effort (each a sequence of floats of its size)."""
+        the message's order (each a sequence of floats of its size)."""
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
         values = [_ENCAPSULATION, sec, nanosec]
         consts = self._consts
@@ -84,6 +95,42 @@ class JointStateEncoder:
             values.extend(array)
         values.append(consts[-1])
         return self._struct.pack(*values)
+
+
+class JointStateEncoder(_FixedEncoder):
+    """CDR bytes of JointStates with fixed ``names``, empty ``frame_id`` and fixed array
+    lengths (``sizes``: position, velocity, effort; 0 = empty), e.g. ``/joint_states``
+    ``(6, 6, 6)``, ``/effort_command`` ``(0, 0, 6)``."""
+
+    def __init__(self, names: Sequence[str], sizes: tuple[int, int, int]):
+        self.names, self.sizes = tuple(names), tuple(int(s) for s in sizes)
+        layout = _FixedLayout()
+        layout.string('')  # frame_id
+        layout.strings(self.names)
+        for size in self.sizes:
+            layout.array(size)
+        self._build(layout)
+
+
+class TrajectoryPointEncoder(_FixedEncoder):
+    """CDR bytes of a ``trajectory_msgs/JointTrajectory`` of one point at the stamp
+    (``time_from_start`` 0) with fixed ``names``, empty ``frame_id`` and fixed array
+    lengths (``sizes``: positions, velocities, accelerations, effort; 0 = empty), e.g.
+    ``/reference`` ``(6, 6, 6, 0)``. Layout: header, ``joint_names`` (as JointState's
+    ``name``), uint32 point count 1, the point's four ``float64[]``, then its
+    ``time_from_start`` (int32 sec, uint32 nanosec)."""
+
+    def __init__(self, names: Sequence[str], sizes: tuple[int, int, int, int]):
+        self.names, self.sizes = tuple(names), tuple(int(s) for s in sizes)
+        layout = _FixedLayout()
+        layout.string('')  # frame_id
+        layout.strings(self.names)
+        layout.uint32(1)  # one point
+        for size in self.sizes:
+            layout.array(size)
+        layout.align(4)
+        layout.put(struct.pack('<iI', 0, 0))  # time_from_start
+        self._build(layout)
 
 
 def decode_joint_state(
@@ -135,3 +182,20 @@ def clock_cdr(stamp_ns: int) -> bytes:
     """``rosgraph_msgs/Clock`` at ``stamp_ns`` [ns] as CDR bytes."""
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
     return _CLOCK.pack(_ENCAPSULATION, sec, nanosec)
+
+
+def decode_clock(cdr: bytes) -> int:
+    """The time [ns] of a ``rosgraph_msgs/Clock``'s CDR bytes.
+
+    Raises
+    ------
+    ValueError
+        Not little-endian CDR, or truncated.
+    """
+    if cdr[:2] != b'\x00\x01':
+        raise ValueError('Clock: expected little-endian CDR (0x0001)')
+    try:
+        _, sec, nanosec = _CLOCK.unpack_from(cdr)
+    except struct.error as exc:
+        raise ValueError(f'Clock: malformed CDR ({exc})') from None
+    return sec * 1_000_000_000 + nanosec

@@ -39,11 +39,10 @@ from sensor_msgs.msg import JointState
 from trajectory.plans import ReferencePlans
 from trajectory.ros_plans import from_msg
 from trajectory_msgs.msg import JointTrajectory
-from twin_common.cdr import JointStateEncoder
+from twin_common.cdr import JointStateEncoder, decode_joint_state
 from twin_common.ros.node import run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
-from twin_common.ros.stamps import stamp_ns
 from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
@@ -119,13 +118,21 @@ class ControllerNode(Node):
             if self._motors is None
             else (
                 self.create_subscription(
-                    JointState, '/motor_states', self._on_motor, topic_qos('/motor_states')
+                    JointState,
+                    '/motor_states',
+                    self._on_motor,
+                    topic_qos('/motor_states'),
+                    raw=True,
                 ),
             )
         )
         states = motor + (
             self.create_subscription(
-                JointState, '/joint_states', self._on_state, topic_qos('/joint_states')
+                JointState,
+                '/joint_states',
+                self._on_state,
+                topic_qos('/joint_states'),
+                raw=True,
             ),
         )
         self.newest_only = states
@@ -168,20 +175,29 @@ class ControllerNode(Node):
             out.append(array)
         return tuple(out)
 
-    def _on_state(self, msg: JointState) -> None:
-        stamp = stamp_ns(msg.header.stamp)
-        if self._stale(stamp, 'joint state'):
+    def _decoded(self, what: str, data: bytes) -> tuple | None:
+        try:
+            return decode_joint_state(data)
+        except ValueError as exc:  # not a JointState of any publisher of this contract
+            self._burst.bad(f'{what}: {exc}')
+            return None
+
+    def _on_state(self, data: bytes) -> None:
+        decoded = self._decoded('joint state', data)
+        if decoded is None or self._stale(decoded[0], 'joint state'):
             return
+        stamp, names, position, velocity, _ = decoded
         self._states[stamp] = self._vectors(
-            'joint state', msg.name, ('position', msg.position), ('velocity', msg.velocity)
+            'joint state', names, ('position', position), ('velocity', velocity)
         )
         self._try_tick(stamp)
 
-    def _on_motor(self, msg: JointState) -> None:
-        stamp = stamp_ns(msg.header.stamp)
-        if self._stale(stamp, 'motor state'):
+    def _on_motor(self, data: bytes) -> None:
+        decoded = self._decoded('motor state', data)
+        if decoded is None or self._stale(decoded[0], 'motor state'):
             return
-        self._motors[stamp] = self._vectors('motor state', msg.name, ('velocity', msg.velocity))
+        stamp, names, _, velocity, _ = decoded
+        self._motors[stamp] = self._vectors('motor state', names, ('velocity', velocity))
         self._try_tick(stamp)
 
     def _on_plan(self, msg: JointTrajectory) -> None:

@@ -30,7 +30,7 @@ class CommandParser:
             Wrong number of efforts or names, unknown or repeated name, non-finite effort.
         """
         n = len(self.joint_names)
-        tau = np.asarray(efforts, dtype=float).reshape(-1)
+        tau = np.array(efforts, dtype=float).reshape(-1)  # a copy: not a view of the bytes
         if tau.size != n:
             raise CommandError(f'effort: expected {n} values, found {tau.size}')
         if len(names):

@@ -71,12 +71,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from twin_common.atomic_files import write_json_atomic
-from twin_common.cdr import JointStateEncoder, clock_cdr
+from twin_common.cdr import JointStateEncoder, clock_cdr, decode_joint_state
 from twin_common.realtime import describe as describe_scheduling
 from twin_common.ros.node import EXIT_PARAMS, fail_line, run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
-from twin_common.ros.stamps import stamp_ns
 from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
@@ -126,7 +125,11 @@ class PlantNode(Node):
             JointState, '/disturbance', topic_qos('/disturbance')
         )
         self.command_subscription = self.create_subscription(
-            JointState, '/effort_command', self._on_command, topic_qos('/effort_command')
+            JointState,
+            '/effort_command',
+            self._on_command,
+            topic_qos('/effort_command'),
+            raw=True,  # parsed by twin_common.cdr.decode_joint_state
         )
         # The hot loop (run_node) takes the commands; in real time it also keeps the deadline.
         self.hot_subscriptions = [self.command_subscription]
@@ -267,14 +270,15 @@ class PlantNode(Node):
         if code is not None:
             self.done.set_result(code)
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         protocol = self.protocol
         if protocol.finished:
             return
         try:
-            tau = self._parser.parse(msg.name, msg.effort)
-            problem = protocol.command_problem(stamp_ns(msg.header.stamp))
-        except CommandError as exc:
+            stamp, names, _, _, effort = decode_joint_state(data)
+            tau = self._parser.parse(names, effort)
+            problem = protocol.command_problem(stamp)
+        except (CommandError, ValueError) as exc:
             problem = str(exc)
         if problem is not None:
             if protocol.reject(problem):
@@ -296,7 +300,7 @@ class PlantNode(Node):
         if protocol.mode == 'lockstep':
             self._advance(tau)
             return
-        self._command, self._command_stamp_ns = tau, stamp_ns(msg.header.stamp)
+        self._command, self._command_stamp_ns = tau, stamp
         if self._start_wall_ns is None:  # tick 0 answered: the wall clock starts now
             self._start_wall_ns = time.monotonic_ns()
             self.get_logger().info('first command in: real time from now on')
