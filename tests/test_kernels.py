@@ -60,6 +60,23 @@ def test_rosenbrock_kernels_equal_reference(safe):
     assert np.abs(plant.q - POSE).max() > 1e-3  # it moved
 
 
+def test_minverse_from_the_world_aba_equals_minverse_of_q():
+    """The plant's ROS2 period reads ``M_k^-1`` from its first ABA (WORLD convention):
+    Pinocchio's ``computeMinverse(model, data)`` after ``aba(..., WORLD)`` is bitwise
+    ``computeMinverse(model, data, q)``, and the WORLD ABA equals the LOCAL one."""
+    flat = read_node_params([PAPER_PARAMS, PLANT_YAML], 'plant_node')
+    model = FlexibleJointPlant(PlantConfig.from_params(flat, 'test')).model
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q, v, tau = rng.normal(size=6), rng.normal(size=6), rng.normal(size=6) * 10
+        expected = pin.computeMinverse(model, model.createData(), q).copy()
+        data = model.createData()
+        qdd = pin.aba(model, data, q, v, tau, pin.Convention.WORLD).copy()
+        np.testing.assert_array_equal(np.triu(pin.computeMinverse(model, data)), np.triu(expected))
+        local = pin.aba(model, model.createData(), q, v, tau)
+        np.testing.assert_allclose(qdd, local, rtol=0, atol=1e-12 * max(1.0, np.abs(local).max()))
+
+
 @pytest.mark.parametrize('side', ['link', 'motor'])
 def test_plant_glue_kernels_equal_numpy(side):
     """The held inputs, the joint torque and the measurement rows of the compiled glue
@@ -194,7 +211,9 @@ def test_reference_table_is_bitwise_the_per_tick_sample():
     generator = ReferenceGenerator(ReferenceConfig.from_params(flat, 'test'))
     table = ReferenceTable(generator, 1_000_000, block_ticks=512)
     end_tick = int(generator.end_time_s * 1000)
+    rows = np.zeros((3, 6))
     for k in [*range(0, end_tick + 3, 3), end_tick + 10_000]:
         expected = generator.sample((k * 1_000_000) / 1e9)
         for got, want in zip(table.sample_tick(k), expected, strict=True):
             np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(table.sample_tick_into(k, rows), expected)

@@ -681,6 +681,16 @@ class ReferenceTable:
 
     def sample_tick(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q_des, qd_des, qdd_des)`` of tick ``k >= 0`` (read-only views, shape (J,))."""
+        rows = self._rows_of(k)
+        return rows[0], rows[1], rows[2]
+
+    def sample_tick_into(self, k: int, out: np.ndarray) -> np.ndarray:
+        """:meth:`sample_tick` copied into the rows of ``out`` (3, J), in one copy."""
+        out[:] = self._rows_of(k)
+        return out
+
+    def _rows_of(self, k: int) -> np.ndarray:
+        """The (3, J) view ``(q_des, qd_des, qdd_des)`` of tick ``k``, computing its block."""
         k = min(int(k), self._hold_tick)
         block, row = divmod(k, self._block_ticks)
         if block != self._block:
@@ -689,5 +699,4 @@ class ReferenceTable:
             )
             rows.setflags(write=False)
             self._rows, self._block = rows, block
-        rows = self._rows
-        return rows[0, row], rows[1, row], rows[2, row]
+        return self._rows[:, row]

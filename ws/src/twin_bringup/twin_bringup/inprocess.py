@@ -229,16 +229,23 @@ def run_inprocess(
             disturbance.start_s,
             disturbance.duration_s,
         )
-    # One record row per tick, (13, J): the fields of InprocessResult in order, so the cores
-    # write a tick's outputs with a few calls (rows 0-4 the plant's measurements, 10-12 the
-    # controller's adaptation outputs); the fields are copied out after the loop.
+    # One record row per tick, (13, J): the fields of InprocessResult in order. The cores
+    # write a tick into `tick_row` through views made once (rows 0-4 the plant's
+    # measurements, 5-7 the reference, 10-12 the controller's adaptation outputs), and one
+    # copy moves it to the record; the fields are copied out after the loop.
     record = np.zeros((n, len(_ROWS), len(plant.joint_names)))
     t = np.zeros(n)
+    tick_row = np.zeros(record.shape[1:])
+    measured, desired, adaptation_row = tick_row[:5], tick_row[5:8], tick_row[10:]
+    tau, disturbance_row = tick_row[8], tick_row[9]
+    q, qd, _, _, thetad = measured
+    q_des, qd_des, qdd_des = desired
     # The controller's view of the reference: the plan's knots, as /reference_trajectory.
     table = ReferencePlans(period_ns)
     table.add(0, canonical(reference))
-    measurements, sample, command = plant.measurements, table.sample_tick, controller.command
+    measurements, sample, command = plant.measurements, table.sample_tick_into, controller.command
     disturbance_torque, adaptation = plant.disturbance_torque, controller.adaptation_outputs
+    step = plant.step
     # The plant node's tick protocol, driven by function calls instead of messages.
     protocol = TickProtocol(period_ns, n, 'lockstep', period_ns)
     protocol.start()
@@ -247,17 +254,17 @@ def run_inprocess(
         k = protocol.tick_published()  # state of t_k "published"
         t_ns = plant.time_ns
         t[k] = t_k = seconds(t_ns)
-        row = record[k]
-        q, qd, _, _, thetad = measurements(row[:5])
-        row[5], row[6], row[7] = q_des, qd_des, qdd_des = sample(k)
-        tau = command(t_k, q, qd, q_des, qd_des, qdd_des, out=row[8], thetad=thetad)
-        disturbance_torque(out=row[9])
-        adaptation(row[10:])
+        measurements(measured)
+        sample(k, desired)
+        command(t_k, q, qd, q_des, qd_des, qdd_des, out=tau, thetad=thetad)
+        disturbance_torque(out=disturbance_row)
+        adaptation(adaptation_row)
+        record[k] = tick_row
         problem = protocol.command_problem(t_ns)  # the command is stamped t_k
         if problem is not None:  # pragma: no cover - the loop above stamps every command t_k
             raise RuntimeError(f'in-process tick {k}: {problem}')
         protocol.accept()
-        plant.step(tau)
+        step(tau)
         protocol.run_complete()
     loop_wall, loop_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     arrays = {name: np.ascontiguousarray(record[:, i]) for i, name in enumerate(_ROWS)}

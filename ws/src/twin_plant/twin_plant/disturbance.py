@@ -118,7 +118,7 @@ class DisturbanceSchedule:
     def torque_at_ns(self, t_ns: int, out: np.ndarray | None = None) -> np.ndarray:
         """``tau_ext`` [N m] held over the control period that starts at ``t_ns``."""
         out = np.zeros(self._n) if out is None else out
-        out[:] = 0.0
+        out.fill(0.0)
         for s in self._segments:
             if s.start_ns <= t_ns < s.end_ns:
                 out[s.joint_index] += s.torque_nm

@@ -72,6 +72,9 @@ from twin_plant.disturbance import DisturbanceSchedule, check_disturbance_torque
 from twin_plant.integration import SUBSTEP_CHECKS, SubstepError, expm, linearised_spectrum
 
 NODE_NAME = 'plant_node'
+# The ABA convention of the Rosenbrock path: WORLD keeps what computeMinverse(model, data)
+# reads (the LOCAL variant does not).
+_WORLD = pin.Convention.WORLD
 MODES = ('lockstep', 'realtime')
 INTEGRATORS = ('rk4', 'exponential_rk4', 'rosenbrock_w')
 SAFE_MODES = ('brake', 'hold')
@@ -930,17 +933,26 @@ class FlexibleJointPlant:
     def _integrate_rosenbrock(self, A: np.ndarray) -> bool:
         """One period of ROS2 (:mod:`twin_plant.rosenbrock`): ``W`` factored once, then per
         sub-step two ``pin.aba`` calls, each followed by one compiled kernel. Returns
-        whether the new state is within the divergence bounds (the fast check)."""
-        model, data, h, aba = self.model, self.data, self._h, pin.aba
+        whether the new state is within the divergence bounds (the fast check).
+
+        ``M_k^-1`` comes from the first ABA's own factorisation
+        (``computeMinverse(model, data)`` after ``aba(..., WORLD)``: the same matrix as
+        ``computeMinverse(q_k)`` without a second pass over the tree)."""
+        model, data, h, aba, world = self.model, self.data, self._h, pin.aba, _WORLD
         y, work, lu, pivots = self._Y[0], self._rw_work, self._lu, self._pivots
         yq, yv, zq, zv, t1, t2 = self._rw_views
         stage1, stage2 = rosenbrock.stage1, rosenbrock.stage2
         bounds = self._max_position, self._max_velocity
-        minv = pin.computeMinverse(model, data, yq)
-        rosenbrock.begin(A, minv, self._gamma_h, lu, pivots, y, work)
-        for _ in range(self._substeps):
-            stage1(lu, pivots, work, aba(model, data, yq, yv, t1), h, y, A)
-            within = stage2(lu, pivots, work, aba(model, data, zq, zv, t2), h, y, A, *bounds)
+        rosenbrock.slope(A, y, work[0])
+        qdd = aba(model, data, yq, yv, t1, world)
+        minv = pin.computeMinverse(model, data)
+        rosenbrock.begin(lu, pivots, work, qdd, h, y, A, minv, self._gamma_h)
+        within = stage2(lu, pivots, work, aba(model, data, zq, zv, t2, world), h, y, A, *bounds)
+        for _ in range(self._substeps - 1):
+            stage1(lu, pivots, work, aba(model, data, yq, yv, t1, world), h, y, A)
+            within = stage2(
+                lu, pivots, work, aba(model, data, zq, zv, t2, world), h, y, A, *bounds
+            )
         return within
 
     def _check(self, tick: int) -> None:

@@ -48,8 +48,8 @@ solve instead of ``16 n^2`` and ``n^3 / 3`` per factorisation instead of ``21 n^
 Two implementations of the same arithmetic:
 
 * :func:`rosenbrock_w_reference`: readable numpy, the definition (used by the tests);
-* the compiled kernels (:func:`prepare` and :func:`slope`, both in one call
-  :func:`begin`, then :func:`stage1`, :func:`stage2`; numba, cached on disk) that
+* the compiled kernels (:func:`slope`, then :func:`prepare` and :func:`stage1` in one call
+  :func:`begin`, then :func:`stage2`, :func:`stage1`, ...; numba, cached on disk) that
   :class:`~twin_plant.plant.FlexibleJointPlant` calls between its ``pin.aba`` calls
   (Pinocchio stays the one source of the link dynamics). They agree to round-off
   (tests/test_kernels.py, 1e-12).
@@ -281,14 +281,6 @@ def slope(A, y, s):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def begin(A, minv_upper, gamma_h, factors, pivots, y, work):  # pragma: no cover - compiled
-    """:func:`prepare`, then :func:`slope` of the period start into ``work[0]`` (one call
-    per period). ``work`` (5, 5 n + 1): the rows ``s1, s2, z, k1, k2`` of the stages."""
-    prepare(A, minv_upper, gamma_h, factors, pivots)
-    _slope(A, y, work[0])
-
-
-@numba.njit(cache=True)
 def stage1(factors, pivots, work, qdd, h, y, A):  # pragma: no cover - compiled
     """``k1 = W^-1 F(y)`` (``s1`` = slope with ``qdd`` filled in), ``z = y + h k1`` and the
     slope ``s2 = A z`` of the second stage (``work`` as in :func:`begin`)."""
@@ -322,6 +314,15 @@ def stage2(
         y[i] += h * (1.5 * k1[i] + 0.5 * k2[i])
     _slope(A, y, s_next)
     return state_within(y[:n], max_position, max_velocity)
+
+
+@numba.njit(cache=True)
+def begin(factors, pivots, work, qdd, h, y, A, minv_upper, gamma_h):  # pragma: no cover
+    """:func:`prepare`, then :func:`stage1` of the period's first sub-step (one call per
+    period; ``work[0]`` holds :func:`slope` of the period start, ``qdd`` its link
+    accelerations). ``work`` (5, 5 n + 1): the rows ``s1, s2, z, k1, k2`` of the stages."""
+    prepare(A, minv_upper, gamma_h, factors, pivots)
+    stage1(factors, pivots, work, qdd, h, y, A)
 
 
 @numba.njit(cache=True)
