@@ -129,6 +129,40 @@ def test_rosenbrock_structure_check():
     A[26, 0] = 1.0  # joint 2's link torque from joint 1's angle
     with pytest.raises(ValueError, match='expected diagonal blocks in row block 4'):
         check_structure(A)
+    for row, name in ((13, 'qd'), (24, 'constant')):
+        A = plant._A_torque.copy()
+        A[row, 3] = 1.0
+        with pytest.raises(ValueError, match=f'expected zero {name} rows'):
+            check_structure(A)
+
+
+def test_rosenbrock_slope_is_the_dense_product_bit_for_bit():
+    """The slope kernel sums only the entries the structure allows, in the dense column
+    order: bitwise the dense ``A y`` (summed in column order) for the plant's three
+    matrices with held inputs, over random states."""
+    from twin_plant import plant_kernels
+    from twin_plant.rosenbrock import slope
+
+    flat = read_node_params([PAPER_PARAMS, PLANT_YAML], 'plant_node')
+    flat['plant.friction.viscous_nms_per_rad'] = [1e-3] * 6
+    plant = FlexibleJointPlant(PlantConfig.from_params(flat, 'test'))
+    rng = np.random.default_rng(11)
+    held = np.zeros(6)
+    for A in (plant._A_torque.copy(), plant._A_brake.copy(), plant._A_hold.copy()):
+        for _ in range(20):
+            tau, external = rng.normal(size=6) * 10, rng.normal(size=6)
+            plant_kernels.hold_inputs(A, tau, external, plant._inv_J, False, held)
+            y = np.zeros(31)
+            y[:24], y[24] = rng.normal(size=24) * 10.0 ** rng.uniform(-3, 2), 1.0
+            expected = np.zeros(31)
+            for i in range(31):
+                acc = 0.0
+                for j in range(25):
+                    acc += A[i, j] * y[j]
+                expected[i] = acc
+            got = np.full(31, np.nan)
+            slope(A, y, got)
+            np.testing.assert_array_equal(got, expected)
 
 
 def _controller(mode: str, compiled: bool, torque_limit: float) -> ComputedTorqueController:

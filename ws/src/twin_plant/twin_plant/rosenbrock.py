@@ -122,9 +122,15 @@ def rosenbrock_w_reference(
 
 def check_structure(A: np.ndarray) -> None:
     """Raise ``ValueError`` unless the tableau matrix ``A`` has the block structure the
-    kernels' elimination needs (module docstring): every ``n x n`` block of the rows
-    ``q, theta, thd, tau`` over the state columns is diagonal."""
+    kernels' elimination and slopes need (module docstring): every ``n x n`` block of the
+    rows ``q, theta, thd, tau`` over the state columns is diagonal, and the ``qd`` rows
+    (ABA fills them) and the constant's row are zero over the state and the constant."""
     n = (A.shape[0] - 1) // 5
+    for name, rows in (('qd', slice(2 * n, 3 * n)), ('constant', slice(4 * n, 4 * n + 1))):
+        if np.any(A[rows, : 4 * n + 1] != 0.0):
+            raise ValueError(
+                f'tableau matrix: expected zero {name} rows, found {A[rows, : 4 * n + 1]}'
+            )
     off_diagonal = ~np.eye(n, dtype=bool)
     for row in (0, 1, 3, 4):
         rows = slice(row * n, row * n + n) if row < 4 else slice(4 * n + 1, 5 * n + 1)
@@ -265,13 +271,28 @@ def _solve(factors, pivots, b, x):  # pragma: no cover - compiled
 
 @numba.njit(cache=True)
 def _slope(A, y, out):  # pragma: no cover - compiled
-    """``out = A y`` over the state and the constant (every row, columns 0 .. 4 n)."""
-    cols = 4 * ((A.shape[0] - 1) // 5) + 1
-    for i in range(A.shape[0]):
-        acc = 0.0
-        for j in range(cols):
-            acc += A[i, j] * y[j]
-        out[i] = acc
+    """``out = A y`` over the state and the constant (every row, columns 0 .. 4 n).
+
+    With the structure :func:`check_structure` asserts, row ``i`` of the blocks ``q,
+    theta, thd, tau`` has its only state entries in the columns of joint ``i``: it is the
+    five-term sum over ``q_i, theta_i, qd_i, thd_i, 1``, in the column order of the dense
+    product (the terms left out are exact zeros, so for a finite state the result is the
+    dense one bit for bit); the ``qd`` rows and the constant's row are zero."""
+    nj = (A.shape[0] - 1) // 5
+    one = 4 * nj
+    for first in (0, nj, 3 * nj, one + 1):  # the rows q, theta, thd, tau
+        for i in range(nj):
+            r = first + i
+            acc = 0.0
+            acc += A[r, i] * y[i]
+            acc += A[r, nj + i] * y[nj + i]
+            acc += A[r, 2 * nj + i] * y[2 * nj + i]
+            acc += A[r, 3 * nj + i] * y[3 * nj + i]
+            acc += A[r, one] * y[one]
+            out[r] = acc
+    for i in range(nj):
+        out[2 * nj + i] = 0.0
+    out[one] = 0.0
 
 
 @numba.njit(cache=True)
