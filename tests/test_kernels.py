@@ -103,6 +103,18 @@ def test_plant_glue_kernels_equal_numpy(side):
         expected[tau_rows, one] = external
     np.testing.assert_array_equal(A, expected)
     np.testing.assert_array_equal(held, tau)
+    # The same hold plus the first ROS2 slope in one call.
+    from twin_plant.rosenbrock import slope
+
+    A2, held2, y, s = plant._A_torque.copy(), np.zeros(6), plant._Y[0].copy(), np.zeros(31)
+    assert plant_kernels.hold_inputs_slope(
+        A2, tau, external, plant._inv_J, side == 'motor', held2, y, s
+    )
+    np.testing.assert_array_equal(A2, expected)
+    np.testing.assert_array_equal(held2, tau)
+    expected_slope = np.zeros(31)
+    slope(expected, y, expected_slope)
+    np.testing.assert_array_equal(s, expected_slope)
     bad = tau.copy()
     bad[2] = np.inf
     before = A.copy()
@@ -220,11 +232,16 @@ def test_controller_kernel_equals_reference(mode):
         )
         np.testing.assert_array_equal(rows[0], compiled.theta_norms())
         np.testing.assert_array_equal(rows[1:], [da.adapting.astype(float), da.tau_reg])
+        np.testing.assert_allclose(
+            reference.adaptation_outputs(np.zeros((3, 6))), rows, rtol=0, atol=1e-12
+        )
         saturated += int(da.saturated.any())
         adapting += int(da.adapting.any())
     assert 0 < saturated < 300
     if mode == 'regression':
         assert 0 < adapting and np.abs(compiled.theta_hat).max() > 0
+    compiled.reset()
+    np.testing.assert_array_equal(compiled.adaptation_outputs(np.ones((3, 6))), 0.0)
 
 
 def test_controller_kernel_rejects_non_finite_without_change():

@@ -672,7 +672,8 @@ class ReferenceTable:
         end_ns = generator.end_time_s * 1e9
         self._hold_tick = max(0, int(np.ceil(end_ns / self.period_ns)) + 1)
         self._block = -1
-        self._rows = np.zeros((3, 0, generator.config.waypoints_rad.shape[1]))
+        # Tick-major (block_ticks, 3, J): a tick's three rows are one contiguous block.
+        self._rows = np.zeros((0, 3, generator.config.waypoints_rad.shape[1]))
 
     def times_s(self, first_tick: int, count: int) -> np.ndarray:
         """``t_k`` [s] of ticks ``first_tick .. first_tick + count - 1`` (as the stamps)."""
@@ -697,6 +698,7 @@ class ReferenceTable:
             rows = self.generator.derivatives(
                 self.times_s(block * self._block_ticks, self._block_ticks), order=2
             )
+            rows = np.ascontiguousarray(rows.transpose(1, 0, 2))
             rows.setflags(write=False)
             self._rows, self._block = rows, block
-        return self._rows[:, row]
+        return self._rows[row]

@@ -424,12 +424,16 @@ class ComputedTorqueController:
             self._e_int,
             self._a_eq,
             self._tau_base,
-            self._tau_reg,
             self._tau_unsat,
             self._tau_cmd,
             self._tau_gravity,
             self._tau_offset,
+            self._theta_norm,
+            self._adapting_flag,
+            self._tau_reg,
         ) = self._vectors
+        # The /controller/adaptation rows (theta_norm, adapting as 1.0/0.0, tau_reg).
+        self._adaptation = self._vectors[law_kernel.ADAPTATION_ROWS]
         self._masks = np.zeros((3, n), dtype=bool)
         self._saturated, self._integrating, self._adapting = self._masks
         self._tmp = np.zeros(n)
@@ -470,6 +474,8 @@ class ComputedTorqueController:
             self._tau_unsat,
             self._tau_cmd,
             self._tau_gravity,
+            self._theta_norm,
+            self._adapting_flag,
             self._phi,
             self._theta_hat,
         ):
@@ -704,6 +710,9 @@ class ComputedTorqueController:
                 adapting=self._adapting,
                 work=self._work,
             )
+        law_kernel.adaptation_outputs(
+            self._theta_hat, self._adapting, self._tau_reg, self._adaptation
+        )
         self._t_last = float(t)
         if out is None:
             return self._tau_cmd.copy()
@@ -741,6 +750,7 @@ class ComputedTorqueController:
 
     def adaptation_outputs(self, out: np.ndarray) -> np.ndarray:
         """``/controller/adaptation`` of the last tick into the rows of ``out`` (3, 6) and
-        return it: :meth:`theta_norms`, :attr:`adapting` as 1.0/0.0, :attr:`tau_reg`."""
-        law_kernel.adaptation_outputs(self._theta_hat, self._adapting, self._tau_reg, out)
+        return it: :meth:`theta_norms`, :attr:`adapting` as 1.0/0.0, :attr:`tau_reg` (the
+        tick wrote them, :func:`~twin_controller.law_kernel.adaptation_outputs`; one copy)."""
+        out[:] = self._adaptation
         return out

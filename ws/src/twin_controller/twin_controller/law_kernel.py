@@ -15,10 +15,12 @@ about 0.1-0.2 us to type-check):
 * ``gains`` (5, 6): ``kp, kv, ki, integral_limit, torque_limit`` (rows, :data:`GAINS`);
 * ``scalars`` (8,): ``Ts, alpha_reg (effective), omega1, omega2, zeta, sigma, delta,
   adapts (0/1)``;
-* ``vectors`` (10, 6), read and written: ``e, ed, e_int, a_eq, tau_base, tau_reg,
-  tau_unsat, tau_cmd, tau_gravity`` and ``tau_offset``, a torque added before the limit
-  (zeros for the paper's law; a controller extension puts its extra term there) (rows,
-  :data:`ROWS`); ``masks`` (3, 6) bool: ``saturated, integrating, adapting``;
+* ``vectors`` (12, 6), read and written: ``e, ed, e_int, a_eq, tau_base, tau_unsat,
+  tau_cmd, tau_gravity``, ``tau_offset``, a torque added before the limit (zeros for the
+  paper's law; a controller extension puts its extra term there), and last the
+  ``/controller/adaptation`` rows ``theta_norm, adapting (1.0/0.0), tau_reg`` of the tick
+  (:func:`adaptation_outputs` after the update; rows, :data:`ROWS`); ``masks`` (3, 6)
+  bool: ``saturated, integrating, adapting``;
 * ``regression`` (3, 6, 7): ``phi``, ``theta_hat`` (both written), ``gamma``.
 
 Returns -1, or the flat index ``5 * 6 > i >= 0`` of the first non-finite value of
@@ -38,12 +40,16 @@ ROWS = (
     'e_int',
     'a_eq',
     'tau_base',
-    'tau_reg',
     'tau_unsat',
     'tau_cmd',
     'tau_gravity',
     'tau_offset',
+    'theta_norm',
+    'adapting',
+    'tau_reg',
 )
+#: The rows of ``vectors`` that :func:`adaptation_outputs` writes, in its order.
+ADAPTATION_ROWS = slice(ROWS.index('theta_norm'), ROWS.index('tau_reg') + 1)
 SCALARS = ('ts', 'alpha', 'omega1', 'omega2', 'zeta', 'sigma', 'dead_zone', 'adapts')
 
 
@@ -78,8 +84,8 @@ def law(
     ts, alpha, omega1, omega2 = scalars[0], scalars[1], scalars[2], scalars[3]
     zeta, sigma, dead_zone, adapts = scalars[4], scalars[5], scalars[6], scalars[7]
     e, ed, e_int, a_eq = vectors[0], vectors[1], vectors[2], vectors[3]
-    tau_base, tau_reg, tau_unsat = vectors[4], vectors[5], vectors[6]
-    tau_cmd, tau_gravity, tau_offset = vectors[7], vectors[8], vectors[9]
+    tau_base, tau_unsat, tau_cmd = vectors[4], vectors[5], vectors[6]
+    tau_gravity, tau_offset, tau_reg = vectors[7], vectors[8], vectors[11]
     saturated, integrating, adapting = masks[0], masks[1], masks[2]
     kp, kv, ki = gains[0], gains[1], gains[2]
     integral_limit, torque_limit = gains[3], gains[4]
@@ -139,6 +145,7 @@ def law(
             step = e[i] * ts * (1.0 if adapting[i] else 0.0)
             for j in range(phi.shape[1]):
                 theta_hat[i, j] = theta_hat[i, j] * leak + phi[i, j] * gamma[i, j] * step
+    adaptation_outputs(theta_hat, adapting, tau_reg, vectors[9:12])
     return -1
 
 

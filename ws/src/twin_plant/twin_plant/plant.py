@@ -517,6 +517,9 @@ class FlexibleJointPlant:
         self._joint_torque = np.zeros(self._n)
         self._motor_side = config.disturbance_side == 'motor'
         self._has_tip_force = bool(np.any(config.tip_force_n != 0))
+        # ROS2 without a tip force: step's hold kernel also takes the period's first slope
+        # (a tip force is added to the inputs after the hold, so the slope must wait).
+        self._slope_in_hold = self._rosenbrock and not self._has_tip_force
         self._tool_frame = self.model.getFrameId('tool0')
         self._schedule = DisturbanceSchedule(self._n)
         q0 = np.array(config.initial_q_rad, dtype=float)
@@ -740,12 +743,15 @@ class FlexibleJointPlant:
         A = self._A_torque
         external = self._schedule.torque_at_ns(self._tick * self._period_ns, self._tau_ext)
         # The zero-order hold of step_safe's numpy below, for a torque, in one kernel.
-        if not plant_kernels.hold_inputs(
-            A, tau, external, self._inv_J, self._motor_side, self._tau_motor
-        ):
+        hold = (A, tau, external, self._inv_J, self._motor_side, self._tau_motor)
+        if self._slope_in_hold:
+            held = plant_kernels.hold_inputs_slope(*hold, *self._rw_slope)
+        else:
+            held = plant_kernels.hold_inputs(*hold)
+        if not held:
             raise CommandError(f'tau_motor: expected finite values, found {tau}')
         self._safe = False
-        self._advance(A)
+        self._advance(A, self._slope_in_hold)
 
     def step_safe(self) -> None:
         """Integrate one period in the configured safe mode (``brake`` or ``hold``)."""
@@ -766,12 +772,13 @@ class FlexibleJointPlant:
         self._safe = True
         self._advance(A)
 
-    def _advance(self, A: np.ndarray) -> None:
+    def _advance(self, A: np.ndarray, sloped: bool = False) -> None:
+        # sloped: the ROS2 period's first slope is in its work row 0 already (step).
         if self._has_tip_force:  # J_tool(q_k)^T F, held over the period like tau_ext
             A[self._TAU, self._ONE] += self.tip_force_torque(self._Y[0, self._Q])
         within = False  # the rosenbrock kernels check the bounds themselves
         if self._rosenbrock:
-            within = self._integrate_rosenbrock(A)
+            within = self._integrate_rosenbrock(A, sloped)
         elif self._exponential:
             self._integrate_exponential(A)
         elif self._has_coulomb:
@@ -929,8 +936,9 @@ class FlexibleJointPlant:
         Q, QD, TAU = self._Q, self._QD, self._TAU
         # Views made once: the hot loop passes them to pin.aba without slicing.
         self._rw_views = (y[Q], y[QD], z[Q], z[QD], s1[TAU], s2[TAU])
+        self._rw_slope = (y, s1)  # the period's first slope s1 = A y
 
-    def _integrate_rosenbrock(self, A: np.ndarray) -> bool:
+    def _integrate_rosenbrock(self, A: np.ndarray, sloped: bool) -> bool:
         """One period of ROS2 (:mod:`twin_plant.rosenbrock`): ``W`` factored once, then per
         sub-step two ``pin.aba`` calls, each followed by one compiled kernel. Returns
         whether the new state is within the divergence bounds (the fast check).
@@ -943,7 +951,8 @@ class FlexibleJointPlant:
         yq, yv, zq, zv, t1, t2 = self._rw_views
         stage1, stage2 = rosenbrock.stage1, rosenbrock.stage2
         bounds = self._max_position, self._max_velocity
-        rosenbrock.slope(A, y, work[0])
+        if not sloped:
+            rosenbrock.slope(A, y, work[0])
         qdd = aba(model, data, yq, yv, t1, world)
         minv = pin.computeMinverse(model, data)
         rosenbrock.begin(lu, pivots, work, qdd, h, y, A, minv, self._gamma_h)

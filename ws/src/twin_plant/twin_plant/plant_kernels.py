@@ -10,7 +10,8 @@ the plant does around the integrator:
   ``A[thd, 1] = tau_m / J`` and the external torque, on the link side
   ``A[tau, 1] = tau_ext`` or on the motor side ``A[thd, 1] += tau_ext / J``
   (the numpy of :meth:`~twin_plant.plant.FlexibleJointPlant.step_safe`, same operations in
-  the same order, so bitwise equal);
+  the same order, so bitwise equal); :func:`hold_inputs_slope` adds the first slope of a
+  Rosenbrock-W period in the same call;
 * :func:`joint_torque` / :func:`measurements`: ``K (theta - q) + D (thd - qd)`` and the
   rows a tick publishes (``/joint_states`` position, velocity, effort; ``/motor_states``
   position, velocity); the plant's properties call the same kernels, so every consumer sees
@@ -21,6 +22,8 @@ tests/test_kernels.py checks them against the numpy formulas.
 
 import numba
 import numpy as np
+
+from twin_plant import rosenbrock
 
 
 @numba.njit(cache=True)
@@ -41,6 +44,18 @@ def hold_inputs(A, tau_motor, tau_ext, inv_J, motor_side, tau_held):  # pragma: 
             A[tau + i, one] = 0.0
         else:
             A[tau + i, one] = tau_ext[i]
+    return True
+
+
+@numba.njit(cache=True)
+def hold_inputs_slope(
+    A, tau_motor, tau_ext, inv_J, motor_side, tau_held, y, s
+):  # pragma: no cover - compiled
+    """:func:`hold_inputs`, then the first slope ``s = A y`` of a ROS2 period
+    (:func:`twin_plant.rosenbrock.slope`), in one call; returns as :func:`hold_inputs`."""
+    if not hold_inputs(A, tau_motor, tau_ext, inv_J, motor_side, tau_held):
+        return False
+    rosenbrock.slope(A, y, s)
     return True
 
 
