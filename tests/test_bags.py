@@ -98,6 +98,26 @@ def test_writer_stores_every_crc(closed_bag):
     assert report.counts == {'/joint_states': 600, '/note': 6}
 
 
+def test_writer_messages_are_rosbags_bytes_but_the_crcs(closed_bag, tmp_path, monkeypatch):
+    """BagWriter's lean message write (one struct pack) writes what rosbags' writer does:
+    with the CRC sealing undone, the same messages give the same file, byte for byte."""
+    from rosbags.rosbag2.storage_mcap import McapWriter
+    from twin_bringup import bag_writer
+
+    monkeypatch.setattr(bag_writer._CrcMcapWriter, 'write', McapWriter.write)
+    monkeypatch.setattr(bag_writer.BagWriter, 'write', bag_writer.Writer.write)
+    monkeypatch.setattr(bag_writer._CrcMcapWriter, 'close_chunk', McapWriter.close_chunk)
+    monkeypatch.setattr(bag_writer, 'seal_mcap', lambda path: None)
+    (tmp_path / 'rosbags').mkdir()
+    _write_bag(tmp_path / 'rosbags' / 'closed')  # the same name: it is in the metadata
+    ours = (closed_bag / 'closed.mcap').read_bytes()
+    theirs = (tmp_path / 'rosbags' / 'closed' / 'closed.mcap').read_bytes()
+    assert len(ours) == len(theirs)
+    differing = [i for i in range(len(ours)) if ours[i] != theirs[i]]
+    # only CRC fields: 4 bytes per chunk (6 chunks), the data section's and the summary's
+    assert 0 < len(differing) <= 4 * (6 + 2)
+
+
 def test_every_sampled_bit_flip_fails_verify(closed_bag, tmp_path):
     original = (closed_bag / 'closed.mcap').read_bytes()
     rng = random.Random(17)

@@ -11,6 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from twin_common.cdr import (
+    JointStateDecoder,
     JointStateEncoder,
     TrajectoryPointEncoder,
     clock_cdr,
@@ -76,6 +77,31 @@ def test_clock_bytes_decode_to_their_time():
         assert decode_clock(serialize_message(msg)) == decode_clock(clock_cdr(stamp)) == stamp
     with pytest.raises(ValueError, match='malformed'):
         decode_clock(clock_cdr(5)[:9])
+
+
+@pytest.mark.parametrize('sizes', [(6, 6, 6), (0, 0, 6), (6, 0, 0)])
+def test_the_layout_decoder_equals_the_general_parse_for_any_joint_state(sizes):
+    """Bytes in the decoder's layout take its fast path; other name orders, counts and a
+    frame_id take the general parse: the fields are the message's either way."""
+    rng = np.random.default_rng(sum(sizes))
+    decoder = JointStateDecoder(NAMES, sizes)
+    fields = ('position', 'velocity', 'effort')
+    for names, frame_id in ((NAMES, ''), (NAMES[::-1], ''), (NAMES, 'base'), (NAMES[:3], '')):
+        lengths = tuple(len(names) if n else 0 for n in sizes)
+        values = {f: rng.normal(size=n).tolist() for f, n in zip(fields, lengths, strict=True)}
+        msg = JointState(name=list(names), **values)
+        msg.header.frame_id = frame_id
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+        ours = JointStateEncoder(names, lengths).encode(
+            12 * 10**9 + 345, *filter(None, values.values())
+        )
+        for data in (serialize_message(msg), ours if not frame_id else serialize_message(msg)):
+            t, got_names, *arrays = decoder.decode(data)
+            assert t == 12 * 10**9 + 345 and list(got_names) == list(names)
+            assert [list(a) for a in arrays] == list(values.values())
+    with pytest.raises(ValueError, match='malformed'):
+        arrays = ([0.0] * 6,) * sum(1 for n in sizes if n)
+        decoder.decode(JointStateEncoder(NAMES, sizes).encode(5, *arrays)[:30])
 
 
 def test_malformed_joint_state_is_a_value_error():

@@ -484,3 +484,18 @@ def test_config_is_frozen_and_read_only():
         config.waypoints_rad[0, 0] = 1.0
     with pytest.raises(ValueError):
         GENERATORS['spline'].coefficients[0, 0, 0] = 1.0
+
+
+def test_tick_gaps_answer_every_tick_once_whatever_arrives():
+    """The ticks a /clock consumer answers: every t_k = k T once, in order, though the
+    first ticks or some in between never arrived (TickGaps)."""
+    from trajectory.plans import TickGaps
+
+    period = 1_000_000
+    for arrivals in ([0, 1, 2, 3, 4, 5], [3, 4, 5], [2, 2, 3, 5], [0, 1, 1, 4, 5], [4, 5]):
+        gaps = TickGaps()
+        answered = [t for k in arrivals for t in gaps.arrived(k * period)]
+        assert answered == [k * period for k in range(arrivals[-1] + 1)], arrivals
+        assert gaps.period_ns == period
+    held = TickGaps()
+    assert held.arrived(7) == [] and held.arrived(7) == []  # T unknown yet: held

@@ -128,3 +128,42 @@ class ReferencePlans:
     def sample_tick_into(self, k: int, out: np.ndarray) -> np.ndarray:
         """:meth:`sample_tick` copied into the rows of ``out`` (3, J)."""
         return self._entry(k * self.period_ns)[2].sample_tick_into(k, out)
+
+
+class TickGaps:
+    """The ticks a consumer of ``/clock`` has to answer when a tick arrives: that one, and
+    any before it that never arrived (``t_k = k T``; ``T`` from the first two ticks seen).
+
+    DDS's reliable, volatile delivery loses the first samples when a subscription matches
+    the publisher after the publisher's side matched it (the plant checks its side only):
+    then the first tick seen is not ``t_0 = 0``. That tick is held until the second gives
+    ``T``; a gap later (``t - t_last > T``) is filled at once. Pure.
+    """
+
+    def __init__(self):
+        self._last: int | None = None  # the last tick answered
+        self._held: int | None = None  # the first tick seen, when it was not t_0
+        self.period_ns: int | None = None
+
+    def arrived(self, t_ns: int) -> list[int]:
+        """The stamps to answer now [ns], in order, for the tick ``t_ns`` [ns] (empty for
+        a tick answered already, or a first tick after t_0 while ``T`` is not known)."""
+        last, held = self._last, self._held
+        if last is None and held is None:
+            if t_ns == 0:
+                self._last = 0
+                return [0]
+            self._held = t_ns
+            return []
+        if last is None:  # second tick: T known, the held one and those before it due
+            if t_ns <= held:
+                return []
+            self.period_ns = period = t_ns - held
+            self._last, self._held = t_ns, None
+            return [*range(held % period, held, period), held, t_ns]
+        if t_ns <= last:
+            return []
+        if self.period_ns is None:
+            self.period_ns = t_ns - last
+        self._last = t_ns
+        return [*range(last + self.period_ns, t_ns, self.period_ns), t_ns]

@@ -10,7 +10,10 @@ The path comes from the ``reference.*`` parameters (``config/reference.yaml``) t
 * ``/reference``: every ``/clock`` tick ``t_k`` is answered with one message (one point
   with q_d, q_d', q_d'' stamped ``t_k``, ``time_from_start = 0``) sampled from the same
   knots, so it is bit for bit what the controller used: the bag's record of the reference,
-  and the input of a controller of your own that reads it per tick.
+  and the input of a controller of your own that reads it per tick. Ticks whose ``/clock``
+  never arrived are answered too, with the next one (:class:`trajectory.plans.TickGaps`:
+  a subscription that matched the plant's publisher after the plant's side had matched it
+  misses the first ticks).
 
 Goals at run time: a trajectory_msgs/JointTrajectory on ``~/joint_trajectory`` (as
 ros2_controllers' joint trajectory controller takes it; ``time_from_start`` counted from
@@ -41,7 +44,7 @@ from twin_description.arm import ROBOT_SCHEMA, arm_from_params
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from trajectory.goals import Goal, GoalRejectedError, JointLimits, plan_goal
-from trajectory.plans import GOAL_LEAD_S, ReferencePlans, canonical, knots
+from trajectory.plans import GOAL_LEAD_S, ReferencePlans, TickGaps, canonical, knots
 from trajectory.reference import (
     JOINT_NAMES_SCHEMA,
     REFERENCE_SCHEMA,
@@ -88,7 +91,8 @@ class ReferenceNode(Node):
             self._limits = JointLimits(
                 np.full(n, -2 * math.pi), np.full(n, 2 * math.pi), v_max, a_max
             )
-        self._now_ns = 0
+        self._now_ns = 0  # the last tick answered
+        self._ticks = TickGaps()
         # Every sample comes from the knots, as the controller's.
         self._plans = ReferencePlans()
         self._plans.add(0, canonical(ReferenceGenerator(config)))
@@ -161,14 +165,13 @@ class ReferenceNode(Node):
         self._status.publish(String(data=json.dumps(answer)))
 
     def _on_clock(self, data: bytes) -> None:
-        self._now_ns = decode_clock(data)
-        q_des, qd_des, qdd_des = self._plans.sample_at(self._now_ns)
-        # one point, time_from_start 0: the point is at the stamp
-        self._publisher.publish(
-            self._reference_cdr.encode(
-                self._now_ns, q_des.tolist(), qd_des.tolist(), qdd_des.tolist()
-            )
-        )
+        t_ns = decode_clock(data)
+        for stamp in self._ticks.arrived(t_ns):
+            self._now_ns = stamp
+            q_des, qd_des, qdd_des = self._plans.sample_at(stamp)
+            # one point, time_from_start 0: the point is at the stamp
+            point = (q_des.tolist(), qd_des.tolist(), qdd_des.tolist())
+            self._publisher.publish(self._reference_cdr.encode(stamp, *point))
 
 
 def main(args=None):

@@ -12,7 +12,8 @@ from binascii import crc32
 from pathlib import Path
 import struct
 
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.enums import CompressionMode
 from rosbags.rosbag2.storage_mcap import McapWriter
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -24,8 +25,35 @@ CHUNK_CRC_OFFSET = 24
 FOOTER_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
 
 
+# Message record: opcode 0x05, u64 record length, then channel_id u16, sequence u32,
+# log_time u64, publish_time u64 (MCAP specification), then the data.
+_MESSAGE = struct.Struct('<BQHIQQ')
+_MESSAGE_FIELDS = 2 + 4 + 8 + 8
+CHUNK_LIMIT = 2**20  # rosbags' chunk size: a chunk closes once it holds more bytes
+
+
 class _CrcMcapWriter(McapWriter):
-    """rosbags' MCAP storage, plus the chunk, data section and summary CRCs."""
+    """rosbags' MCAP storage, plus the chunk, data section and summary CRCs, and a
+    message write of one ``struct`` pack (rosbags' writes each field through a BytesIO:
+    about 20 us a message, the recorder's largest cost at 1 kHz; the bytes are the same)."""
+
+    def write(self, connection, timestamp: int, data: bytes | memoryview) -> None:
+        cid, chunk = connection.id, self.chunk
+        if timestamp < self.message_start_time:
+            self.message_start_time = timestamp
+        if timestamp > self.message_end_time:
+            self.message_end_time = timestamp
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+        self.channel_stats[cid] += 1
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MESSAGE.pack(0x05, _MESSAGE_FIELDS + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > CHUNK_LIMIT:
+            self.close_chunk()
 
     def close_chunk(self) -> None:
         crc = crc32(self.chunk.bio.getbuffer())
@@ -80,6 +108,21 @@ def seal_mcap(path: Path) -> None:
 
 
 class BagWriter(Writer):
-    """``rosbags.rosbag2.Writer`` writing MCAP files with their CRCs."""
+    """``rosbags.rosbag2.Writer`` writing MCAP files with their CRCs; ``write`` checks the
+    connection by its id (rosbags compares it with every connection's fields)."""
 
     STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _CrcMcapWriter}
+
+    def write(self, connection, timestamp: int, data: bytes | memoryview) -> None:
+        counts = self.counts
+        if self.compression_mode == CompressionMode.MESSAGE or connection.id not in counts:
+            super().write(connection, timestamp, data)  # compression, or its errors
+            return
+        if not self.storage:
+            raise WriterError('Bag was not opened.')
+        self.storage.write(connection, timestamp, data)
+        counts[connection.id] += 1
+        if timestamp < self.min_timestamp:
+            self.min_timestamp = timestamp
+        if timestamp > self.max_timestamp:
+            self.max_timestamp = timestamp

@@ -219,8 +219,11 @@ class GraphLauncher:
         A params file rather than ``-p``: ``-p name:=value`` is a wildcard override and
         loses against the node-specific sections of the package defaults.
         """
-        sim = {'use_sim_time': True}
-        controller = dict(sim)
+        # The built-in nodes never read the ROS clock (the tick stamps are their time, and
+        # the recorder stamps an unstamped message with the last /clock it recorded); a
+        # controller of the user's runs on sim time. use_sim_time costs a typed /clock
+        # subscription per node, 1 kHz.
+        controller = {'use_sim_time': True} if self.options.controller_node else {}
         if self.options.controller_mode:
             controller['controller.mode'] = self.options.controller_mode
         path = self.log_dir / 'launch_overrides.yaml'
@@ -229,8 +232,8 @@ class GraphLauncher:
             path,
             {
                 'controller_node': controller,
-                'reference_node': sim,
-                'recorder_node': sim,
+                'reference_node': {},
+                'recorder_node': {},
                 'description_node': {},
             },
             header='Written by twin launch: its settings for this run.',
@@ -275,13 +278,12 @@ class GraphLauncher:
         def others(topic):
             return sum(1 for e in node.get_subscriptions_info_by_topic(topic))
 
-        # /joint_states: controller (+ recorder); /clock: every sim-time node of the
-        # process (reference, controller, + recorder).
+        # /joint_states: controller (+ recorder); /clock: reference (+ recorder).
         plant = {
             'plant.mode': 'realtime' if self.options.realtime else 'lockstep',
             'plant.end_time_s': self.n_ticks * self.period_s,
             'plant.wait_for_subscribers': others('/joint_states') + 1 + recording,
-            'plant.wait_for_clock_subscribers': others('/clock') + 2 + recording,
+            'plant.wait_for_clock_subscribers': others('/clock') + 1 + recording,
             'plant.wait_for_start': True,
             'plant.run_record_file': str(self.plant_record_path),
             **self.options.extra_args,
@@ -740,6 +742,12 @@ class GraphLauncher:
         reply can be lost while DDS is still matching the client's response reader)."""
         start = node.create_client(Trigger, '/start')
         self._wait_for(executor, 'the plant (/start)', start.service_is_ready)
+        if self.options.record is not None:
+            self._wait_for(
+                executor,
+                'the recorder to match every publisher of its topics',
+                lambda: self._recorder_matched(node),
+            )
         deadline = time.monotonic() + 60.0
         while True:
             future = start.call_async(Trigger.Request())
@@ -753,6 +761,18 @@ class GraphLauncher:
                 return
             if time.monotonic() > deadline:
                 raise self._fail('timed out after 60 s waiting for the plant to start')
+
+    def _recorder_matched(self, node) -> bool:
+        """Whether the recorder's subscriptions matched every publisher the graph shows on
+        them (discovery between two other processes is not done when both endpoints show: a
+        run started before it loses the first messages of that topic)."""
+        status = self._recorder_status
+        if status is None or 'matched' not in status:
+            return False
+        return all(
+            status['matched'].get(topic, 0) >= node.count_publishers(topic)
+            for topic in status['received']
+        )
 
     def _all_recorded(self) -> bool:
         if self._recorder_status is None:

@@ -1,16 +1,18 @@
 """Record topics to a rosbag2 bag: raw CDR subscriptions, written with ``rosbags``.
 
-No re-serialisation: each message's CDR bytes go to the bag as received, stamped with the
-receive time on the ROS clock (sim time under ``use_sim_time``). Reliable QoS with a deep
-queue, so a lockstep graph loses nothing. MCAP files carry their chunk, data section and
-summary CRCs (:class:`twin_bringup.bag_writer.BagWriter`; ``twin bag verify`` checks them).
-Crash safety: every ``flush_period_s`` the sqlite3 transaction is committed, or the open
-MCAP chunk is closed (with its CRC) and flushed, so a bag whose recorder is SIGKILLed holds
-everything up to the last flush but no ``metadata.yaml``: ``twin info`` reads a sqlite3
-file directly and says of an MCAP file "unclosed, N messages recoverable";
-``twin bag recover`` rewrites either as a closed bag. Counts of received and written
-messages (and this process's pid, so a launcher counts only its own recorder) are
-published on ``/recorder/status`` (std_msgs/String, JSON) and reported at close. With
+No re-serialisation: each message's CDR bytes go to the bag as received, logged at its
+header stamp; a message without one (``/robot_description``) at its receive time: the last
+``/clock`` recorded when ``/clock`` is among the topics (sim time), else the ROS clock.
+Reliable QoS with a deep queue, so a lockstep graph loses nothing. MCAP files carry their
+chunk, data section and summary CRCs (:class:`twin_bringup.bag_writer.BagWriter`;
+``twin bag verify`` checks them). Crash safety: every ``flush_period_s`` the sqlite3
+transaction is committed, or the open MCAP chunk is closed (with its CRC) and flushed, so a
+bag whose recorder is SIGKILLed holds everything up to the last flush but no
+``metadata.yaml``: ``twin info`` reads a sqlite3 file directly and says of an MCAP file
+"unclosed, N messages recoverable"; ``twin bag recover`` rewrites either as a closed bag.
+Counts of received and written messages, the publishers each subscription has matched, and
+this process's pid (so a launcher counts only its own recorder) are published on
+``/recorder/status`` (std_msgs/String, JSON); the counts are reported at close. With
 ``--plant-record FILE`` (the launcher passes the plant's run record), the record as the plant
 wrote it at its exit goes into the bag's ``metadata.yaml`` as ``custom_data``
 ``twin.plant_run`` (JSON: status, ticks, rejected, and in real time the late, stale and
@@ -92,6 +94,9 @@ class RecorderNode(Node):
         self._written = dict.fromkeys(topics, 0)
         self._connections = {}
         self.hot_subscriptions = []
+        # Recording /clock: the time of an unstamped message is the last /clock recorded
+        # (0 before the first), as a node on sim time would see it.
+        self._sim_ns = 0 if '/clock' in topics else None
         self._tf: TfPublisher | None = None
         self._tf_pending: list[bytes] | None = None
         if '/robot_description' in topics and '/joint_states' in topics:
@@ -117,7 +122,8 @@ class RecorderNode(Node):
                 )
             )
         self._status = self.create_publisher(String, RECORDER_STATUS_TOPIC, 10)
-        # Wall-clock (steady) timer: under use_sim_time a ROS-time timer stops with /clock.
+        # Wall-clock (steady) timer: under use_sim_time (twin record's user may set it) a
+        # ROS-time timer stops with /clock.
         self.create_timer(
             flush_period_s, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
@@ -127,13 +133,20 @@ class RecorderNode(Node):
         connection = self._connections[topic]
         write = self._writer.write
         received, written = self._received, self._written
-        clock = self.get_clock()
         stamped = topic in STAMPED_TOPICS
 
         def callback(data: bytes) -> None:
             received[topic] += 1
-            write(connection, header_stamp_ns(data) if stamped else clock.now().nanoseconds, data)
+            write(connection, header_stamp_ns(data) if stamped else self._now_ns(), data)
             written[topic] += 1
+
+        if topic == '/clock':
+
+            def clock_callback(data: bytes) -> None:
+                callback(data)
+                self._sim_ns = header_stamp_ns(data)  # a Clock's time is where a stamp is
+
+            return clock_callback
 
         if self._tf_pending is None or topic not in ('/joint_states', '/robot_description'):
             return callback
@@ -148,6 +161,13 @@ class RecorderNode(Node):
                 self._tf_pending.append(data)
 
         return with_tf
+
+    def _now_ns(self) -> int:
+        """The receive time of an unstamped message [ns]: sim time (the last /clock
+        recorded) when /clock is recorded, else the node's ROS clock."""
+        if self._sim_ns is not None:
+            return self._sim_ns
+        return self.get_clock().now().nanoseconds
 
     def _on_description(self, data: bytes) -> None:
         urdf = TYPESTORE.deserialize_cdr(data, 'std_msgs/msg/String').data
@@ -176,10 +196,18 @@ class RecorderNode(Node):
             if storage.chunk.bio.tell():
                 storage.close_chunk()
             storage.bio.flush()
+        # matched: the publishers each subscription has matched (a launcher starts the
+        # run once they are every publisher the graph shows, so no first message is lost)
+        matched = {s.topic_name: s.get_publisher_count() for s in self.hot_subscriptions}
         self._status.publish(
             String(
                 data=json.dumps(
-                    {'pid': os.getpid(), 'received': self._received, 'written': self._written}
+                    {
+                        'pid': os.getpid(),
+                        'received': self._received,
+                        'written': self._written,
+                        'matched': matched,
+                    }
                 )
             )
         )

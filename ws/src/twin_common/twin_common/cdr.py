@@ -20,6 +20,7 @@ encapsulation, int32 sec, uint32 nanosec.
 """
 
 from collections.abc import Sequence
+import operator
 import struct
 
 import numpy as np
@@ -173,6 +174,49 @@ def decode_joint_state(
     except (struct.error, ValueError, UnicodeDecodeError) as exc:
         raise ValueError(f'JointState: malformed CDR ({exc})') from None
     return sec * 1_000_000_000 + nanosec, names, *arrays
+
+
+class JointStateDecoder:
+    """:func:`decode_joint_state` for the JointStates of one layout (``names``, ``sizes``
+    as :class:`JointStateEncoder`'s): bytes in that layout, as the graph's nodes publish
+    them, take one ``struct`` unpack (about a tenth of the general parse); any other bytes
+    (another name order, lengths, ``frame_id``) the general parse.
+
+    ``decode(cdr)`` returns ``(stamp_ns, names, position, velocity, effort)``, the arrays as
+    sequences of float (tuples in the fast path, read-only arrays otherwise; empty where
+    the message has none).
+    """
+
+    def __init__(self, names: Sequence[str], sizes: tuple[int, int, int]):
+        encoder = JointStateEncoder(names, sizes)
+        self.names = list(encoder.names)
+        self._struct, self._consts, self.size = encoder._struct, encoder._consts, encoder.size
+        self._const_at, self._spans, i = [], [], 3  # after encapsulation, sec, nanosec
+        for size in encoder.sizes:
+            if size:
+                self._const_at.append(i)
+                self._spans.append((i + 1, i + 1 + size))
+                i += 1 + size
+            else:
+                self._spans.append((0, 0))
+        self._const_at.append(i)
+        self._layout = operator.itemgetter(0, *self._const_at)
+        self._expected = (_ENCAPSULATION, *self._consts)
+
+    def decode(self, cdr: bytes) -> tuple[int, list[str], Sequence, Sequence, Sequence]:
+        """The fields of ``cdr`` (class docstring).
+
+        Raises
+        ------
+        ValueError
+            Not little-endian CDR, or truncated.
+        """
+        if len(cdr) == self.size:
+            values = self._struct.unpack(cdr)
+            if self._layout(values) == self._expected:
+                stamp = values[1] * 1_000_000_000 + values[2]
+                return stamp, self.names, *(values[a:b] for a, b in self._spans)
+        return decode_joint_state(cdr)
 
 
 _CLOCK = struct.Struct('<4siI')

@@ -31,6 +31,7 @@ Bad input (rule: never use it, never crash, never go silent in lockstep):
 A burst of bad messages is logged once (its first reason), and its end once with a count.
 """
 
+import math
 import sys
 
 import numpy as np
@@ -39,7 +40,7 @@ from sensor_msgs.msg import JointState
 from trajectory.plans import ReferencePlans
 from trajectory.ros_plans import from_msg
 from trajectory_msgs.msg import JointTrajectory
-from twin_common.cdr import JointStateEncoder, decode_joint_state
+from twin_common.cdr import JointStateDecoder, JointStateEncoder
 from twin_common.ros.node import run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
 from twin_common.ros.qos import topic_qos
@@ -104,6 +105,7 @@ class ControllerNode(Node):
         n = len(self._names)
         self._command_cdr = JointStateEncoder(self._names, (0, 0, n))
         self._adaptation_cdr = JointStateEncoder(self._names, (n, n, n))
+        self._state_decoder = JointStateDecoder(self._names, (n, n, n))  # joint and motor
         self._not_adapting = [0.0] * n
         self._command_pub = self.create_publisher(
             JointState, '/effort_command', topic_qos('/effort_command')
@@ -169,15 +171,14 @@ class ControllerNode(Node):
         for label, values in fields:
             if len(values) != len(self._names):
                 return f'{what}: {label}: expected {len(self._names)} values, found {len(values)}'
-            array = np.asarray(values, dtype=float)[order]
-            if not np.all(np.isfinite(array)):
-                return f'{what}: {label}: non-finite value {array.tolist()}'
-            out.append(array)
+            if not all(map(math.isfinite, values)):  # a loop: numpy's all() costs more here
+                return f'{what}: {label}: non-finite value {list(values)}'
+            out.append(np.array(values, dtype=float)[order])
         return tuple(out)
 
     def _decoded(self, what: str, data: bytes) -> tuple | None:
         try:
-            return decode_joint_state(data)
+            return self._state_decoder.decode(data)
         except ValueError as exc:  # not a JointState of any publisher of this contract
             self._burst.bad(f'{what}: {exc}')
             return None

@@ -6,6 +6,7 @@ the number of efforts is not the number of joints, or a name is unknown or repea
 """
 
 from collections.abc import Sequence
+import math
 
 import numpy as np
 
@@ -20,6 +21,7 @@ class CommandParser:
     def __init__(self, joint_names: Sequence[str]):
         self.joint_names = tuple(joint_names)
         self._index = {name: i for i, name in enumerate(self.joint_names)}
+        self._identity = list(range(len(self.joint_names)))
 
     def parse(self, names: Sequence[str], efforts: Sequence[float]) -> np.ndarray:
         """Motor torque ``tau_m`` [N m], shape ``(n,)``, in joint order.
@@ -45,10 +47,11 @@ class CommandParser:
                 ) from None
             if len(set(order)) != n:
                 raise CommandError(f'name: expected distinct joint names, found {list(names)}')
-            ordered = np.empty(n)
-            ordered[order] = tau
-            tau = ordered
-        if not np.all(np.isfinite(tau)):
+            if order != self._identity:
+                ordered = np.empty(n)
+                ordered[order] = tau
+                tau = ordered
+        if not all(map(math.isfinite, tau.tolist())):  # a loop: numpy's all() costs more here
             i = int(np.flatnonzero(~np.isfinite(tau))[0])
             raise CommandError(
                 f'effort: expected finite values, found {float(tau[i])!r} for '

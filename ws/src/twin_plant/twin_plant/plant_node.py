@@ -71,7 +71,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from twin_common.atomic_files import write_json_atomic
-from twin_common.cdr import JointStateEncoder, clock_cdr, decode_joint_state
+from twin_common.cdr import JointStateDecoder, JointStateEncoder, clock_cdr
 from twin_common.realtime import describe as describe_scheduling
 from twin_common.ros.node import EXIT_PARAMS, fail_line, run_node
 from twin_common.ros.params import declare_schema, params_origin, reject_unknown_overrides
@@ -129,7 +129,7 @@ class PlantNode(Node):
             '/effort_command',
             self._on_command,
             topic_qos('/effort_command'),
-            raw=True,  # parsed by twin_common.cdr.decode_joint_state
+            raw=True,  # parsed by twin_common.cdr.JointStateDecoder
         )
         # The hot loop (run_node) takes the commands; in real time it also keeps the deadline.
         self.hot_subscriptions = [self.command_subscription]
@@ -150,6 +150,7 @@ class PlantNode(Node):
         n = len(self.plant.joint_names)
         self._state_cdr = JointStateEncoder(self.plant.joint_names, (n, n, n))
         self._disturbance_cdr = JointStateEncoder(self.plant.joint_names, (0, 0, n))
+        self._command_decoder = JointStateDecoder(self.plant.joint_names, (0, 0, n))
         self._rows = np.zeros((5, n))  # q, qd, joint torque, theta, thd
         self._tau_ext = np.zeros(n)
         self._ready_timer = self.create_timer(_READY_POLL_S, self._on_ready_poll)
@@ -275,7 +276,7 @@ class PlantNode(Node):
         if protocol.finished:
             return
         try:
-            stamp, names, _, _, effort = decode_joint_state(data)
+            stamp, names, _, _, effort = self._command_decoder.decode(data)
             tau = self._parser.parse(names, effort)
             problem = protocol.command_problem(stamp)
         except (CommandError, ValueError) as exc:

@@ -34,6 +34,8 @@ from rclpy.signals import uninstall_signal_handlers
 from rclpy.task import Future
 
 from twin_common.realtime import apply_requested
+from twin_common.ros.intra import IntraProcess
+from twin_common.ros.intra import enabled as intra_enabled
 from twin_common.ros.spin import spin_hot
 
 EXIT_OK, EXIT_PARAMS = 0, 2
@@ -88,7 +90,8 @@ def run_nodes(
     """:func:`run_node` for several nodes in one process: one context, one executor, one
     wait set for all their hot subscriptions (a component container's shape; ``twin launch
     --processes one``). The spin ends when any node's ``done`` completes (its result is the
-    exit code) or on SIGINT / SIGTERM; then every node's ``on_shutdown`` runs in the order
+    exit code) or on SIGINT / SIGTERM; messages between the nodes take the in-process path
+    (:mod:`twin_common.ros.intra`); then every node's ``on_shutdown`` runs in the order
     of ``makers``. ``run`` (one node only) as in :func:`run_node`. When the environment asks
     for real-time scheduling (:mod:`twin_common.realtime`), it is applied before
     ``rclpy.init`` (a warning line if not permitted).
@@ -128,12 +131,17 @@ def run_nodes(
         if run is not None:
             code = int(run(nodes[0], executor) or 0)
         elif hot:
+            # Several nodes: what they send each other goes through the process, not DDS.
+            intra = IntraProcess(nodes, hot) if len(nodes) > 1 and intra_enabled() else None
+            if intra is not None:
+                nodes[0].get_logger().info(f'in-process path for {", ".join(intra.topics)}')
             spin_hot(
                 executor,
                 hot,
                 done=done,
                 deadline=deadlines[0] if deadlines else None,
                 newest_only=newest,
+                intra=intra,
             )
         elif done is not None:
             executor.spin_until_future_complete(done)

@@ -14,16 +14,16 @@ whenever a wait of ``wait_s`` ends without a hot message and at least every
 ``service_period_s``. So services and timers answer within about ``wait_s`` plus
 ``service_period_s`` (10 ms each by default).
 
-Real time: a node with a wall-clock schedule (the plant) passes it as ``deadline``, an object
-with ``next_deadline_ns()`` (``time.monotonic_ns`` of the next period, None while not
+Real time: a node with a wall-clock schedule (the plant) passes it as ``deadline``, an
+object with ``next_deadline_ns()`` (``time.monotonic_ns`` of the next period, None while not
 running) and ``on_deadline(now_ns)``. The wait then ends at the earlier of a hot message and
-the deadline, so the period starts on time although it shares the wait set with the
-command subscription (no rclpy timer, whose executor turn costs more than the period's
-compute); executor turns are taken only while the next deadline is more than
-``slack_s`` away, and at most every :data:`DEADLINE_SERVICE_PERIOD_S` (services and
-timers then answer within about 50 ms). ``newest_only`` subscriptions deliver only the
-newest of the messages waiting (a real-time consumer answers the latest state, never a
-queue of old ones).
+the deadline, so the period starts on time although it shares the wait set with the command
+subscription (no rclpy timer, whose executor turn costs more than the period's compute);
+executor turns are taken only while the next deadline is more than ``slack_s`` away, and at
+most every :data:`LONG_SERVICE_PERIOD_S` (services and timers then answer within about 50
+ms; so too with ``intra``, the in-process queue of a composed process,
+:mod:`twin_common.ros.intra`). ``newest_only`` subscriptions deliver only the newest of the
+messages waiting (a real-time consumer answers the latest state, never a queue of old ones).
 """
 
 from collections.abc import Sequence
@@ -37,9 +37,13 @@ from rclpy.task import Future
 WAIT_S = 0.01
 SERVICE_PERIOD_S = 0.01
 SLACK_S = 0.0005
-# With a deadline the executor's turn (a wait set of every service, timer and parameter
-# service of the process's nodes: ~0.5 ms for the composed graph) comes this often at most.
-DEADLINE_SERVICE_PERIOD_S = 0.05
+# With a deadline, or several nodes in the process, the executor's turn (a wait set of every
+# service, timer, parameter service and QoS event of the process's nodes: ~1 ms for the
+# composed graph) comes this often at most.
+LONG_SERVICE_PERIOD_S = 0.05
+# While the in-process queue keeps the loop busy, the DDS hot subscriptions are polled this
+# often [ns] (a plan on /reference_trajectory, an outside publisher).
+POLL_NS = 500_000
 
 
 def spin_hot(
@@ -51,6 +55,7 @@ def spin_hot(
     deadline=None,
     newest_only: Sequence[Subscription] = (),
     slack_s: float = SLACK_S,
+    intra=None,
 ) -> None:
     """Spin until ``done`` completes (or forever), the hot ``subscriptions`` taken directly.
 
@@ -70,6 +75,9 @@ def spin_hot(
         Hot subscriptions whose callback gets only the newest waiting message.
     slack_s : float
         With a deadline: an executor turn only when the next deadline is further away.
+    intra : twin_common.ros.intra.IntraProcess, optional
+        The in-process hand-over of a composed process: its queue is delivered here, and
+        its served subscriptions are not taken from DDS.
 
     Raises
     ------
@@ -86,6 +94,7 @@ def spin_hot(
             deadline,
             {id(sub) for sub in newest_only},
             int(slack_s * 1e9),
+            intra,
         )
     except _rclpy.RCLError:
         # A signal shut the context down between the ok() check and an rcl call.
@@ -103,15 +112,20 @@ def _spin_hot(
     deadline,
     newest_only: set[int],
     slack_ns: int,
+    intra,
 ) -> None:
     context = executor.context
+    if intra is not None:
+        served = {id(sub) for sub in intra.served}
+        subscriptions = [sub for sub in subscriptions if id(sub) not in served]
     with context.handle:
         wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
-    if deadline is not None:
-        service_period_s = max(service_period_s, DEADLINE_SERVICE_PERIOD_S)
+    if deadline is not None or intra is not None:
+        service_period_s = max(service_period_s, LONG_SERVICE_PERIOD_S)
     wait_ns, turn_ns = int(wait_s * 1e9), int(service_period_s * 1e9)
     clock = time.monotonic_ns
     next_turn = clock() + turn_ns
+    next_poll = 0  # while the in-process queue is busy, DDS is polled this often
     due = None
     while True:
         if not context.ok():
@@ -125,13 +139,27 @@ def _spin_hot(
                 if now >= due:
                     deadline.on_deadline(now)
                     continue
-        wait_set.clear_entities()
-        for sub in subscriptions:
-            with sub.handle:
-                wait_set.add_subscription(sub.handle)
-        wait_set.wait(wait_ns if due is None else max(0, min(wait_ns, due - clock())))
-        took = False
-        for index, sub in enumerate(subscriptions):
+        busy = intra is not None and intra.deliver()
+        if busy and clock() < next_poll:
+            took = True
+            subscriptions_ready = ()
+        else:
+            if busy:
+                timeout = 0
+            else:
+                timeout = wait_ns if due is None else max(0, min(wait_ns, due - clock()))
+            if subscriptions:
+                wait_set.clear_entities()
+                for sub in subscriptions:
+                    with sub.handle:
+                        wait_set.add_subscription(sub.handle)
+                wait_set.wait(timeout)
+            elif timeout:
+                time.sleep(timeout / 1e9)
+            next_poll = clock() + POLL_NS
+            took = busy
+            subscriptions_ready = subscriptions
+        for index, sub in enumerate(subscriptions_ready):
             if not wait_set.is_ready('subscription', index):
                 continue
             newest = id(sub) in newest_only
