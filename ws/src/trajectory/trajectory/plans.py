@@ -125,10 +125,6 @@ class ReferencePlans:
         """``(q_des, qd_des, qdd_des)`` of tick ``k`` (read-only views; needs ``period_ns``)."""
         return self._entry(k * self.period_ns)[2].sample_tick(k)
 
-    def sample_tick_into(self, k: int, out: np.ndarray) -> np.ndarray:
-        """:meth:`sample_tick` copied into the rows of ``out`` (3, J)."""
-        return self._entry(k * self.period_ns)[2].sample_tick_into(k, out)
-
 
 class TickGaps:
     """The ticks a consumer of ``/clock`` has to answer when a tick arrives: that one, and

@@ -31,8 +31,8 @@ from pathlib import Path
 import time
 
 import numpy as np
-from trajectory.plans import ReferencePlans, canonical
-from trajectory.reference import ReferenceConfig, ReferenceGenerator
+from trajectory.plans import canonical
+from trajectory.reference import ReferenceConfig, ReferenceGenerator, ReferenceTable
 from twin_common.params_file import ParamsError, read_node_params
 from twin_common.stamps import seconds
 from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
@@ -240,9 +240,9 @@ def run_inprocess(
     tau, disturbance_row = tick_row[8], tick_row[9]
     q, qd, _, _, thetad = measured
     q_des, qd_des, qdd_des = desired
-    # The controller's view of the reference: the plan's knots, as /reference_trajectory.
-    table = ReferencePlans(period_ns)
-    table.add(0, canonical(reference))
+    # The controller's view of the reference: the plan's knots, as /reference_trajectory,
+    # sampled from the table of rows ReferencePlans keeps for it (the run's only plan).
+    table = ReferenceTable(canonical(reference), period_ns)
     measurements, sample, command = plant.measurements, table.sample_tick_into, controller.command
     disturbance_torque, adaptation = plant.disturbance_torque, controller.adaptation_outputs
     step = plant.step

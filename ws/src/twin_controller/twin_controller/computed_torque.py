@@ -458,6 +458,23 @@ class ComputedTorqueController:
                 1.0 if config.adapts else 0.0,
             ]
         )
+        # What the compiled command passes every tick, made once: Pinocchio's three calls
+        # (they write M, C, g into the data), then the law kernel's arguments after the inputs.
+        self._pinocchio = (
+            pin.crba,
+            pin.computeCoriolisMatrix,
+            pin.computeGeneralizedGravity,
+            self.model,
+            self.data,
+        )
+        self._law_state = (
+            *self._mcg,
+            self._gains,
+            self._scalars,
+            self._vectors,
+            self._masks,
+            self._regression,
+        )
         self._blocked = np.zeros(n, dtype=bool)
         self._work = (np.zeros(n), np.zeros((n, N_REGRESSORS)))
         self._t_last: float | None = None
@@ -570,26 +587,11 @@ class ComputedTorqueController:
             or (self._t_last is not None and not t > self._t_last)
         ):
             self._check(t, dict(zip(_INPUT_NAMES, inputs, strict=True)))
-        pin, model, data = self._pin, self.model, self.data
-        pin.crba(model, data, q)
-        pin.computeCoriolisMatrix(model, data, q, qd)
-        pin.computeGeneralizedGravity(model, data, q)
-        M, C, g = self._mcg
-        bad = law_kernel.law(
-            q,
-            qd,
-            q_des,
-            qd_des,
-            qdd_des,
-            M,
-            C,
-            g,
-            self._gains,
-            self._scalars,
-            self._vectors,
-            self._masks,
-            self._regression,
-        )
+        crba, coriolis, gravity, model, data = self._pinocchio
+        crba(model, data, q)
+        coriolis(model, data, q, qd)
+        gravity(model, data, q)
+        bad = law_kernel.law(q, qd, q_des, qd_des, qdd_des, *self._law_state)
         if bad >= 0:
             self._check(t, dict(zip(_INPUT_NAMES, inputs, strict=True)))
         self._t_last = float(t)

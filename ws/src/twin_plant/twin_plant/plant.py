@@ -488,6 +488,7 @@ class FlexibleJointPlant:
         h = config.substep_s
         self._max_position = config.max_position_rad
         self._max_velocity = config.max_velocity_rad_s
+        self._bounds = (self._max_position, self._max_velocity)
         self._coulomb = np.array(config.friction_coulomb_nm, dtype=float)
         self._has_coulomb = bool(np.any(self._coulomb > 0))
         self._inv_velocity_scale = 1.0 / config.coulomb_velocity_scale_rad_s
@@ -718,7 +719,7 @@ class FlexibleJointPlant:
     ) -> np.ndarray:
         """``tau_ext`` [N m] held over the control period starting at ``t_s`` (default now),
         in ``out`` if given."""
-        t_ns = self.time_ns if t_s is None else seconds_to_ns(t_s)
+        t_ns = self._tick * self._period_ns if t_s is None else seconds_to_ns(t_s)
         return self._schedule.torque_at_ns(t_ns, out)
 
     # -- integration ------------------------------------------------------------------
@@ -934,8 +935,9 @@ class FlexibleJointPlant:
         self._rw_work = np.zeros((5, self._WIDTH))  # rows s1, s2, z, k1, k2
         y, (s1, s2, z, _, _) = self._Y[0], self._rw_work
         Q, QD, TAU = self._Q, self._QD, self._TAU
-        # Views made once: the hot loop passes them to pin.aba without slicing.
-        self._rw_views = (y[Q], y[QD], z[Q], z[QD], s1[TAU], s2[TAU])
+        # What the hot loop reads, made once (views: pin.aba takes them without slicing).
+        self._rw_hot = (self.model, self.data, h, self._gamma_h, y, self._rw_work, self._lu)
+        self._rw_views = (self._pivots, y[Q], y[QD], z[Q], z[QD], s1[TAU], s2[TAU])
         self._rw_slope = (y, s1)  # the period's first slope s1 = A y
 
     def _integrate_rosenbrock(self, A: np.ndarray, sloped: bool) -> bool:
@@ -946,19 +948,17 @@ class FlexibleJointPlant:
         ``M_k^-1`` comes from the first ABA's own factorisation
         (``computeMinverse(model, data)`` after ``aba(..., WORLD)``: the same matrix as
         ``computeMinverse(q_k)`` without a second pass over the tree)."""
-        model, data, h, aba, world = self.model, self.data, self._h, pin.aba, _WORLD
-        y, work, lu, pivots = self._Y[0], self._rw_work, self._lu, self._pivots
-        yq, yv, zq, zv, t1, t2 = self._rw_views
-        stage1, stage2 = rosenbrock.stage1, rosenbrock.stage2
-        bounds = self._max_position, self._max_velocity
+        model, data, h, gamma_h, y, work, lu = self._rw_hot
+        pivots, yq, yv, zq, zv, t1, t2 = self._rw_views
+        aba, world, stage2, bounds = pin.aba, _WORLD, rosenbrock.stage2, self._bounds
         if not sloped:
             rosenbrock.slope(A, y, work[0])
         qdd = aba(model, data, yq, yv, t1, world)
         minv = pin.computeMinverse(model, data)
-        rosenbrock.begin(lu, pivots, work, qdd, h, y, A, minv, self._gamma_h)
+        rosenbrock.begin(lu, pivots, work, qdd, h, y, A, minv, gamma_h)
         within = stage2(lu, pivots, work, aba(model, data, zq, zv, t2, world), h, y, A, *bounds)
         for _ in range(self._substeps - 1):
-            stage1(lu, pivots, work, aba(model, data, yq, yv, t1, world), h, y, A)
+            rosenbrock.stage1(lu, pivots, work, aba(model, data, yq, yv, t1, world), h, y, A)
             within = stage2(
                 lu, pivots, work, aba(model, data, zq, zv, t2, world), h, y, A, *bounds
             )
