@@ -128,6 +128,28 @@ def test_plant_glue_kernels_equal_numpy(side):
     np.testing.assert_array_equal(rows, [q, qd, torque, theta, thd])
 
 
+@pytest.mark.parametrize(
+    ('integrator', 'substeps'),
+    [('rosenbrock_w', 1), ('rosenbrock_w', 3), ('rk4', 32), ('exponential_rk4', 2)],
+)
+def test_step_writes_the_next_ticks_measurements(integrator, substeps):
+    """``step(tau, measured)`` / ``step_safe(measured)`` write what :meth:`measurements`
+    gives for the new state, bit for bit (the ROS2 path from its last kernel)."""
+    flat = read_node_params([PAPER_PARAMS, PLANT_YAML], 'plant_node')
+    flat.update(
+        {'plant.integrator': integrator, 'plant.substeps': substeps, 'plant.initial_q_rad': POSE}
+    )
+    plant = FlexibleJointPlant(PlantConfig.from_params(flat, 'test'))
+    plant.reset(theta=plant.theta + 0.02, thetad=np.full(6, 0.3))
+    measured, expected = np.full((5, 6), np.nan), np.zeros((5, 6))
+    for k in range(6):
+        if k % 3 == 2:
+            plant.step_safe(measured)
+        else:
+            plant.step(plant.equilibrium_torque + 0.01 * k, measured)
+        np.testing.assert_array_equal(measured, plant.measurements(expected))
+
+
 def test_rosenbrock_structure_check():
     """The block elimination of the ROS2 kernels needs diagonal coupling blocks: the plant's
     matrices have them, a coupled spring does not pass."""

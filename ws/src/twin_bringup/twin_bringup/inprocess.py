@@ -231,8 +231,9 @@ def run_inprocess(
         )
     # One record row per tick, (13, J): the fields of InprocessResult in order. The cores
     # write a tick into `tick_row` through views made once (rows 0-4 the plant's
-    # measurements, 5-7 the reference, 10-12 the controller's adaptation outputs), and one
-    # copy moves it to the record; the fields are copied out after the loop.
+    # measurements, written by the step before, 5-7 the reference, 10-12 the controller's
+    # adaptation outputs), and one copy moves it to the record; the fields are copied out
+    # after the loop.
     record = np.zeros((n, len(_ROWS), len(plant.joint_names)))
     t = np.zeros(n)
     tick_row = np.zeros(record.shape[1:])
@@ -243,9 +244,10 @@ def run_inprocess(
     # The controller's view of the reference: the plan's knots, as /reference_trajectory,
     # sampled from the table of rows ReferencePlans keeps for it (the run's only plan).
     table = ReferenceTable(canonical(reference), period_ns)
-    measurements, sample, command = plant.measurements, table.sample_tick_into, controller.command
+    sample, command = table.sample_tick_into, controller.command
     disturbance_torque, adaptation = plant.disturbance_torque, controller.adaptation_outputs
     step = plant.step
+    plant.measurements(measured)  # tick 0's; each step writes the next tick's
     # The plant node's tick protocol, driven by function calls instead of messages.
     protocol = TickProtocol(period_ns, n, 'lockstep', period_ns)
     protocol.start()
@@ -254,7 +256,6 @@ def run_inprocess(
         k = protocol.tick_published()  # state of t_k "published"
         t_ns = plant.time_ns
         t[k] = t_k = seconds(t_ns)
-        measurements(measured)
         sample(k, desired)
         command(t_k, q, qd, q_des, qd_des, qdd_des, out=tau, thetad=thetad)
         disturbance_torque(out=disturbance_row)
@@ -264,7 +265,7 @@ def run_inprocess(
         if problem is not None:  # pragma: no cover - the loop above stamps every command t_k
             raise RuntimeError(f'in-process tick {k}: {problem}')
         protocol.accept()
-        step(tau)
+        step(tau, measured)  # the next tick's measurements into `measured`
         protocol.run_complete()
     loop_wall, loop_cpu = time.perf_counter() - start, time.process_time() - start_cpu
     arrays = {name: np.ascontiguousarray(record[:, i]) for i, name in enumerate(_ROWS)}

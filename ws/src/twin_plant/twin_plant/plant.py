@@ -723,13 +723,16 @@ class FlexibleJointPlant:
         return self._schedule.torque_at_ns(t_ns, out)
 
     # -- integration ------------------------------------------------------------------
-    def step(self, tau_motor: np.ndarray) -> None:
+    def step(self, tau_motor: np.ndarray, measured: np.ndarray | None = None) -> None:
         """Integrate ``[t_k, t_k + Ts]`` with ``tau_m`` held (zero-order hold).
 
         Parameters
         ----------
         tau_motor : (6,) array
             Motor torque ``tau_m`` [N m], joint order.
+        measured : (5, 6) array, optional
+            Receives :meth:`measurements` of the state at ``t_k + Ts`` (what the next tick
+            publishes), written by the period's last kernel call.
 
         Raises
         ------
@@ -752,10 +755,11 @@ class FlexibleJointPlant:
         if not held:
             raise CommandError(f'tau_motor: expected finite values, found {tau}')
         self._safe = False
-        self._advance(A, self._slope_in_hold)
+        self._advance(A, self._slope_in_hold, measured)
 
-    def step_safe(self) -> None:
-        """Integrate one period in the configured safe mode (``brake`` or ``hold``)."""
+    def step_safe(self, measured: np.ndarray | None = None) -> None:
+        """Integrate one period in the configured safe mode (``brake`` or ``hold``);
+        ``measured`` as in :meth:`step`."""
         if self.config.safe_mode == 'hold':
             A = self._A_hold
             self._Y[0, self._THD] = 0.0
@@ -771,21 +775,24 @@ class FlexibleJointPlant:
             A[self._TAU, self._ONE] = external
         self._tau_motor.fill(0.0)
         self._safe = True
-        self._advance(A)
+        self._advance(A, False, measured)
 
-    def _advance(self, A: np.ndarray, sloped: bool = False) -> None:
+    def _advance(self, A: np.ndarray, sloped: bool, measured: np.ndarray | None) -> None:
         # sloped: the ROS2 period's first slope is in its work row 0 already (step).
         if self._has_tip_force:  # J_tool(q_k)^T F, held over the period like tau_ext
             A[self._TAU, self._ONE] += self.tip_force_torque(self._Y[0, self._Q])
         within = False  # the rosenbrock kernels check the bounds themselves
         if self._rosenbrock:
-            within = self._integrate_rosenbrock(A, sloped)
+            within = self._integrate_rosenbrock(A, sloped, measured)
+            measured = None  # written by the last ROS2 kernel
         elif self._exponential:
             self._integrate_exponential(A)
         elif self._has_coulomb:
             self._integrate_coulomb(A)
         else:
             self._integrate(A)
+        if measured is not None:
+            self.measurements(measured)
         self._tick += 1
         if not within:
             self._check(self._tick)
@@ -940,10 +947,13 @@ class FlexibleJointPlant:
         self._rw_views = (self._pivots, y[Q], y[QD], z[Q], z[QD], s1[TAU], s2[TAU])
         self._rw_slope = (y, s1)  # the period's first slope s1 = A y
 
-    def _integrate_rosenbrock(self, A: np.ndarray, sloped: bool) -> bool:
+    def _integrate_rosenbrock(
+        self, A: np.ndarray, sloped: bool, measured: np.ndarray | None
+    ) -> bool:
         """One period of ROS2 (:mod:`twin_plant.rosenbrock`): ``W`` factored once, then per
-        sub-step two ``pin.aba`` calls, each followed by one compiled kernel. Returns
-        whether the new state is within the divergence bounds (the fast check).
+        sub-step two ``pin.aba`` calls, each followed by one compiled kernel (the last one
+        also writes ``measured``, if given). Returns whether the new state is within the
+        divergence bounds (the fast check).
 
         ``M_k^-1`` comes from the first ABA's own factorisation
         (``computeMinverse(model, data)`` after ``aba(..., WORLD)``: the same matrix as
@@ -956,13 +966,15 @@ class FlexibleJointPlant:
         qdd = aba(model, data, yq, yv, t1, world)
         minv = pin.computeMinverse(model, data)
         rosenbrock.begin(lu, pivots, work, qdd, h, y, A, minv, gamma_h)
-        within = stage2(lu, pivots, work, aba(model, data, zq, zv, t2, world), h, y, A, *bounds)
         for _ in range(self._substeps - 1):
+            stage2(lu, pivots, work, aba(model, data, zq, zv, t2, world), h, y, A, *bounds)
             rosenbrock.stage1(lu, pivots, work, aba(model, data, yq, yv, t1, world), h, y, A)
-            within = stage2(
-                lu, pivots, work, aba(model, data, zq, zv, t2, world), h, y, A, *bounds
-            )
-        return within
+        qdd = aba(model, data, zq, zv, t2, world)
+        if measured is None:
+            return stage2(lu, pivots, work, qdd, h, y, A, *bounds)
+        return plant_kernels.stage2_measurements(
+            lu, pivots, work, qdd, h, y, A, *bounds, self._K, self._D, measured
+        )
 
     def _check(self, tick: int) -> None:
         n = self._n

@@ -15,7 +15,8 @@ the plant does around the integrator:
 * :func:`joint_torque` / :func:`measurements`: ``K (theta - q) + D (thd - qd)`` and the
   rows a tick publishes (``/joint_states`` position, velocity, effort; ``/motor_states``
   position, velocity); the plant's properties call the same kernels, so every consumer sees
-  the same bits.
+  the same bits; :func:`stage2_measurements` writes them after the last stage of a
+  Rosenbrock-W period in the same call.
 
 tests/test_kernels.py checks them against the numpy formulas.
 """
@@ -83,3 +84,14 @@ def measurements(y, K, D, out):  # pragma: no cover - compiled
         out[2, i] = _spring_torque(y, K, D, i, n)
         out[3, i] = y[n + i]
         out[4, i] = y[3 * n + i]
+
+
+@numba.njit(cache=True)
+def stage2_measurements(
+    factors, pivots, work, qdd, h, y, A, max_position, max_velocity, K, D, out
+):  # pragma: no cover - compiled
+    """:func:`twin_plant.rosenbrock.stage2`, then :func:`measurements` of the new state into
+    ``out``, in one call (the last kernel of a ROS2 period); returns stage2's bound check."""
+    within = rosenbrock.stage2(factors, pivots, work, qdd, h, y, A, max_position, max_velocity)
+    measurements(y, K, D, out)
+    return within
