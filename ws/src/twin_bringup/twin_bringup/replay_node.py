@@ -15,7 +15,6 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from twin_common.ros.node import run_node
-from twin_common.topics import QOS
 
 from twin_bringup.bag import open_bag
 from twin_bringup.recorder_node import message_class
@@ -47,13 +46,12 @@ class ReplayNode(Node):
         self._topic_publishers = {}
         for c in self._connections:
             # KEEP_ALL + reliable: a slow subscriber slows the replay down instead of losing
-            # samples (KEEP_LAST would overwrite unacknowledged ones). Durability as in the
-            # graph (twin_common.topics.QOS), so the graph's own subscriptions match.
+            # samples (KEEP_LAST would overwrite unacknowledged ones).
             qos = QoSProfile(
                 history=HistoryPolicy.KEEP_ALL,
                 reliability=ReliabilityPolicy.RELIABLE,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL
-                if c.topic == '/robot_description' or QOS.get(c.topic) in ('kept', 'latched')
+                if c.topic == '/robot_description'
                 else DurabilityPolicy.VOLATILE,
             )
             self._topic_publishers[c.topic] = self.create_publisher(

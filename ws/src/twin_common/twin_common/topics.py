@@ -27,22 +27,10 @@ RECORDER_STATUS_TOPIC = '/recorder/status'
 STAMPED_TOPICS = frozenset({*TICK_TOPICS, '/reference_trajectory'})
 
 # QoS kinds. tick: reliable, volatile, keep last TICK_QUEUE_DEPTH, deep enough that a
-# subscriber (the recorder) falling behind for seconds loses nothing. kept: the same but
-# transient local, for the ticks the plant and the reference publish: DDS matches a
-# subscription on its side and the publisher's separately, and a volatile subscription
-# whose side completes after the first ticks went out (discovery under load; the plant can
-# only check its own side) loses them; a transient-local one gets them from the publisher's
-# history (a volatile one, e.g. a controller of the user's, is still compatible). Commands
-# stay tick: the plant and the recorder take them from any controller, volatile ones too.
-# latched: reliable, transient local, depth 1 (late joiners get the last message).
+# subscriber (the recorder) falling behind for seconds loses nothing. latched: reliable,
+# transient local, depth 1 (late joiners get the last message).
 TICK_QUEUE_DEPTH = 10000
-KEPT_TICK_TOPICS = frozenset(
-    {'/clock', '/joint_states', '/motor_states', '/disturbance', '/reference'}
-)
-QOS = {
-    **{t: 'kept' if t in KEPT_TICK_TOPICS else 'tick' for t in TICK_TOPICS},
-    **dict.fromkeys(LATCHED_TOPICS, 'latched'),
-}
+QOS = {**dict.fromkeys(TICK_TOPICS, 'tick'), **dict.fromkeys(LATCHED_TOPICS, 'latched')}
 
 
 def ros_type_to_module(msgtype: str) -> tuple[str, str]:

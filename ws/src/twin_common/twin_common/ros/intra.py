@@ -8,11 +8,9 @@ the tick topics published as bytes (:mod:`twin_common.cdr`) and taken raw, the h
 is a queue of ``(callback, bytes)``.
 
 A topic is served here when a node of the process publishes it and another takes it in its
-``hot_subscriptions``, and it is a tick topic (:data:`twin_common.topics.TICK_TOPICS`,
-published only once the run started, so every subscription of the process is there before
-the first message) or volatile: a transient-local topic published at start-up, such as
-``/reference_trajectory``, keeps DDS, whose history serves a late joiner. For a served
-topic:
+``hot_subscriptions``, and its publishers and subscriptions in the process are all volatile
+(a transient-local topic such as ``/reference_trajectory`` keeps DDS: a late joiner needs
+its history). For a served topic:
 
 * each local publisher's ``publish`` queues the bytes for every local subscription's
   callback, in publish order (a typed subscription, e.g. rclpy's ``use_sim_time``
@@ -41,8 +39,6 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.subscription import Subscription
-
-from twin_common.topics import TICK_TOPICS
 
 ENV = 'TWIN_INTRA_PROCESS'
 
@@ -94,7 +90,7 @@ class IntraProcess:
             subs = subscriptions.get(topic, [])
             if not subs or not any(id(s) in hot_ids for s in subs):
                 continue
-            if topic not in TICK_TOPICS and not all(_volatile(e) for e in (*subs, *pubs)):
+            if not all(_volatile(e) for e in (*subs, *pubs)):
                 continue
             raw = tuple(s.callback for s in subs if s.raw)
             typed = tuple((s.msg_type, s.callback) for s in subs if not s.raw)

@@ -6,16 +6,13 @@ from twin_common.topics import QOS, TICK_QUEUE_DEPTH
 
 
 def qos_profile(kind: str) -> QoSProfile:
-    """``'tick'``, ``'kept'`` or ``'latched'`` (:data:`twin_common.topics.QOS`) as a
-    QoSProfile."""
-    if kind in ('tick', 'kept'):
+    """``'tick'`` or ``'latched'`` as a QoSProfile."""
+    if kind == 'tick':
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=TICK_QUEUE_DEPTH,
             reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE
-            if kind == 'tick'
-            else DurabilityPolicy.TRANSIENT_LOCAL,
+            durability=DurabilityPolicy.VOLATILE,
         )
     if kind == 'latched':
         return QoSProfile(
@@ -24,7 +21,7 @@ def qos_profile(kind: str) -> QoSProfile:
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
-    raise ValueError(f'QoS kind: expected tick, kept or latched, found {kind!r}')
+    raise ValueError(f'QoS kind: expected tick or latched, found {kind!r}')
 
 
 def topic_qos(topic: str) -> QoSProfile:
