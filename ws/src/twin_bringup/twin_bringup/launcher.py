@@ -219,11 +219,14 @@ class GraphLauncher:
         A params file rather than ``-p``: ``-p name:=value`` is a wildcard override and
         loses against the node-specific sections of the package defaults.
         """
-        # The built-in nodes never read the ROS clock (the tick stamps are their time, and
-        # the recorder stamps an unstamped message with the last /clock it recorded); a
-        # controller of the user's runs on sim time. use_sim_time costs a typed /clock
-        # subscription per node, 1 kHz.
-        controller = {'use_sim_time': True} if self.options.controller_node else {}
+        # Sim time for the nodes in processes of their own, as a ROS graph on sim time runs
+        # (a controller of the user's reads it). The built-in nodes never read the ROS clock
+        # (tick stamps are their time; the recorder logs an unstamped message at the last
+        # /clock it recorded), so composed in one process they run without it: each
+        # use_sim_time node has a typed /clock subscription, which the in-process path
+        # would feed at ~20 us a tick (twin_common.ros.intra).
+        sim = {} if self.composed else {'use_sim_time': True}
+        controller = dict(sim)
         if self.options.controller_mode:
             controller['controller.mode'] = self.options.controller_mode
         path = self.log_dir / 'launch_overrides.yaml'
@@ -232,8 +235,8 @@ class GraphLauncher:
             path,
             {
                 'controller_node': controller,
-                'reference_node': {},
-                'recorder_node': {},
+                'reference_node': sim,
+                'recorder_node': sim,
                 'description_node': {},
             },
             header='Written by twin launch: its settings for this run.',

@@ -14,11 +14,12 @@ its history). For a served topic:
 
 * each local publisher's ``publish`` queues the bytes for every local subscription's
   callback, in publish order (a typed subscription, e.g. rclpy's ``use_sim_time``
-  ``/clock``, gets the deserialised message: the graph's own nodes take raw and the launcher
-  sets ``use_sim_time`` only for a controller of the user's), and publishes to DDS as well
-  only while a subscription outside the process is matched (``get_subscription_count`` above
-  the local ones: the launcher's first ticks, ``twin view``, a tool of the user's), so
-  outside subscribers see the same stream as in separate processes;
+  ``/clock``, gets the deserialised message: the graph's own nodes take raw, and the
+  launcher sets ``use_sim_time`` only for nodes in processes of their own), and publishes
+  to DDS as well only while a subscription outside the process is matched
+  (``get_subscription_count`` above the local ones: the launcher's first ticks, ``twin
+  view``, a tool of the user's), so outside subscribers see the same stream as in separate
+  processes;
 * the local subscriptions stay in the ROS graph (the launcher and the plant see the same
   endpoints as before); what DDS hands them (the copies sent for an outside subscriber, or
   an outside publisher's messages on a topic this process publishes: another graph's, which
