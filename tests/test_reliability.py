@@ -60,7 +60,9 @@ def _external_ipv4() -> str | None:
 
 def _start(env, bag: Path, duration: float = 30.0) -> subprocess.Popen:
     return subprocess.Popen(
-        [str(TWIN), 'launch', '--duration', str(duration), '--record', str(bag)],
+        # one process per node: these tests signal and count the node processes
+        [str(TWIN), 'launch', '--duration', str(duration), '--record', str(bag)]
+        + ['--processes', 'separate'],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

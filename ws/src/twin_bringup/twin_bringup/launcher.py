@@ -1,10 +1,11 @@
 """``twin launch``: the lockstep node graph, optionally recorded.
 
 Two layouts with the same nodes, names, topics, parameters and bags (bit for bit, tested):
-``--processes one`` (the faster, opt-in until the reliability checks that count node
-processes know the composed layout): plant, reference, controller and recorder composed in
-one process (:mod:`twin_bringup.composed`), the description node on its own;
-``--processes separate`` (default): one OS process per node (always in real time).
+``--processes one`` (the default in lockstep): plant, reference, controller and recorder
+composed in one process (:mod:`twin_bringup.composed`; messages between them take the
+in-process path, :mod:`twin_common.ros.intra`), the description node on its own;
+``--processes separate`` (the default in real time): one OS process per node. A
+controller of the user's (``--controller-node``) always runs in a process of its own.
 
 Order of start-up (separate processes), so the first tick is never lost: reference,
 controller and recorder first; once the launcher sees their subscriptions and publishers on
@@ -92,10 +93,10 @@ class LaunchOptions:
     record: Path | None = None
     storage: str = 'mcap'
     realtime: bool = False
-    # 'separate' also in real time: the graph's serial work per tick (~0.8 ms of message
-    # traffic in one thread) leaves no margin in a 1 ms period on one core; separate
-    # processes spread it over the cores (docs/performance.md, real time).
-    processes: str = 'separate'
+    # None: the faster layout of the mode (docs/performance.md): 'one' in lockstep (the
+    # in-process path, twin_common.ros.intra), 'separate' in real time (where composed
+    # runs had more late periods, measured on this machine).
+    processes: str | None = None
     log_dir: Path | None = None
     quiet: bool = False
     extra_args: dict[str, object] = field(default_factory=dict)
@@ -123,6 +124,9 @@ class LaunchResult:
     @property
     def rtf(self) -> float:
         return self.sim_s / self.wall_s if self.wall_s > 0 else math.nan
+
+
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'  # rmw's name of an endpoint whose node is not known yet
 
 
 def _endpoint_nodes(endpoints) -> set[str]:
@@ -192,7 +196,14 @@ class GraphLauncher:
     def composed(self) -> bool:
         """Whether the nodes run composed in one process: the layout ``one`` with the
         shipped controller (a user's controller executable keeps its own process)."""
-        return self.options.processes == 'one' and self._controller_exe is None
+        return self.processes == 'one' and self._controller_exe is None
+
+    @property
+    def processes(self) -> str:
+        """The layout: ``options.processes``, or the default of the mode."""
+        if self.options.processes is not None:
+            return self.options.processes
+        return 'separate' if self.options.realtime else 'one'
 
     # -- processes -------------------------------------------------------------------
     def _node(
@@ -588,7 +599,7 @@ class GraphLauncher:
             start(proc)
         composed = self.composed
         if composed:
-            self._refuse_second_clock(node)
+            self._refuse_second_clock(node, executor)
             start(self._composed_node(node))
         recorder = {'recorder_node'} if recording else set()
         self._wait_for(
@@ -608,8 +619,12 @@ class GraphLauncher:
                 and (not recording or node.count_publishers(RECORDER_STATUS_TOPIC) >= 1)
             ),
         )
-        if not composed:
-            self._refuse_second_clock(node)
+        if composed:
+            # again, now that discovery has had the composed process's start-up to find a
+            # clock of another graph (the first check can come before it)
+            self._refuse_second_clock(node, executor, own=1)
+        else:
+            self._refuse_second_clock(node, executor)
             start(self._plant_node(node))
         if self.plan.disturbance is not None:
             d = self.plan.disturbance
@@ -731,14 +746,24 @@ class GraphLauncher:
             node.create_subscription(JointState, '/effort_command', on_command, qos),
         ]
 
-    def _refuse_second_clock(self, node) -> None:
+    def _refuse_second_clock(self, node, executor, own: int = 0) -> None:
+        """Fail when ``/clock`` has publishers besides this launch's ``own`` (0 before its
+        plant runs, 1 once the composed process is up), naming their nodes."""
         clocks = node.get_publishers_info_by_topic('/clock')
-        if clocks:
-            raise self._fail(
-                f'ROS domain {self.domain}: /clock is published already (by '
-                f'{", ".join(sorted(_endpoint_nodes(clocks)))}): another graph '
-                'or replay runs in this domain; not starting a second plant'
-            )
+        if len(clocks) <= own:
+            return
+        deadline = time.monotonic() + 2.0  # a node's name arrives after its endpoints
+        while UNKNOWN_NODE in _endpoint_nodes(clocks) and time.monotonic() < deadline:
+            self._spin(executor, 0.05)
+            clocks = node.get_publishers_info_by_topic('/clock')
+        names = sorted(e.node_name for e in clocks)
+        if own and 'plant_node' in names:
+            names.remove('plant_node')  # this launch's
+        raise self._fail(
+            f'ROS domain {self.domain}: /clock is published already (by '
+            f'{", ".join(sorted(set(names)))}): another graph '
+            'or replay runs in this domain; not starting a second plant'
+        )
 
     def _start_plant(self, node, executor) -> None:
         """Call ``/start``; repeat it while neither a reply nor ticks came back (a service

@@ -18,8 +18,8 @@ STORAGES = ('mcap', 'sqlite3')
 def add_parser(subparsers) -> None:
     launch = subparsers.add_parser(
         'launch',
-        help='run the lockstep node graph (plant, '
-        'reference, controller, recorder) as separate processes',
+        help='run the node graph (plant, reference, controller, recorder), lockstep or in '
+        'real time',
     )
     launch.add_argument(
         '--params',
@@ -59,11 +59,10 @@ def add_parser(subparsers) -> None:
     launch.add_argument(
         '--processes',
         choices=('one', 'separate'),
-        default='separate',
-        help='one: plant, reference, controller and recorder as separate '
-        'nodes composed in one process on one wait set (faster in lockstep); '
-        'separate: one OS process per node (the default; in real time it spreads the '
-        "graph's work over the cores)",
+        default=None,
+        help='one: plant, reference, controller and recorder as separate nodes composed in '
+        'one process, messages between them in-process (the default in lockstep: the '
+        'faster); separate: one OS process per node (the default in real time)',
     )
     launch.add_argument(
         '--param-file',
