@@ -188,11 +188,14 @@ def test_sighup_stops_the_graph_in_order(env, tmp_path):
     assert os.path.exists(bag / 'metadata.yaml')
 
 
+FULL_S = 4.0  # the run recorded to the end: longer than the killed one gets (0.6 s wall)
+
+
 def test_a_sigkilled_mcap_recording_is_recovered_up_to_the_kill(env, tmp_path):
     """Issue 17 item 6: the default (MCAP) bag of a SIGKILLed recorder is rebuilt from its
     closed chunks; its messages are those of the same run recorded to the end."""
     full = tmp_path / 'full'
-    run = _twin(env, 'launch', '--duration', '1.0', '--record', str(full))
+    run = _twin(env, 'launch', '--duration', str(FULL_S), '--record', str(full))
     assert run.returncode == 0, run.stderr[-3000:]
     killed = tmp_path / 'killed'
     launcher = _start(env, killed)
@@ -227,7 +230,7 @@ def test_a_sigkilled_mcap_recording_is_recovered_up_to_the_kill(env, tmp_path):
         theirs = [(ts, d) for t, _m, ts, d in want if t == topic]
         assert mine == theirs[: len(mine)], topic
     ticks = [ts for t, _m, ts, _d in got if t == '/joint_states']
-    assert 50 <= len(ticks) < 1000 and ticks == [k * 1_000_000 for k in range(len(ticks))]
+    assert 50 <= len(ticks) < FULL_S * 1000 and ticks == [k * 1_000_000 for k in range(len(ticks))]
 
 
 @pytest.mark.parametrize(

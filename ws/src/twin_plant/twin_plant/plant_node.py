@@ -230,12 +230,15 @@ class PlantNode(Node):
         return response
 
     # -- ticks ------------------------------------------------------------------------
-    def _publish_tick(self) -> None:
+    def _publish_tick(self, measured: bool = False) -> None:
+        """Publish the tick at ``plant.time_ns``; ``measured``: ``self._rows`` holds its
+        measurements already (written by the step)."""
         # The controller's inputs first (/joint_states, /motor_states): its answer is on the
         # critical path; /clock and /disturbance are for the reference node and the record.
         plant = self.plant
         t_ns = plant.time_ns
-        q, qd, joint_torque, theta, thetad = plant.measurements(self._rows).tolist()
+        rows = self._rows if measured else plant.measurements(self._rows)
+        q, qd, joint_torque, theta, thetad = rows.tolist()
         self._joint_pub.publish(self._state_cdr.encode(t_ns, q, qd, joint_torque))
         self._motor_pub.publish(
             self._state_cdr.encode(t_ns, theta, thetad, plant.tau_motor.tolist())
@@ -250,9 +253,9 @@ class PlantNode(Node):
         protocol = self.protocol
         try:
             if tau is None:
-                self.plant.step_safe()
+                self.plant.step_safe(self._rows)
             else:
-                self.plant.step(tau)
+                self.plant.step(tau, self._rows)
         except PlantDivergenceError as exc:
             self.get_logger().error(str(exc))
             protocol.diverged(Divergence(exc.time_s, exc.joint, exc.quantity, exc.value, str(exc)))
@@ -264,7 +267,7 @@ class PlantNode(Node):
             )
             self._stop(None)
             return
-        self._publish_tick()
+        self._publish_tick(measured=True)
 
     def _stop(self, code: int | None) -> None:
         """No further tick; ``code``: end the node with it (None: idle until SIGINT)."""
