@@ -9,7 +9,7 @@ Foxglove's 3D panel places the URDF's links (it does no forward kinematics itsel
 import struct
 
 import numpy as np
-from twin_common.cdr import decode_joint_state
+from twin_common.cdr import JointStateDecoder, decode_joint_state
 from twin_description.tf_tree import TfTree, Transform
 
 from twin_bringup.bag import TYPESTORE
@@ -80,6 +80,7 @@ class TfPublisher:
         self.tree = TfTree(urdf)
         self._frames = self.tree.movable_frames()
         self._packer = _tf_packer(self._frames)
+        self._decoder: JointStateDecoder | None = None
         self._names = [
             (len(p.encode()) + 1, p.encode() + b'\0', len(c.encode()) + 1, c.encode() + b'\0')
             for p, c in self._frames
@@ -100,6 +101,12 @@ class TfPublisher:
         return self._packer.pack(*values)
 
     def from_joint_state(self, cdr: bytes) -> tuple[int, bytes]:
-        """``(stamp_ns, TFMessage CDR)`` of the joint state ``cdr``."""
-        stamp_ns, names, position, _, _ = decode_joint_state(cdr)
+        """``(stamp_ns, TFMessage CDR)`` of the joint state ``cdr`` (parsed in the layout
+        of the first one: :class:`twin_common.cdr.JointStateDecoder`)."""
+        if self._decoder is None:
+            stamp_ns, names, position, velocity, effort = decode_joint_state(cdr)
+            sizes = (len(position), len(velocity), len(effort))
+            self._decoder = JointStateDecoder(names, sizes)
+        else:
+            stamp_ns, names, position, _, _ = self._decoder.decode(cdr)
         return stamp_ns, self.message(stamp_ns, self.tree.positions_from(names, position))
