@@ -290,3 +290,19 @@ def test_reference_table_is_bitwise_the_per_tick_sample():
         for got, want in zip(table.sample_tick(k), expected, strict=True):
             np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(table.sample_tick_into(k, rows), expected)
+
+
+def test_plans_sampled_by_stamp_are_bitwise_the_generators_wherever_the_stamp_falls():
+    """ReferencePlans.with_period / sample_stamp (the reference node once it knows the tick
+    period): table rows on ticks, the generator between them, bitwise sample_at."""
+    from trajectory.plans import ReferencePlans
+
+    flat = read_node_params([REFERENCE_YAML], 'reference_node')
+    generator = ReferenceGenerator(ReferenceConfig.from_params(flat, 'test'))
+    plans = ReferencePlans()
+    plans.add(0, generator)
+    tabled = plans.with_period(1_000_000)
+    assert plans.period_ns is None and tabled.period_ns == 1_000_000
+    for t_ns in (0, 1_000_000, 1_234_567, 750_000_000, 5_000_000_000):
+        for got, want in zip(tabled.sample_stamp(t_ns), plans.sample_at(t_ns), strict=True):
+            np.testing.assert_array_equal(got, want)

@@ -93,6 +93,22 @@ class ReferencePlans:
     def __len__(self) -> int:
         return len(self._plans)
 
+    def with_period(self, period_ns: int) -> 'ReferencePlans':
+        """The same plans, sampled per tick of ``period_ns`` from tables."""
+        out = ReferencePlans(period_ns)
+        for takeover_ns, generator, _ in self._plans:
+            out.add(takeover_ns, generator)
+        return out
+
+    def sample_stamp(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample_tick` when ``t_ns`` is a tick of ``period_ns``, else
+        :meth:`sample_at` (bitwise equal either way)."""
+        if self.period_ns is not None:
+            k, offset = divmod(int(t_ns), self.period_ns)
+            if offset == 0:
+                return self.sample_tick(k)
+        return self.sample_at(t_ns)
+
     def add(self, takeover_ns: int, generator: ReferenceGenerator) -> None:
         """A plan that takes over at ``takeover_ns`` (replacing any that take over later)."""
         table = None if self.period_ns is None else ReferenceTable(generator, self.period_ns)

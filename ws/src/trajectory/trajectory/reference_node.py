@@ -168,7 +168,10 @@ class ReferenceNode(Node):
         t_ns = decode_clock(data)
         for stamp in self._ticks.arrived(t_ns):
             self._now_ns = stamp
-            q_des, qd_des, qdd_des = self._plans.sample_at(stamp)
+            if self._plans.period_ns is None and self._ticks.period_ns is not None:
+                # the tick period known (second tick): sample rows of tables from now on
+                self._plans = self._plans.with_period(self._ticks.period_ns)
+            q_des, qd_des, qdd_des = self._plans.sample_stamp(stamp)
             # one point, time_from_start 0: the point is at the stamp
             point = (q_des.tolist(), qd_des.tolist(), qdd_des.tolist())
             self._publisher.publish(self._reference_cdr.encode(stamp, *point))

@@ -235,8 +235,7 @@ class ControllerNode(Node):
 
     # -- one tick -------------------------------------------------------------------------
     def _reference(self, stamp: int) -> tuple:
-        k, offset = divmod(stamp, self._period_ns)
-        return self._plans.sample_tick(k) if offset == 0 else self._plans.sample_at(stamp)
+        return self._plans.sample_stamp(stamp)
 
     def _try_tick(self, stamp: int) -> None:
         if (
