@@ -234,9 +234,6 @@ class ControllerNode(Node):
         return True
 
     # -- one tick -------------------------------------------------------------------------
-    def _reference(self, stamp: int) -> tuple:
-        return self._plans.sample_stamp(stamp)
-
     def _try_tick(self, stamp: int) -> None:
         if (
             stamp not in self._states
@@ -244,7 +241,7 @@ class ControllerNode(Node):
             or (self._motors is not None and stamp not in self._motors)
         ):
             return
-        state, reference = self._states.pop(stamp), self._reference(stamp)
+        state, reference = self._states.pop(stamp), self._plans.sample_stamp(stamp)
         motor = None if self._motors is None else self._motors.pop(stamp)
         t = stamp / 1e9
         adapting = None
