@@ -159,9 +159,11 @@ def test_ten_second_run_records_every_tick(env, tmp_path):
 
 def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags):
     bag = tmp_path / 'disturbed'
-    # The clients start first and wait for the plant's service, so the requests reach the
-    # plant before it runs (the plant serves /set_disturbance before /start): t = 1.0 s is
-    # then still ahead and the effect time is exactly the requested one.
+    # The clients start first and wait for the plant's service; the separate layout's
+    # start-up (four processes) gives them time to reach the plant before it runs, as the
+    # plant serves /set_disturbance before /start. Nothing orders a client against the
+    # graph, though: a request that arrives after t = 1.0 s takes effect at its arrival
+    # tick, which the answer reports (the exact future start is tested on the plant node).
     clients = [
         subprocess.Popen(
             [str(TWIN), 'disturb', *args, '--timeout', '120'],
@@ -176,7 +178,15 @@ def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags
         )
     ]
     launcher = start_launch(
-        env, bag, '--scenario', 'no_load', '--controller', 'regression', duration=RUN_S
+        env,
+        bag,
+        '--scenario',
+        'no_load',
+        '--controller',
+        'regression',
+        '--processes',
+        'separate',
+        duration=RUN_S,
     )
     try:
         (rej_out, rej_err), (acc_out, acc_err) = (c.communicate(timeout=180) for c in clients)
@@ -190,7 +200,7 @@ def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags
     assert rejected.returncode != 0 and 'joint' in rej_out + rej_err
     assert accepted.returncode == 0, acc_out + acc_err
     effect = float(re.search(r't=([\d.]+) s', acc_out).group(1))
-    assert effect == pytest.approx(1.0)
+    assert 1.0 <= effect < RUN_S - 0.2, acc_out
     disturbed = read_topics(bag, ['/joint_states', '/disturbance'])
     clean = read_topics(twin_bags[0], ['/joint_states'])['/joint_states']
     t = disturbed['/joint_states'].t
