@@ -637,9 +637,8 @@ class GraphLauncher:
             self._say(f'[twin launch] /set_disturbance: {reason}')
             if not accepted:
                 raise self._fail(f'the plant rejected the scenario disturbance: {reason}')
-        self._start_plant(node, executor)
+        start_wall = self._start_plant(node, executor)
         self._published_topics = {t for t in TICK_TOPICS if node.count_publishers(t) > 0}
-        start_wall = time.monotonic()
         last_progress, last_ticks, last_change = start_wall, -1, start_wall
         while True:
             self._check_alive()
@@ -681,8 +680,16 @@ class GraphLauncher:
                 )
             if ticks >= self.n_ticks and self._all_recorded():
                 break
-        wall = time.monotonic() - start_wall
-        return LaunchResult(0, ticks, ticks * self.period_s, wall, None)
+        return LaunchResult(0, ticks, ticks * self.period_s, self._run_wall_s(start_wall), None)
+
+    def _run_wall_s(self, start_wall: float) -> float:
+        """Wall time from the plant's start to the run's end: recording, the recorder's
+        last message (its status says when, on the same CLOCK_MONOTONIC; the status itself
+        comes up to one flush period later); else now."""
+        newest_ns = (self._recorder_status or {}).get('newest_monotonic_ns', 0)
+        if newest_ns and newest_ns / 1e9 > start_wall:
+            return newest_ns / 1e9 - start_wall
+        return time.monotonic() - start_wall
 
     def _stall_detail(self) -> str:
         """Which tick topic stopped first, from the recorder's counts (when recording)."""
@@ -765,9 +772,11 @@ class GraphLauncher:
             'or replay runs in this domain; not starting a second plant'
         )
 
-    def _start_plant(self, node, executor) -> None:
+    def _start_plant(self, node, executor) -> float:
         """Call ``/start``; repeat it while neither a reply nor ticks came back (a service
-        reply can be lost while DDS is still matching the client's response reader)."""
+        reply can be lost while DDS is still matching the client's response reader).
+        Returns the monotonic time of the call that started it (the run's start: its wall
+        time includes the request's way to the plant)."""
         start = node.create_client(Trigger, '/start')
         self._wait_for(executor, 'the plant (/start)', start.service_is_ready)
         if self.options.record is not None:
@@ -778,6 +787,7 @@ class GraphLauncher:
             )
         deadline = time.monotonic() + 60.0
         while True:
+            called = time.monotonic()
             future = start.call_async(Trigger.Request())
             retry = time.monotonic() + 5.0
             while not future.done() and self._ticks() == 0 and time.monotonic() < retry:
@@ -786,7 +796,7 @@ class GraphLauncher:
             if future.done() and not future.result().success:
                 raise self._fail(f'the plant refused to start: {future.result().message}')
             if future.done() or self._ticks() > 0:
-                return
+                return called
             if time.monotonic() > deadline:
                 raise self._fail('timed out after 60 s waiting for the plant to start')
 

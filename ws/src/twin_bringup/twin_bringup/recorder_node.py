@@ -10,8 +10,10 @@ transaction is committed, or the open MCAP chunk is closed (with its CRC) and fl
 bag whose recorder is SIGKILLed holds everything up to the last flush but no
 ``metadata.yaml``: ``twin info`` reads a sqlite3 file directly and says of an MCAP file
 "unclosed, N messages recoverable"; ``twin bag recover`` rewrites either as a closed bag.
-Counts of received and written messages, the publishers each subscription has matched, and
-this process's pid (so a launcher counts only its own recorder) are published on
+Counts of received and written messages, the publishers each subscription has matched, the
+``CLOCK_MONOTONIC`` time of the newest message written (``newest_monotonic_ns``: a launcher
+times a run to its last recorded message, not to the status that reported it), and this
+process's pid (so a launcher counts only its own recorder) are published on
 ``/recorder/status`` (std_msgs/String, JSON); the counts are reported at close. With
 ``--plant-record FILE`` (the launcher passes the plant's run record), the record as the plant
 wrote it at its exit goes into the bag's ``metadata.yaml`` as ``custom_data``
@@ -31,6 +33,7 @@ import os
 from pathlib import Path
 import struct
 import sys
+import time
 
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -97,6 +100,7 @@ class RecorderNode(Node):
         # Recording /clock: the time of an unstamped message is the last /clock recorded
         # (0 before the first), as a node on sim time would see it.
         self._sim_ns = 0 if '/clock' in topics else None
+        self._newest_ns = [0]  # CLOCK_MONOTONIC of the newest message written
         self._tf: TfPublisher | None = None
         self._tf_pending: list[bytes] | None = None
         if '/robot_description' in topics and '/joint_states' in topics:
@@ -134,11 +138,13 @@ class RecorderNode(Node):
         write = self._writer.write
         received, written = self._received, self._written
         stamped = topic in STAMPED_TOPICS
+        newest, clock = self._newest_ns, time.monotonic_ns
 
         def callback(data: bytes) -> None:
             received[topic] += 1
             write(connection, header_stamp_ns(data) if stamped else self._now_ns(), data)
             written[topic] += 1
+            newest[0] = clock()
 
         if topic == '/clock':
 
@@ -207,6 +213,7 @@ class RecorderNode(Node):
                         'received': self._received,
                         'written': self._written,
                         'matched': matched,
+                        'newest_monotonic_ns': self._newest_ns[0],
                     }
                 )
             )
