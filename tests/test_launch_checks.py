@@ -1,8 +1,11 @@
 """The launcher's verdicts and the domain registry, without DDS (docs/RELIABILITY.md)."""
 
+import os
+
 import pytest
 from twin_bringup.domains import DomainError, graph_domain, hold_domain, pinned_domain
 from twin_bringup.launcher import degraded_message
+from twin_common.realtime import cpu_steal_s
 
 
 def test_a_realtime_run_mostly_in_the_safe_mode_is_degraded():
@@ -19,6 +22,26 @@ def test_a_realtime_run_mostly_in_the_safe_mode_is_degraded():
     assert '150 late periods' in degraded_message(late, 2000)
     assert degraded_message(dict(record, safe_periods=20), 2000) == ''  # 1 %: within bound
     assert degraded_message(dict(record, safe_periods=10, late_periods=11), 2000) != ''
+
+
+def test_a_degraded_realtime_run_names_its_causes_and_the_hosts_steal():
+    record = {'mode': 'realtime', 'ticks': 5000, 'safe_periods': 0, 'late_periods': 81}
+    record['max_lateness_s'] = 0.0317
+    message = degraded_message(record, 5000, steal_s=0.46)
+    assert 'up to 31.7 ms after their deadline' in message
+    assert 'hypervisor took 0.46 s of CPU' in message
+    assert 'controller' not in message  # no safe period: the controller kept up
+    assert 'hypervisor' not in degraded_message(record, 5000, steal_s=0.0)
+    assert 'controller did not keep up' in degraded_message(dict(record, safe_periods=60), 5000)
+
+
+def test_cpu_steal_is_read_from_the_cpu_line_of_proc_stat(tmp_path):
+    stat = tmp_path / 'stat'
+    stat.write_text('cpu  2636402 712 380591 1569197 20904 0 13860 65109 0 0\ncpu0 1 2 3\n')
+    assert cpu_steal_s(stat) == pytest.approx(65109 / os.sysconf('SC_CLK_TCK'))
+    stat.write_text('intr 1 2 3\n')
+    assert cpu_steal_s(stat) is None
+    assert cpu_steal_s(tmp_path / 'missing') is None
 
 
 def test_a_lockstep_run_with_rejected_commands_is_degraded():

@@ -19,8 +19,9 @@ table that ``twin bench`` prints and writes as JSON:
   recording, ``--processes separate`` (one OS process per node); each the median of
   ``graph_repeats`` launches with the spread and the load average;
 * ``realtime_late_fraction``, ``realtime_safe_fraction``, ``realtime_stale_fraction``:
-  ``twin launch --realtime`` at 1 kHz (composed, SCHED_FIFO when permitted;
-  :func:`bench_realtime`), from the plant's run record: periods that started more than
+  ``twin launch --realtime`` at 1 kHz (one process per node, SCHED_FIFO when permitted;
+  :func:`bench_realtime`, the median of ``graph_repeats`` runs with the host's CPU steal
+  during each), from the plant's run record: periods that started more than
   ``plant.late_tolerance_s`` after their wall-clock deadline, that ran in the safe mode,
   and whose command was older than the period start (more than one period old when
   applied), each over the periods of the run;
@@ -305,36 +306,50 @@ def bench_graph(
     }
 
 
-def bench_realtime(seconds: float = 5.0, param_files=None) -> dict:
-    """``twin launch --realtime`` for ``seconds`` (the default layout: composed, SCHED_FIFO
-    when permitted): the plant's run record as fractions of its periods. A degraded run
-    (exit 4) is a measurement too; any other failure raises."""
+def bench_realtime(seconds: float = 5.0, param_files=None, repeats: int = 1) -> dict:
+    """``twin launch --realtime`` for ``seconds``, ``repeats`` launches (the real-time
+    default layout: one process per node, SCHED_FIFO when permitted): the plant's run
+    record as fractions of its periods, the median run's, with every run's late fraction
+    and the CPU time the hypervisor took during each (``steal_s``, /proc/stat: while a vCPU
+    is stolen no guest thread runs, whatever its priority). A degraded run (exit 4) is a
+    measurement too; any other failure raises."""
     from twin_bringup.launcher import EXIT_DEGRADED, GraphLauncher, LaunchOptions
     from twin_bringup.scenarios import param_files as scenario_files
 
     files = param_files or scenario_files(None, 'no_load')
-    with tempfile.TemporaryDirectory(prefix='twin-bench-rt-') as tmp:
-        result = GraphLauncher(
-            LaunchOptions(
-                list(files), duration_s=seconds, realtime=True, log_dir=Path(tmp), quiet=True
+    runs = []
+    for _ in range(max(1, repeats)):
+        with tempfile.TemporaryDirectory(prefix='twin-bench-rt-') as tmp:
+            result = GraphLauncher(
+                LaunchOptions(
+                    list(files), duration_s=seconds, realtime=True, log_dir=Path(tmp), quiet=True
+                )
+            ).run()
+        record = result.plant or {}
+        if result.exit_code not in (0, EXIT_DEGRADED) or not record.get('ticks'):
+            raise RuntimeError(
+                f'twin bench: the real-time graph failed (code {result.exit_code}): '
+                f'{result.message[-2000:]}'
             )
-        ).run()
-    record = result.plant or {}
-    if result.exit_code not in (0, EXIT_DEGRADED) or not record.get('ticks'):
-        raise RuntimeError(
-            f'twin bench: the real-time graph failed (code {result.exit_code}): '
-            f'{result.message[-2000:]}'
+        ticks = int(record['ticks'])
+        runs.append(
+            {
+                'late_fraction': record['late_periods'] / ticks,
+                'safe_fraction': record['safe_periods'] / ticks,
+                'stale_fraction': record['stale_periods'] / ticks,
+                'max_lateness_ms': record['max_lateness_s'] * 1e3,
+                'scheduling': record['scheduling'],
+                'ticks': ticks,
+                'exit_code': result.exit_code,
+                'rtf': result.rtf,
+                'steal_s': result.steal_s,
+            }
         )
-    ticks = int(record['ticks'])
+    median = sorted(runs, key=lambda r: r['late_fraction'] + r['safe_fraction'])[len(runs) // 2]
     return {
-        'late_fraction': record['late_periods'] / ticks,
-        'safe_fraction': record['safe_periods'] / ticks,
-        'stale_fraction': record['stale_periods'] / ticks,
-        'max_lateness_ms': record['max_lateness_s'] * 1e3,
-        'scheduling': record['scheduling'],
-        'ticks': ticks,
-        'exit_code': result.exit_code,
-        'rtf': result.rtf,
+        **median,
+        'late_fractions': [r['late_fraction'] for r in runs],
+        'steal_s_per_run': [r['steal_s'] for r in runs],
     }
 
 
@@ -598,7 +613,7 @@ def run_bench(
             p['graph_s'], record=True, processes='separate', repeats=graph_repeats
         ),
     )
-    realtime = attempt('realtime', lambda: bench_realtime(p['realtime_s']))
+    realtime = attempt('realtime', lambda: bench_realtime(p['realtime_s'], repeats=graph_repeats))
     roundtrip = attempt(
         'rclpy_roundtrip', lambda: bench_roundtrip(p['roundtrips'], warmup=20 if quick else 100)
     )
@@ -814,9 +829,13 @@ def format_table(result: dict) -> str:
                 label,
                 num(result.get(key), '{:.4f}'),
                 notes.get('realtime')
-                or f'fraction of {rt_run["ticks"]} periods; largest lateness '
-                f'{rt_run["max_lateness_ms"]:.2f} ms, {rt_run["scheduling"]}, exit '
-                f'{rt_run["exit_code"]}',
+                or f'fraction of {rt_run["ticks"]} periods, median of '
+                f'{len(rt_run["late_fractions"])} runs (late: '
+                + ', '.join(f'{f:.4f}' for f in rt_run['late_fractions'])
+                + f'); largest lateness {rt_run["max_lateness_ms"]:.2f} ms, '
+                f'{rt_run["scheduling"]}, exit {rt_run["exit_code"]}; host steal '
+                + ', '.join('n/a' if x is None else f'{x:.2f}' for x in rt_run['steal_s_per_run'])
+                + ' s',
             )
         )
     rt = result['rclpy_roundtrip_us']

@@ -45,7 +45,13 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from twin_common.dds import dds_env
 from twin_common.params_file import read_node_params, write_params_file
-from twin_common.realtime import DEFAULT_PRIORITY, PRIORITY_ENV, fifo_permitted, fifo_while
+from twin_common.realtime import (
+    DEFAULT_PRIORITY,
+    PRIORITY_ENV,
+    cpu_steal_s,
+    fifo_permitted,
+    fifo_while,
+)
 from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
 
@@ -120,6 +126,7 @@ class LaunchResult:
     recorder: dict | None
     message: str = ''
     plant: dict | None = None  # the plant's run record (twin_plant.lockstep), if written
+    steal_s: float | None = None  # CPU time the hypervisor took during the run (/proc/stat)
 
     @property
     def rtf(self) -> float:
@@ -230,14 +237,13 @@ class GraphLauncher:
         A params file rather than ``-p``: ``-p name:=value`` is a wildcard override and
         loses against the node-specific sections of the package defaults.
         """
-        # Sim time for the nodes in processes of their own, as a ROS graph on sim time runs
-        # (a controller of the user's reads it). The built-in nodes never read the ROS clock
-        # (tick stamps are their time; the recorder logs an unstamped message at the last
-        # /clock it recorded), so composed in one process they run without it: each
-        # use_sim_time node has a typed /clock subscription, which the in-process path
-        # would feed at ~20 us a tick (twin_common.ros.intra).
-        sim = {} if self.composed else {'use_sim_time': True}
-        controller = dict(sim)
+        # Sim time for a controller of the user's (docs/CONTRACTS.md: it may read the ROS
+        # clock). The built-in nodes never read it (tick stamps are their time; the recorder
+        # logs an unstamped message at the last /clock it recorded), so they run without
+        # it, composed or not: each use_sim_time node has a typed /clock subscription that
+        # its executor takes and deserialises every tick (in a process of its own through
+        # DDS, ~50-100 us a tick each; twin_common.ros.intra).
+        controller = {'use_sim_time': True} if self._controller_exe is not None else {}
         if self.options.controller_mode:
             controller['controller.mode'] = self.options.controller_mode
         path = self.log_dir / 'launch_overrides.yaml'
@@ -246,8 +252,8 @@ class GraphLauncher:
             path,
             {
                 'controller_node': controller,
-                'reference_node': sim,
-                'recorder_node': sim,
+                'reference_node': {},
+                'recorder_node': {},
                 'description_node': {},
             },
             header='Written by twin launch: its settings for this run.',
@@ -500,7 +506,9 @@ class GraphLauncher:
                 f'{self.n_ticks} ticks (status {record.get("status")})'
             )
             return
-        degraded = degraded_message(record, self.n_ticks, self.options.max_degraded_fraction)
+        degraded = degraded_message(
+            record, self.n_ticks, self.options.max_degraded_fraction, result.steal_s
+        )
         if degraded:
             result.exit_code = EXIT_DEGRADED
             result.message = degraded
@@ -637,6 +645,7 @@ class GraphLauncher:
             self._say(f'[twin launch] /set_disturbance: {reason}')
             if not accepted:
                 raise self._fail(f'the plant rejected the scenario disturbance: {reason}')
+        steal_before = cpu_steal_s()
         start_wall = self._start_plant(node, executor)
         self._published_topics = {t for t in TICK_TOPICS if node.count_publishers(t) > 0}
         last_progress, last_ticks, last_change = start_wall, -1, start_wall
@@ -680,7 +689,10 @@ class GraphLauncher:
                 )
             if ticks >= self.n_ticks and self._all_recorded():
                 break
-        return LaunchResult(0, ticks, ticks * self.period_s, self._run_wall_s(start_wall), None)
+        wall = self._run_wall_s(start_wall)
+        steal_after = cpu_steal_s()
+        steal = None if steal_before is None or steal_after is None else steal_after - steal_before
+        return LaunchResult(0, ticks, ticks * self.period_s, wall, None, steal_s=steal)
 
     def _run_wall_s(self, start_wall: float) -> float:
         """Wall time from the plant's start to the run's end: recording, the recorder's
@@ -855,17 +867,38 @@ def exit_description(code: int | None) -> str:
     return f'exit code {code}'
 
 
-def degraded_message(record: dict, n_ticks: int, max_fraction: float = DEGRADED_FRACTION) -> str:
+def degraded_message(
+    record: dict,
+    n_ticks: int,
+    max_fraction: float = DEGRADED_FRACTION,
+    steal_s: float | None = None,
+) -> str:
     """Why a completed run did not control its plant ('' if it did), from the plant's run
-    record: real time, safe-mode plus late periods over ``max_fraction`` of the ticks;
-    lockstep, any rejected command (every tick's command is exactly the awaited one)."""
+    record: real time, safe-mode plus late periods over ``max_fraction`` of the ticks (safe:
+    the controller's commands were too old; late: the plant's own periods started late,
+    with the largest lateness, and ``steal_s``, the CPU time the hypervisor took during
+    the run, when there was any); lockstep, any rejected command (every tick's command is
+    exactly the awaited one)."""
     if record.get('mode') == 'realtime':
-        bad = int(record.get('safe_periods', 0)) + int(record.get('late_periods', 0))
-        if bad > max_fraction * n_ticks:
+        safe, late = int(record.get('safe_periods', 0)), int(record.get('late_periods', 0))
+        if safe + late > max_fraction * n_ticks:
+            causes = []
+            if safe:
+                causes.append('safe mode: the controller did not keep up')
+            if late:
+                causes.append(
+                    'late: the plant started periods up to '
+                    f'{record.get("max_lateness_s", 0) * 1e3:.1f} ms after their deadline'
+                    + (
+                        f', while the hypervisor took {steal_s:.2f} s of CPU from this '
+                        'machine (/proc/stat steal)'
+                        if steal_s
+                        else ''
+                    )
+                )
             return (
-                f'real-time run degraded: {record.get("safe_periods", 0)} safe-mode and '
-                f'{record.get("late_periods", 0)} late periods of {n_ticks} (more than '
-                f'{max_fraction:.0%}): the controller did not keep up'
+                f'real-time run degraded: {safe} safe-mode and {late} late periods of '
+                f'{n_ticks} (more than {max_fraction:.0%}); ' + '; '.join(causes)
             )
         return ''
     rejected = int(record.get('rejected_commands', 0))

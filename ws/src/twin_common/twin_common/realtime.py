@@ -73,6 +73,23 @@ def describe() -> str:
     return 'SCHED_OTHER'
 
 
+def cpu_steal_s(stat_path: str | os.PathLike = '/proc/stat') -> float | None:
+    """CPU time the hypervisor has taken from this (virtual) machine since boot [s], summed
+    over its CPUs: the ``steal`` column of the ``cpu`` line of ``/proc/stat`` (Linux), in
+    clock ticks of ``SC_CLK_TCK``. None where there is no such column.
+
+    While a vCPU is stolen nothing in the guest runs, SCHED_FIFO or not: the difference over
+    a real-time run says how much of its lateness the host caused."""
+    try:
+        with open(stat_path) as stat:
+            fields = stat.readline().split()
+    except OSError:
+        return None
+    if len(fields) < 9 or fields[0] != 'cpu':
+        return None
+    return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+
+
 def fifo_permitted() -> bool:
     """Whether this process may switch to SCHED_FIFO (checked by asking for priority 1 in a
     child, so the caller's own policy is not changed)."""

@@ -374,12 +374,16 @@ class PlantNode(Node):
 
 
 def warm_up(config: PlantConfig) -> None:
-    """Run one period of a scratch plant, so the compiled kernels are loaded before the
-    real-time clock starts (the first call costs ~0.1 s)."""
+    """Run periods of a scratch plant as the node runs them (measurements written by the
+    step: the node's call), so every compiled kernel is loaded before the real-time clock
+    starts (the first call of each costs ~0.03-0.1 s: a real-time run whose first period
+    loaded ``stage2_measurements`` started 27 ms late)."""
     scratch = FlexibleJointPlant(config)
+    rows = np.zeros((5, len(scratch.joint_names)))
     try:
+        scratch.step(scratch.equilibrium_torque, rows)
+        scratch.step_safe(rows)
         scratch.step(scratch.equilibrium_torque)
-        scratch.step_safe()
     except PlantDivergenceError:  # a tight test bound: the kernels are loaded all the same
         pass
 

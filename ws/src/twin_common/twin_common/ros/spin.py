@@ -11,18 +11,20 @@ it to the subscription's own callback, in arrival order per subscription, on thi
 thread (as the single-threaded executor would). The executor keeps everything else
 (timers, services, other subscriptions, the hot ones too): it gets a non-blocking turn
 whenever a wait of ``wait_s`` ends without a hot message and at least every
-``service_period_s``. So services and timers answer within about ``wait_s`` plus
-``service_period_s`` (10 ms each by default).
+``service_period_s``. So services and timers answer within about ``wait_s`` (10 ms) while
+the node idles and within ``service_period_s`` (50 ms) while ticks flow: a turn rebuilds
+rclpy's wait set of every service, timer and QoS event of the process's nodes, 0.5-1.1 ms
+of CPU each (about 9 % of a node process at 1 kHz when it came every 10 ms).
 
 Real time: a node with a wall-clock schedule (the plant) passes it as ``deadline``, an
 object with ``next_deadline_ns()`` (``time.monotonic_ns`` of the next period, None while not
 running) and ``on_deadline(now_ns)``. The wait then ends at the earlier of a hot message and
 the deadline, so the period starts on time although it shares the wait set with the command
 subscription (no rclpy timer, whose executor turn costs more than the period's compute);
-executor turns are taken only while the next deadline is more than ``slack_s`` away, and at
-most every :data:`LONG_SERVICE_PERIOD_S` (services and timers then answer within about 50
-ms; so too with ``intra``, the in-process queue of a composed process,
-:mod:`twin_common.ros.intra`). ``newest_only`` subscriptions deliver only the newest of the
+executor turns are taken only while the next deadline is more than ``slack_s`` away. With
+``intra`` (the in-process queue of a composed process, :mod:`twin_common.ros.intra`) the
+queue is delivered first, and the DDS subscriptions are polled every :data:`POLL_NS` while
+it stays busy. ``newest_only`` subscriptions deliver only the newest of the
 messages waiting (a real-time consumer answers the latest state, never a queue of old ones).
 """
 
@@ -35,12 +37,8 @@ from rclpy.subscription import Subscription
 from rclpy.task import Future
 
 WAIT_S = 0.01
-SERVICE_PERIOD_S = 0.01
+SERVICE_PERIOD_S = 0.05
 SLACK_S = 0.0005
-# With a deadline, or several nodes in the process, the executor's turn (a wait set of every
-# service, timer, parameter service and QoS event of the process's nodes: ~1 ms for the
-# composed graph) comes this often at most.
-LONG_SERVICE_PERIOD_S = 0.05
 # While the in-process queue keeps the loop busy, the DDS hot subscriptions are polled this
 # often [ns] (a plan on /reference_trajectory, an outside publisher).
 POLL_NS = 500_000
@@ -120,8 +118,6 @@ def _spin_hot(
         subscriptions = [sub for sub in subscriptions if id(sub) not in served]
     with context.handle:
         wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
-    if deadline is not None or intra is not None:
-        service_period_s = max(service_period_s, LONG_SERVICE_PERIOD_S)
     wait_ns, turn_ns = int(wait_s * 1e9), int(service_period_s * 1e9)
     clock = time.monotonic_ns
     next_turn = clock() + turn_ns
@@ -177,6 +173,8 @@ def _spin_hot(
             if last is not None:
                 sub.callback(last[0])
         now = clock()
+        if deadline is not None:  # a callback may have started the schedule
+            due = deadline.next_deadline_ns()
         if (not took or now >= next_turn) and (due is None or due - now > slack_ns):
             executor.spin_once(timeout_sec=0.0)
             next_turn = now + turn_ns
