@@ -197,6 +197,7 @@ class GraphLauncher:
         self._interrupted = 0
         self._ticks_seen = 0
         self._recorder_status: dict | None = None
+        self._previous_received: dict = {}  # the counts of the status before the newest
         self._published_topics: set[str] = set(TICK_TOPICS)
 
     @property
@@ -565,6 +566,8 @@ class GraphLauncher:
                     and recorder.process is not None
                     and status.get('pid') == recorder.process.pid
                 ):
+                    if self._recorder_status is not None:
+                        self._previous_received = self._recorder_status['received']
                     self._recorder_status = status
 
             node.create_subscription(String, RECORDER_STATUS_TOPIC, on_status, 10)
@@ -829,8 +832,13 @@ class GraphLauncher:
             return True
         received = self._recorder_status['received']
         # Real time: the controller answers the newest state only, so its topics may hold
-        # fewer messages than ticks (the plant counts those periods as stale).
+        # fewer messages than ticks (the plant counts those periods as stale): they are all
+        # in once two statuses in a row (a flush period apart) hold the same count. A
+        # loaded machine delivers the last commands after the last tick; stopping the
+        # controller then would leave commands the plant applied out of the bag.
         answers = REALTIME_ANSWER_TOPICS if self.options.realtime else ()
+        if any(received.get(t, 0) != self._previous_received.get(t, 0) for t in answers):
+            return False
         return all(
             received.get(t, self.n_ticks) >= self.n_ticks
             for t in TICK_TOPICS
