@@ -292,6 +292,45 @@ def test_lockstep_ticks_and_final_state(tmp_path, ros_env, ros):
     assert f'stopped at tick {n_ticks - 1}' in log and '4 commands rejected' in log
 
 
+def test_tick_0_is_repeated_until_its_command_arrives_and_the_repeat_answer_drops(
+    tmp_path, ros_env, ros
+):
+    """A subscription whose own side matched after tick 0 went out never gets it: the plant
+    publishes tick 0 again (identical) every second while no command of it has arrived. A
+    controller that answers the repeat with the same command (as the built-in one does)
+    is not rejected for it, and the run goes on from tick 1."""
+    from twin_plant.plant import FlexibleJointPlant, PlantConfig
+
+    node, executor = ros
+    n_ticks = 5
+    plant = Plant(tmp_path, ros_env, {'plant.end_time_s': n_ticks * 1e-3})
+    tau = list(FlexibleJointPlant(PlantConfig.from_files(plant.files)).equilibrium_torque)
+    publisher = node.create_publisher(JointState, '/effort_command', QOS)
+    states: list[JointState] = []
+
+    def on_state(msg):
+        states.append(msg)
+        if len(states) >= 2:  # tick 0 ignored once (lost), then every state answered
+            command = JointState(name=NAMES, effort=[float(e) for e in tau])
+            command.header.stamp = msg.header.stamp
+            publisher.publish(command)
+            if _stamp_ns(msg.header.stamp) == 0:
+                publisher.publish(command)  # a second answer to tick 0: a repeat, dropped
+
+    node.create_subscription(JointState, '/joint_states', on_state, QOS)
+    try:
+        _spin_until(executor, lambda: len(states) >= n_ticks + 1, 30.0, plant)
+        plant.wait_for_log(f'run complete: {n_ticks} ticks')
+    finally:
+        code, log = plant.stop()
+    assert code == 0, log
+    stamps = [_stamp_ns(m.header.stamp) for m in states]
+    assert stamps == [0, 0] + [k * 1_000_000 for k in range(1, n_ticks)], stamps
+    assert states[0].position == states[1].position and states[0].effort == states[1].effort
+    assert log.count('no command for tick 0 after 1 s: publishing it again') == 1, log
+    assert f'run complete: {n_ticks} ticks, 0 commands rejected' in log, log
+
+
 def test_realtime_stale_command_brakes_and_divergence_exits_3(tmp_path, ros_env, ros):
     """Real time with no controller: the start-up command goes stale after staleness_s, the
     plant brakes (logged once), states stay finite; with a tight velocity bound the falling

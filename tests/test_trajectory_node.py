@@ -63,8 +63,15 @@ def test_every_clock_tick_gets_exactly_its_reference(ros_env, tmp_path):
             )
             assert matched, f'no match; node stderr: {(tmp_path / "stderr").read_text()}'
             assert not received, 'published before the first tick'
+            # Tick 0 again every second until answered, as the plant does: this side's
+            # match says nothing of the node's side, which may match after tick 0 went out.
+            for _ in range(10):
+                clock.publish(_tick(0))
+                if spin_until(executor, lambda: len(received) == 1, 1.0):
+                    break
             for k in range(N_LOCKSTEP):
-                clock.publish(_tick(k))
+                if k:
+                    clock.publish(_tick(k))
                 assert spin_until(executor, lambda k=k: len(received) == k + 1, 10.0), (
                     f'tick {k}: {len(received)} references'
                 )

@@ -21,8 +21,10 @@ ways and both reported:
 
 A method qualifies when its error is within the budget on every held run; the default
 integrator is the cheapest qualifying method (cost = CPU time per control period of the
-plant alone, the median of the timed runs). The closed-loop runs last 3 s, so the
-disturbance scenario's 10 N m step (from t = 2 s) is inside them.
+plant alone in the free motion: the least of :data:`COST_ROUNDS` timings taken in turns
+over the methods, so a slow phase of a shared machine does not fall on one method: a
+single pass once ranked Rosenbrock-W at 1 sub-step above 2 sub-steps). The closed-loop
+runs last 3 s, so the disturbance scenario's 10 N m step (from t = 2 s) is inside them.
 A run whose reference loses the arm (tracking error above :data:`LOST_ARM_RAD`) is chaotic:
 any two integrators part there, so it is listed but not held to the budget.
 
@@ -54,6 +56,7 @@ METHODS = (
 BUDGET_FRACTION = 0.01
 BUDGET_ABS_RAD = 1e-6
 LOST_ARM_RAD = 0.5
+COST_ROUNDS = 5  # timings of each method's free motion, taken in turns (module docstring)
 #: (scenario, controller mode) of the closed-loop part: the paper's cases.
 RUNS = (
     ('no_load', 'regression'),
@@ -177,7 +180,7 @@ def run_study(
         rows = []
         for method in chosen:
             say(f'[integrator study] {method.label} ...')
-            q_free, us = free_motion(method, free_s)
+            q_free, _ = free_motion(method, free_s, repeats=1)
             closed = {}
             for scenario, mode in runs:
                 label = f'{scenario}/{mode}'
@@ -192,7 +195,7 @@ def run_study(
                     'method': method.label,
                     'integrator': method.integrator,
                     'substeps': method.substeps,
-                    'us_per_period': us,
+                    'us_per_period': None,
                     'free_error_rad': float(np.max(np.abs(q_free - q_free_ref))),
                     'closed_error_rad': closed,
                     'worst_budget_ratio': worst,
@@ -200,6 +203,14 @@ def run_study(
                     'qualifies_strict': bool(strict) and max(strict) < 1.0,
                 }
             )
+
+        say(f'[integrator study] cost: {COST_ROUNDS} rounds over the methods ...')
+        costs = {m.label: [] for m in chosen}
+        for _ in range(COST_ROUNDS):
+            for method in chosen:
+                costs[method.label].append(free_motion(method, free_s, repeats=1)[1])
+        for row in rows:
+            row['us_per_period'] = min(costs[row['method']])
 
     def cheapest(key):
         qualifying = [r for r in rows if r[key]]

@@ -20,7 +20,9 @@ state (and motor state) is present. Of several states waiting, only the newest i
 Bad input (rule: never use it, never crash, never go silent in lockstep):
 
 * a message with a stamp not after the last handled tick (stale) is dropped, nothing is
-  published for it;
+  published for it; but a joint state of the last handled tick itself (the plant repeats
+  tick 0 while its command has not arrived: ``twin_plant.plant_node``) gets the same
+  command again;
 * a state of tick ``k`` with NaN/inf, a wrong length or unknown joint names is not used:
   the node publishes its *last safe command* (the last computed ``tau_cmd``; zero before
   the first) re-stamped ``t_k``, so the plant's lockstep goes on; the integral and the
@@ -98,6 +100,7 @@ class ControllerNode(Node):
         self._plans = ReferencePlans(self._period_ns)
         self._motors: dict[int, tuple | str] | None = {} if config.uses_motor_state else None
         self._last_ns = -1
+        self._last_command: bytes | None = None  # the CDR of the last command sent
         self._safe_tau = np.zeros(len(self._names))
         self._safe_tau_reg = np.zeros(len(self._names))
         self._burst = _Burst(self.get_logger())
@@ -185,7 +188,14 @@ class ControllerNode(Node):
 
     def _on_state(self, data: bytes) -> None:
         decoded = self._decoded('joint state', data)
-        if decoded is None or self._stale(decoded[0], 'joint state'):
+        if decoded is None:
+            return
+        if decoded[0] == self._last_ns and self._last_command is not None:
+            # The tick again (the plant repeats tick 0 while its command has not arrived):
+            # the same answer again.
+            self._command_pub.publish(self._last_command)
+            return
+        if self._stale(decoded[0], 'joint state'):
             return
         stamp, names, position, velocity, _ = decoded
         self._states[stamp] = self._vectors(
@@ -195,7 +205,9 @@ class ControllerNode(Node):
 
     def _on_motor(self, data: bytes) -> None:
         decoded = self._decoded('motor state', data)
-        if decoded is None or self._stale(decoded[0], 'motor state'):
+        if decoded is None or decoded[0] == self._last_ns:  # a repeated tick: answered
+            return
+        if self._stale(decoded[0], 'motor state'):
             return
         stamp, names, _, velocity, _ = decoded
         self._motors[stamp] = self._vectors('motor state', names, ('velocity', velocity))
@@ -263,7 +275,8 @@ class ControllerNode(Node):
         for buffer in (self._states, self._motors or {}):
             for old in [s for s in buffer if s <= stamp]:
                 del buffer[old]
-        self._command_pub.publish(self._command_cdr.encode(stamp, self._safe_tau.tolist()))
+        self._last_command = self._command_cdr.encode(stamp, self._safe_tau.tolist())
+        self._command_pub.publish(self._last_command)
         self._adaptation_pub.publish(
             self._adaptation_cdr.encode(
                 stamp,

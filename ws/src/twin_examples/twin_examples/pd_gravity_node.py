@@ -69,6 +69,7 @@ class PdGravityNode(Node):
         self._references: dict[int, object] = {}
         self._last_ns = -1
         self._last_tau: np.ndarray | None = None
+        self._last_command: JointState | None = None
         self._bad = 0
         self._publisher = self.create_publisher(JointState, '/effort_command', _TICK_QOS)
         self.create_subscription(String, '/robot_description', self._on_description, _LATCHED_QOS)
@@ -95,7 +96,10 @@ class PdGravityNode(Node):
 
     def _on_state(self, msg: JointState) -> None:
         stamp = _stamp_ns(msg)
-        if stamp > self._last_ns:
+        if stamp == self._last_ns and self._last_command is not None:
+            # The plant repeats tick 0 while its command has not arrived: answer again.
+            self._publisher.publish(self._last_command)
+        elif stamp > self._last_ns:
             self._states[stamp] = msg
             self._tick(stamp)
 
@@ -146,6 +150,7 @@ class PdGravityNode(Node):
                 del buffer[old]
         command = JointState(name=list(self._core.joint_names), effort=tau.tolist())
         command.header.stamp = Time(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000)
+        self._last_command = command
         self._publisher.publish(command)
 
 

@@ -33,6 +33,12 @@ def fast_param_file() -> Path:
     return share_file('twin_plant', 'config', 'fast_plant.yaml')
 
 
+# Open loop, the arm leaves its start pose and its motion turns chaotic within seconds (300
+# rad/s by t = 8 s with the accurate RK4/32 too; some integrators' trajectories then cross the
+# divergence bounds, as a chaotic one may): the timed run restarts from the pose this often.
+SEGMENT_S = 1.0
+
+
 def bench_plant(
     seconds: float = 1.0,
     param_files: Sequence[str | Path] | None = None,
@@ -63,16 +69,20 @@ def bench_plant(
         config = config.replace(substeps=substeps)
     plant = FlexibleJointPlant(config)
     n = max(1, round(seconds / config.control_period_s))
-    t = np.arange(n) * config.control_period_s
+    segment = max(1, round(SEGMENT_S / config.control_period_s))
+    t = np.arange(min(n, segment)) * config.control_period_s
     torques = plant.equilibrium_torque + 1e-3 * np.sin(2 * np.pi * t)[:, None]
     best, best_cpu = float('inf'), float('inf')
     for _ in range(max(1, repeats)):
-        plant.reset()
-        start, start_cpu = time.perf_counter(), time.process_time()
-        for tau in torques:
-            plant.step(tau)
-        best = min(best, time.perf_counter() - start)
-        best_cpu = min(best_cpu, time.process_time() - start_cpu)
+        wall = cpu = 0.0
+        for first in range(0, n, segment):  # from the start pose every SEGMENT_S
+            plant.reset()
+            start, start_cpu = time.perf_counter(), time.process_time()
+            for tau in torques[: n - first]:
+                plant.step(tau)
+            wall += time.perf_counter() - start
+            cpu += time.process_time() - start_cpu
+        best, best_cpu = min(best, wall), min(best_cpu, cpu)
     sim = n * config.control_period_s
     return {
         'rtf': sim / best,

@@ -17,7 +17,13 @@ matched subscriptions, ``/clock`` ``plant.wait_for_clock_subscribers``, ``/effor
 ``plant.wait_for_publishers`` matched publishers, every subscription the graph shows on a
 tick topic is matched (for at most 2 s: one with an incompatible QoS never matches), and
 (``plant.wait_for_start``) ``/start`` was called. Matched counts come from the DDS
-endpoints (``get_subscription_count``), so the first tick is not lost.
+endpoints (``get_subscription_count``). They are this side's: DDS matches each side of a
+subscription separately, and a subscription whose own side matches after tick 0 went out
+never gets it (reliable, volatile). So while no command of tick 0 has arrived, tick 0 is
+published again every ``_TICK0_REPEAT_S`` (one warning): the consumers answer a tick once
+(the reference node's ``TickGaps``, the controller re-sends its command of a tick it already
+answered), and a repeated command of the tick the plant has just integrated is dropped, not
+counted as rejected.
 
 Lockstep: publish tick k; wait for a valid ``/effort_command`` stamped exactly ``t_k``
 (others are rejected); integrate ``[t_k, t_k + Ts]``; publish tick k+1. For
@@ -93,6 +99,7 @@ from twin_plant.plant import (
 EXIT_DIVERGED = 3
 _READY_POLL_S = 0.01
 _GRAPH_GRACE_S = 2.0  # how long tick 0 waits for subscriptions seen on the graph to match
+_TICK0_REPEAT_S = 1.0  # tick 0 again while its command has not arrived (module docstring)
 
 
 class PlantNode(Node):
@@ -114,6 +121,8 @@ class PlantNode(Node):
         self._minimums_met_at = None
         self._command = self.plant.equilibrium_torque.copy()
         self._command_stamp_ns = 0
+        self._tick0_command = None  # (stamp, tau) of the first command accepted
+        self._tick0_repeats = 0
         self._clock_pub = self.create_publisher(Clock, '/clock', topic_qos('/clock'))
         self._joint_pub = self.create_publisher(
             JointState, '/joint_states', topic_qos('/joint_states')
@@ -216,8 +225,23 @@ class PlantNode(Node):
         self.protocol.start()
         self.get_logger().info('subscribers matched: publishing tick 0')
         self._publish_tick()
+        self._repeat_timer = self.create_timer(_TICK0_REPEAT_S, self._repeat_tick0)
         if self.config.wait_for_publishers == 0:
             self._start_wall_ns = time.monotonic_ns()
+
+    def _repeat_tick0(self) -> None:
+        """Tick 0 again while its command has not arrived (module docstring)."""
+        protocol = self.protocol
+        if self._tick0_command is not None or protocol.finished or protocol.published > 1:
+            self.destroy_timer(self._repeat_timer)
+            return
+        if not self._tick0_repeats:
+            self.get_logger().warning(
+                f'no command for tick 0 after {_TICK0_REPEAT_S:g} s: publishing it again '
+                'until one arrives (a subscription that matched late lost it)'
+            )
+        self._tick0_repeats += 1
+        self._send_tick(False)
 
     def _on_start(self, _request, response):
         self._start_requested = True
@@ -233,6 +257,11 @@ class PlantNode(Node):
     def _publish_tick(self, measured: bool = False) -> None:
         """Publish the tick at ``plant.time_ns``; ``measured``: ``self._rows`` holds its
         measurements already (written by the step)."""
+        self._send_tick(measured)
+        self.protocol.tick_published()
+
+    def _send_tick(self, measured: bool) -> None:
+        """The tick's four messages (:meth:`_publish_tick`, and tick 0 repeated)."""
         # The controller's inputs first (/joint_states, /motor_states): its answer is on the
         # critical path; /clock and /disturbance are for the reference node and the record.
         plant = self.plant
@@ -246,7 +275,6 @@ class PlantNode(Node):
         self._clock_pub.publish(clock_cdr(t_ns))
         tau_ext = plant.disturbance_torque(out=self._tau_ext)
         self._disturbance_pub.publish(self._disturbance_cdr.encode(t_ns, tau_ext.tolist()))
-        self.protocol.tick_published()
 
     def _advance(self, tau) -> None:
         """One control period (``tau`` None: safe mode), then the next tick or the end."""
@@ -284,6 +312,11 @@ class PlantNode(Node):
             problem = protocol.command_problem(stamp)
         except (CommandError, ValueError) as exc:
             problem = str(exc)
+        else:
+            first = self._tick0_command
+            if problem is not None and first is not None and stamp == first[0]:
+                if np.array_equal(tau, first[1]):
+                    return  # the answer to a repeated tick 0, again: nothing new
         if problem is not None:
             if protocol.reject(problem):
                 keep = (
@@ -296,6 +329,8 @@ class PlantNode(Node):
                 )
             return
         ended = protocol.accept()
+        if self._tick0_command is None:  # the answers to tick 0's repeats drop (above)
+            self._tick0_command = (stamp, tau.copy())
         if ended:
             self.get_logger().info(
                 f'valid /effort_command again after {ended} rejected '
