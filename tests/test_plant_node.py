@@ -296,7 +296,7 @@ def test_tick_0_is_repeated_until_its_command_arrives_and_the_repeat_answer_drop
     tmp_path, ros_env, ros
 ):
     """A subscription whose own side matched after tick 0 went out never gets it: the plant
-    publishes tick 0 again (identical) every second while no command of it has arrived. A
+    publishes tick 0 again (identical) every 2 s while no command of it has arrived. A
     controller that answers the repeat with the same command (as the built-in one does)
     is not rejected for it, and the run goes on from tick 1."""
     from twin_plant.plant import FlexibleJointPlant, PlantConfig
@@ -327,7 +327,7 @@ def test_tick_0_is_repeated_until_its_command_arrives_and_the_repeat_answer_drop
     stamps = [_stamp_ns(m.header.stamp) for m in states]
     assert stamps == [0, 0] + [k * 1_000_000 for k in range(1, n_ticks)], stamps
     assert states[0].position == states[1].position and states[0].effort == states[1].effort
-    assert log.count('no command for tick 0 after 1 s: publishing it again') == 1, log
+    assert log.count('no command for tick 0 after 2 s: publishing it again') == 1, log
     assert f'run complete: {n_ticks} ticks, 0 commands rejected' in log, log
 
 

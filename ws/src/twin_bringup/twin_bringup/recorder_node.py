@@ -10,6 +10,9 @@ transaction is committed, or the open MCAP chunk is closed (with its CRC) and fl
 bag whose recorder is SIGKILLed holds everything up to the last flush but no
 ``metadata.yaml``: ``twin info`` reads a sqlite3 file directly and says of an MCAP file
 "unclosed, N messages recoverable"; ``twin bag recover`` rewrites either as a closed bag.
+A stamped message that repeats the previous one of its topic byte for byte (the plant
+publishes tick 0 again while its command has not arrived, and the controller answers it
+again) is counted as ``repeated`` and not written: the bag holds each tick once.
 Counts of received and written messages, the publishers each subscription has matched, the
 ``CLOCK_MONOTONIC`` time of the newest message written (``newest_monotonic_ns``: a launcher
 times a run to its last recorded message, not to the status that reported it), and this
@@ -95,6 +98,7 @@ class RecorderNode(Node):
         self._storage = storage
         self._received = dict.fromkeys(topics, 0)
         self._written = dict.fromkeys(topics, 0)
+        self._repeated = dict.fromkeys(topics, 0)  # a stamped message again, byte for byte
         self._connections = {}
         self.hot_subscriptions = []
         # Recording /clock: the time of an unstamped message is the last /clock recorded
@@ -136,13 +140,22 @@ class RecorderNode(Node):
     def _make_callback(self, topic: str):
         connection = self._connections[topic]
         write = self._writer.write
-        received, written = self._received, self._written
+        received, written, repeated = self._received, self._written, self._repeated
         stamped = topic in STAMPED_TOPICS
         newest, clock = self._newest_ns, time.monotonic_ns
+        last = [None]  # the topic's previous message
 
         def callback(data: bytes) -> None:
+            if stamped:
+                if data == last[0]:  # a tick published again (plant_node repeats tick 0)
+                    repeated[topic] += 1
+                    return
+                last[0] = data
+                stamp = header_stamp_ns(data)
+            else:
+                stamp = self._now_ns()
             received[topic] += 1
-            write(connection, header_stamp_ns(data) if stamped else self._now_ns(), data)
+            write(connection, stamp, data)
             written[topic] += 1
             newest[0] = clock()
 
@@ -212,6 +225,7 @@ class RecorderNode(Node):
                         'pid': os.getpid(),
                         'received': self._received,
                         'written': self._written,
+                        'repeated': self._repeated,
                         'matched': matched,
                         'newest_monotonic_ns': self._newest_ns[0],
                     }
@@ -227,12 +241,17 @@ class RecorderNode(Node):
             record = json.loads(self._plant_record.read_text())
             self._writer.set_custom_data('twin.plant_run', json.dumps(record, sort_keys=True))
         self._writer.close()
-        return {'received': dict(self._received), 'written': dict(self._written)}
+        return {
+            'received': dict(self._received),
+            'written': dict(self._written),
+            'repeated': dict(self._repeated),
+        }
 
     def on_shutdown(self) -> None:
         """Close the bag and print the counts as one JSON line (the launcher reads it)."""
         counts = self.close()
-        lost = {t: counts['received'][t] - counts['written'][t] for t in counts['received']}
+        received, written = counts['received'], counts['written']
+        lost = {t: received[t] - written[t] for t in received}
         if self._tf_pending:
             self.get_logger().warning(
                 f'{len(self._tf_pending)} joint states without /tf (no /robot_description arrived)'

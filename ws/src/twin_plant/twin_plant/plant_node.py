@@ -99,7 +99,7 @@ from twin_plant.plant import (
 EXIT_DIVERGED = 3
 _READY_POLL_S = 0.01
 _GRAPH_GRACE_S = 2.0  # how long tick 0 waits for subscriptions seen on the graph to match
-_TICK0_REPEAT_S = 1.0  # tick 0 again while its command has not arrived (module docstring)
+_TICK0_REPEAT_S = 2.0  # tick 0 again while its command has not arrived (module docstring)
 
 
 class PlantNode(Node):
@@ -238,7 +238,8 @@ class PlantNode(Node):
         if not self._tick0_repeats:
             self.get_logger().warning(
                 f'no command for tick 0 after {_TICK0_REPEAT_S:g} s: publishing it again '
-                'until one arrives (a subscription that matched late lost it)'
+                'until one arrives (a subscription that matched late may have lost it; '
+                'the recorder keeps each tick once)'
             )
         self._tick0_repeats += 1
         self._send_tick(False)
