@@ -23,6 +23,7 @@ pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
 RUN_S = 2.0
 LAUNCH_TIMEOUT_S = 300
+NO_LOAD_REGRESSION = ('--scenario', 'no_load', '--controller', 'regression')
 
 
 @pytest.fixture(scope='module')
@@ -82,16 +83,7 @@ def twin_bags(env, tmp_path_factory):
     root = tmp_path_factory.mktemp('graph')
     bags = [root / 'run_one', root / 'run_separate']
     for bag, processes in zip(bags, ('one', 'separate'), strict=True):
-        launch(
-            env,
-            bag,
-            '--scenario',
-            'no_load',
-            '--controller',
-            'regression',
-            '--processes',
-            processes,
-        )
+        launch(env, bag, *NO_LOAD_REGRESSION, '--processes', processes)
     return bags
 
 
@@ -177,17 +169,8 @@ def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags
             ['--joint', '2', '--torque', '2', '--at', '1.0'],
         )
     ]
-    launcher = start_launch(
-        env,
-        bag,
-        '--scenario',
-        'no_load',
-        '--controller',
-        'regression',
-        '--processes',
-        'separate',
-        duration=RUN_S,
-    )
+    separate = ('--processes', 'separate')
+    launcher = start_launch(env, bag, *NO_LOAD_REGRESSION, *separate, duration=RUN_S)
     try:
         (rej_out, rej_err), (acc_out, acc_err) = (c.communicate(timeout=180) for c in clients)
         _out, err = launcher.communicate(timeout=LAUNCH_TIMEOUT_S)
