@@ -12,7 +12,7 @@ from rclpy.executors import SingleThreadedExecutor
 from ros_harness import harness_node, spin_until
 from rosgraph_msgs.msg import Clock
 from twin_common.cdr import clock_cdr, decode_clock
-from twin_common.ros.intra import IntraProcess
+from twin_common.ros.intra import RECHECK_PUBLISHES, IntraProcess
 from twin_common.ros.qos import qos_profile
 
 pytestmark = pytest.mark.graph  # DDS participants (in this process)
@@ -58,27 +58,28 @@ def _spin(executor, seconds: float) -> None:
 def test_local_subscribers_get_the_bytes_once_and_dds_only_what_goes_outside(process):
     intra, publisher, latched_publisher, executor, got = process
     assert intra.topics == ['/tick']  # /latched is transient local: DDS
-    for k in range(5):
+    first = RECHECK_PUBLISHES  # the matched count is asked again at the next publish
+    for k in range(first):
         publisher.publish(clock_cdr(k))
     assert got['raw'] == [] and intra.deliver() and not intra.deliver()
     _spin(executor, 0.3)  # nothing went through DDS to the local subscriptions
-    assert [decode_clock(b) for b in got['raw']] == list(range(5))
-    assert [m.clock.nanosec for m in got['typed']] == list(range(5))
+    assert [decode_clock(b) for b in got['raw']] == list(range(first))
+    assert [m.clock.nanosec for m in got['typed']] == list(range(first))
 
-    # a subscriber outside the process: DDS carries the ticks to it, the local ones still
-    # get each tick once
+    # a subscriber outside the process: DDS carries the ticks to it from the next ask of the
+    # matched count on, the local ones still get each tick once
     with harness_node('outside') as (outside, outside_executor):
         seen = []
         outside.create_subscription(Clock, '/tick', seen.append, TICK, raw=True)
         assert spin_until(executor, lambda: publisher.get_subscription_count() == 3, 10)
-        for k in range(5, 10):
+        for k in range(first, first + 5):
             publisher.publish(clock_cdr(k))
         intra.deliver()
         assert spin_until(outside_executor, lambda: len(seen) == 5, 10)
         _spin(executor, 0.3)
-    assert [decode_clock(b) for b in seen] == list(range(5, 10))
-    assert [decode_clock(b) for b in got['raw']] == list(range(10))
-    assert len(got['typed']) == 10
+    assert [decode_clock(b) for b in seen] == list(range(first, first + 5))
+    assert [decode_clock(b) for b in got['raw']] == list(range(first + 5))
+    assert len(got['typed']) == first + 5
 
     latched_publisher.publish(clock_cdr(42))
     assert not intra.deliver()

@@ -15,11 +15,13 @@ its history). For a served topic:
 * each local publisher's ``publish`` queues the bytes for every local subscription's
   callback, in publish order (a typed subscription, e.g. rclpy's ``use_sim_time``
   ``/clock``, gets the deserialised message: the graph's own nodes take raw, and the
-  launcher sets ``use_sim_time`` only for nodes in processes of their own), and publishes
-  to DDS as well only while a subscription outside the process is matched
-  (``get_subscription_count`` above the local ones: the launcher's first ticks, ``twin
-  view``, a tool of the user's), so outside subscribers see the same stream as in separate
-  processes;
+  launcher sets ``use_sim_time`` only for a controller of the user's, which runs in a
+  process of its own), and publishes to DDS as well only while a subscription outside the
+  process is matched (``get_subscription_count`` above the local ones: the launcher's first
+  ticks, ``twin view``, a tool of the user's), so outside subscribers see the same stream
+  as in separate processes. The count is asked at the first publish and then every
+  :data:`RECHECK_PUBLISHES` publishes (it costs 2.5 us, seven times a tick): a subscriber
+  that matches later gets the stream from at most that many messages after its match;
 * the local subscriptions stay in the ROS graph (the launcher and the plant see the same
   endpoints as before); what DDS hands them (the copies sent for an outside subscriber, or
   an outside publisher's messages on a topic this process publishes: another graph's, which
@@ -42,6 +44,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.subscription import Subscription
 
 ENV = 'TWIN_INTRA_PROCESS'
+RECHECK_PUBLISHES = 50  # publishes between two asks of the matched count (module docstring)
 
 
 def enabled() -> bool:
@@ -107,6 +110,7 @@ class IntraProcess:
     ) -> Callable:
         queue = self._queue
         dds_publish, matched = pub.publish, pub.get_subscription_count
+        outside = [0, False]  # publishes until the next ask; whether someone outside listens
 
         def publish(msg) -> None:
             data = msg if type(msg) is bytes else serialize_message(msg)
@@ -114,7 +118,10 @@ class IntraProcess:
                 queue.append((callback, data))
             for msg_type, callback in typed:  # ~20 us each: the graph's own nodes take raw
                 queue.append((callback, deserialize_message(data, msg_type)))
-            if matched() > n_local:  # someone outside the process listens
+            if outside[0] <= 0:
+                outside[:] = RECHECK_PUBLISHES, matched() > n_local
+            outside[0] -= 1
+            if outside[1]:
                 dds_publish(data)
 
         return publish
