@@ -518,7 +518,7 @@ QUICK = {
     'graph_repeats': 1,
     'realtime_s': 0.5,
     'roundtrips': 100,
-    'fe_targets': (2000, 3000),
+    'fe_targets': (2000,),
     'fe_free_targets': (2000,),
     'repeats': 3,
 }

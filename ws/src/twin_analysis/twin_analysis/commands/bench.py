@@ -29,8 +29,7 @@ def add_parser(subparsers) -> None:
         type=_counts,
         default=None,
         metavar='N[,N...]',
-        help='FE element counts, clamped base, 6 modes (default 12000,50000,'
-        '100000; --quick 2000,3000)',
+        help='FE element counts, clamped base, 6 modes (default 12000,50000,100000; --quick 2000)',
     )
     bench.add_argument(
         '--fe-free',
