@@ -178,9 +178,11 @@ def run_study(
             }
             closed_ref[label] = q_ref
         rows = []
+        costs: dict[str, list[float]] = {}
         for method in chosen:
             say(f'[integrator study] {method.label} ...')
-            q_free, _ = free_motion(method, free_s, repeats=1)
+            q_free, first_cost = free_motion(method, free_s, repeats=1)
+            costs[method.label] = [first_cost]  # the first of the cost rounds below
             closed = {}
             for scenario, mode in runs:
                 label = f'{scenario}/{mode}'
@@ -204,9 +206,8 @@ def run_study(
                 }
             )
 
-        say(f'[integrator study] cost: {COST_ROUNDS} rounds over the methods ...')
-        costs = {m.label: [] for m in chosen}
-        for _ in range(COST_ROUNDS):
+        say(f'[integrator study] cost: {COST_ROUNDS - 1} more rounds over the methods ...')
+        for _ in range(COST_ROUNDS - 1):
             for method in chosen:
                 costs[method.label].append(free_motion(method, free_s, repeats=1)[1])
         for row in rows:
