@@ -7,7 +7,7 @@ from pathlib import Path
 import random
 import subprocess
 
-from conftest import TWIN
+from conftest import ROOT, TWIN
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 import pytest
@@ -221,3 +221,36 @@ def test_recover_bad_input_is_one_line_exit_2(tmp_path, make, match):
     run = _twin('bag', 'recover', str(bag))
     assert run.returncode == 2 and match in run.stderr, run.stderr
     assert len(run.stderr.strip().splitlines()) == 1
+
+
+def test_recorder_writes_a_repeated_tick_and_its_tf_once(ros_domain, tmp_path):
+    """The plant publishes tick 0 again while its command is missing: the recorder writes
+    /joint_states and its /tf once per tick (the repeat is counted as ``repeated``)."""
+    import rclpy
+    from twin_bringup.recorder_node import RecorderNode
+    from twin_description.robot_description import urdf_from_structure
+    from twin_description.structure import StructuralParams
+
+    urdf = urdf_from_structure(
+        StructuralParams.from_files(ROOT / 'ws/src/twin_description/config/paper_as_printed.yaml')
+    )
+    topics = {'/joint_states': JOINT_STATE, '/robot_description': STRING}
+    rclpy.init()
+    try:
+        recorder = RecorderNode(tmp_path / 'bag', 'mcap', topics)
+        callbacks = dict(zip(topics, recorder.hot_subscriptions, strict=True))
+        callbacks = {t: s.callback for t, s in callbacks.items()}
+        # bytes, as rclpy's raw subscriptions hand them over
+        callbacks['/robot_description'](
+            bytes(TYPESTORE.serialize_cdr(TYPESTORE.types[STRING](urdf), STRING))
+        )
+        for k in (0, 0, 0, 1, 2):  # tick 0 twice again, as the plant repeats it
+            callbacks['/joint_states'](bytes(_joint_state(k)))
+        counts = recorder.close()
+        recorder.destroy_node()
+    finally:
+        rclpy.shutdown()
+    assert counts['repeated']['/joint_states'] == 2, counts
+    assert counts['written']['/joint_states'] == counts['written']['/tf'] == 3, counts
+    tf_stamps = [t for topic, _, t, _ in raw_messages(tmp_path / 'bag') if topic == '/tf']
+    assert tf_stamps == [0, 1_000_000, 2_000_000]

@@ -145,11 +145,12 @@ class RecorderNode(Node):
         newest, clock = self._newest_ns, time.monotonic_ns
         last = [None]  # the topic's previous message
 
-        def callback(data: bytes) -> None:
+        def callback(data: bytes) -> bool:
+            """Write ``data``; False for a repeated tick, which is counted, not written."""
             if stamped:
                 if data == last[0]:  # a tick published again (plant_node repeats tick 0)
                     repeated[topic] += 1
-                    return
+                    return False
                 last[0] = data
                 stamp = header_stamp_ns(data)
             else:
@@ -158,6 +159,7 @@ class RecorderNode(Node):
             write(connection, stamp, data)
             written[topic] += 1
             newest[0] = clock()
+            return True
 
         if topic == '/clock':
 
@@ -171,7 +173,8 @@ class RecorderNode(Node):
             return callback
 
         def with_tf(data: bytes) -> None:
-            callback(data)
+            if not callback(data):
+                return  # a repeated joint state: its /tf is in already
             if topic == '/robot_description':
                 self._on_description(data)
             elif self._tf is not None:
