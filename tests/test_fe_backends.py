@@ -5,7 +5,13 @@ install in one line."""
 from fe_params import solver_backends
 from fe_params.block_pattern import symmetric_from_upper, upper_matvec
 from fe_params.mesh import beam_mesh
-from fe_params.solid import Material, assemble, modal_analysis, static_analysis
+from fe_params.solid import (
+    Material,
+    assemble,
+    modal_analysis,
+    modal_analysis_of_mesh,
+    static_analysis,
+)
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -54,6 +60,44 @@ def test_backend_agrees_with_superlu(beam, reference, backend, boundary):
     assert result.rigid_body_modes == ref.rigid_body_modes == (6 if fixed is None else 0)
     np.testing.assert_allclose(result.frequencies_hz, ref.frequencies_hz, rtol=1e-8)
     _assert_same_shapes(result, ref)
+
+
+@pytest.mark.parametrize('boundary', ['clamped', 'free'])
+def test_analysis_begun_beside_the_element_matrices_gives_the_same_modes(beam, boundary):
+    """modal_analysis_of_mesh (PARDISO's analysis on a thread, begun before the element
+    matrices) gives the modes of assemble + modal_analysis (ARPACK's own random start
+    vector differs between the two calls: round-off apart)."""
+    _installed_or_skip('pardiso')
+    mesh, model = beam
+    fixed = mesh.select_nodes('root') if boundary == 'clamped' else None
+    ref = modal_analysis(model, 6, fixed, solver='pardiso')
+    lines = []
+    piped_model, piped = modal_analysis_of_mesh(mesh, ALU, 6, fixed, log=lines.append)
+    assert piped.solver == 'pardiso' and piped.timings_s['analysis'] > 0
+    assert any('begun before the values' in line for line in lines), lines
+    np.testing.assert_array_equal(piped_model.stiffness_blocks, model.stiffness_blocks)
+    np.testing.assert_allclose(piped.frequencies_hz, ref.frequencies_hz, rtol=1e-12)
+    _assert_same_shapes(piped, ref)
+
+
+def test_pardiso_analysis_reads_the_pattern_only(beam):
+    """A factor analysed from the pattern with zero values solves bit for bit like one
+    analysed with the matrix; a factor given the wrong number of values is refused."""
+    _installed_or_skip('pardiso')
+    mesh, model = beam
+    free = model.free_scalar(mesh.select_nodes('root'))
+    upper, _m = model.free_system(free)
+    structure = model.pattern.upper_layout(free).structure()
+    assert not structure.data.any()
+    b = np.random.default_rng(1).standard_normal((upper.shape[0], 2))
+    direct = solver_backends.factorise('pardiso', upper)
+    analysed = solver_backends.factorise(
+        'pardiso', upper, analysis=solver_backends.start_analysis('pardiso', structure)
+    )
+    np.testing.assert_array_equal(analysed.solve(b), direct.solve(b))
+    future = solver_backends.start_analysis('pardiso', structure)
+    with pytest.raises(solver_backends.BackendError, match='values for an analysed pattern'):
+        future.result().factor(upper.data[:-1])
 
 
 @pytest.mark.parametrize('backend', ['pardiso', 'cholmod'])
@@ -185,6 +229,7 @@ def test_fe_bench_reports_backend_and_stage_times():
         assert row['rigid_body_modes'] == (6 if boundary == 'free' else 0)
         assert set(row['stages_s']) == {'mesh', 'assemble', 'factor', 'iterate'}
         assert sum(row['stages_s'].values()) <= row['total_s'] + 1e-6
+        assert 0 < row['analysis_s'] < row['total_s']
         assert row['solver'] in solver_backends.SERIAL and row['peak_rss_gb'] > 0
     assert list(_fe_seconds(fe, 'clamped')) == [str(fe['clamped'][0]['n_elements'])]
     table = format_fe_table(fe, notes, machine())

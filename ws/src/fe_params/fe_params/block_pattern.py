@@ -72,6 +72,20 @@ class BlockPattern:
         index = np.where(free, np.cumsum(free) - 1, -1)
         return free[self.rows] & free[self.cols], index, int(free.sum())
 
+    def upper_layout(self, free: np.ndarray | None = None) -> 'UpperLayout':
+        """The upper-triangle CSR layout of the free DOFs (the last one is kept: a modal
+        solve asks for its pattern before the values and again with them)."""
+        key = None if free is None else np.asarray(free, dtype=bool)
+        cached = getattr(self, '_layout', None)
+        if cached is not None and (
+            (key is None and cached[0] is None)
+            or (key is not None and cached[0] is not None and np.array_equal(key, cached[0]))
+        ):
+            return cached[1]
+        layout = UpperLayout(self, key)
+        self._layout = (None if key is None else key.copy(), layout)
+        return layout
+
     def upper_csr(self, blocks: np.ndarray, free: np.ndarray | None = None) -> sp.csr_matrix:
         """Upper triangle (diagonal included) of the 3-component matrix of the free DOFs.
 
@@ -82,26 +96,7 @@ class BlockPattern:
         free : numpy.ndarray of bool, shape (n_scalar,), optional
             Free scalar DOFs; all when ``None``.
         """
-        keep, index, n_free = self.free_index(free)
-        r, c = index[self.rows[keep]], index[self.cols[keep]]
-        b = blocks[keep]
-        length = np.bincount(r, minlength=n_free)
-        start = np.concatenate([[0], np.cumsum(length)])
-        k = np.arange(r.size) - start[r]
-        row_length = (3 * length[:, None] - np.arange(3)).ravel()
-        indptr = np.concatenate([[0], np.cumsum(row_length)])
-        nnz = int(indptr[-1])
-        itype = np.int32 if max(nnz, 3 * n_free) < 2**31 - 1 else np.int64
-        data = np.empty(nnz)
-        indices = np.empty(nnz, dtype=itype)
-        for i in range(3):
-            row_start = indptr[3 * r + i]
-            for j in range(3):
-                valid = slice(None) if j >= i else k > 0
-                pos = (row_start + 3 * k + (j - i))[valid]
-                data[pos] = b[valid, i, j]
-                indices[pos] = 3 * c[valid] + j
-        return sp.csr_matrix((data, indices, indptr.astype(itype)), shape=(3 * n_free,) * 2)
+        return self.upper_layout(free).csr(blocks)
 
     def scalar_csr(self, values: np.ndarray, free: np.ndarray | None = None) -> sp.csr_matrix:
         """The full symmetric scalar matrix of the free scalar DOFs from slot values."""
@@ -121,3 +116,52 @@ def upper_matvec(upper: sp.csr_matrix, x: np.ndarray) -> np.ndarray:
     d = upper.diagonal()
     y = upper @ x + upper.T @ x
     return y - (d[:, None] * x if x.ndim == 2 else d * x)
+
+
+class UpperLayout:
+    """Where every slot's 3x3 block goes in the upper-triangle CSR of the free DOFs.
+
+    Row ``3 r + i`` of slot ``k`` of scalar row ``r`` holds entry ``(i, j)`` at offset
+    ``3 k + j − i`` (``j >= i`` on the diagonal slot, ``k = 0``). Built once per free set;
+    :meth:`structure` is the pattern alone (what an ordering reads), :meth:`csr` the
+    matrix of given blocks.
+    """
+
+    def __init__(self, pattern: BlockPattern, free: np.ndarray | None):
+        keep, index, n_free = pattern.free_index(free)
+        slots = np.flatnonzero(keep)
+        r, c = index[pattern.rows[slots]], index[pattern.cols[slots]]
+        length = np.bincount(r, minlength=n_free)
+        start = np.concatenate([[0], np.cumsum(length)])
+        k = np.arange(r.size) - start[r]
+        row_length = (3 * length[:, None] - np.arange(3)).ravel()
+        indptr = np.concatenate([[0], np.cumsum(row_length)])
+        nnz = int(indptr[-1])
+        itype = np.int32 if max(nnz, 3 * n_free) < 2**31 - 1 else np.int64
+        self.shape = (3 * n_free, 3 * n_free)
+        self.indptr = indptr.astype(itype)
+        self.indices = np.empty(nnz, dtype=itype)
+        off_diagonal = k > 0
+        self._slots = {True: slots, False: slots[off_diagonal]}
+        self._positions = []  # (i, j, all slots?, positions in data)
+        for i in range(3):
+            row_start = indptr[3 * r + i]
+            for j in range(3):
+                every = j >= i
+                valid = slice(None) if every else off_diagonal
+                pos = (row_start + 3 * k + (j - i))[valid]
+                self.indices[pos] = 3 * c[valid] + j
+                self._positions.append((i, j, every, pos))
+
+    def structure(self) -> sp.csr_matrix:
+        """The pattern, values zero."""
+        return sp.csr_matrix(
+            (np.zeros(self.indices.size), self.indices, self.indptr), shape=self.shape
+        )
+
+    def csr(self, blocks: np.ndarray) -> sp.csr_matrix:
+        """The upper-triangle CSR of ``blocks`` (n_slots, 3, 3)."""
+        data = np.empty(self.indices.size)
+        for i, j, every, pos in self._positions:
+            data[pos] = blocks[self._slots[every], i, j]
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=self.shape)

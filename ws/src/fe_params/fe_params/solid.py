@@ -204,6 +204,17 @@ class SolidModel:
         """Full global ``M = m ⊗ I₃`` (3N, 3N), built on first use."""
         return sp.kron(self.pattern.scalar_csr(self.mass_slots), sp.eye(3), format='csr')
 
+    @cached_property
+    def _node_dofs(self) -> '_NodeDofs':
+        return _NodeDofs(
+            self.mesh.n_nodes,
+            self.dof_coords.shape[0],
+            self.vertex_node,
+            self.edges,
+            self.node_dof,
+            self.edge_dof,
+        )
+
     def dofs_of_nodes(self, nodes: np.ndarray) -> np.ndarray:
         """Global DOFs (all 3 components) of the given mesh nodes **and** of the edge
         midpoints between two of them (midside DOFs the file has no node for)."""
@@ -212,19 +223,11 @@ class SolidModel:
 
     def scalar_dofs_of_nodes(self, nodes: np.ndarray) -> np.ndarray:
         """Scalar DOFs of the given mesh nodes and of the edge midpoints between them."""
-        nodes = np.unique(np.asarray(nodes, dtype=np.int64))
-        selected = np.zeros(self.mesh.n_nodes, dtype=bool)
-        selected[nodes] = True
-        on_vertex = selected[self.vertex_node]
-        both = on_vertex[self.edges[0]] & on_vertex[self.edges[1]]
-        return np.union1d(self.node_dof[nodes], self.edge_dof[both])
+        return self._node_dofs.scalar_dofs(nodes)
 
     def free_scalar(self, fixed_nodes) -> np.ndarray:
         """Boolean mask of the free scalar DOFs when ``fixed_nodes`` are clamped."""
-        free = np.ones(self.dof_coords.shape[0], dtype=bool)
-        if fixed_nodes is not None:
-            free[self.scalar_dofs_of_nodes(fixed_nodes)] = False
-        return free
+        return self._node_dofs.free_scalar(fixed_nodes)
 
     def free_system(
         self, free: np.ndarray, shift: float = 0.0
@@ -246,6 +249,32 @@ class SolidModel:
         """Total mass from the consistent mass matrix (``1ᵀ m 1``) [file units]."""
         diagonal = self.pattern.rows == self.pattern.cols
         return float(2.0 * self.mass_slots.sum() - self.mass_slots[diagonal].sum())
+
+
+@dataclass(frozen=True)
+class _NodeDofs:
+    """Mesh nodes to scalar DOFs: the vertices' and the midpoints' of edges between two."""
+
+    n_nodes: int
+    n_scalar: int
+    vertex_node: np.ndarray
+    edges: np.ndarray
+    node_dof: np.ndarray
+    edge_dof: np.ndarray
+
+    def scalar_dofs(self, nodes) -> np.ndarray:
+        nodes = np.unique(np.asarray(nodes, dtype=np.int64))
+        selected = np.zeros(self.n_nodes, dtype=bool)
+        selected[nodes] = True
+        on_vertex = selected[self.vertex_node]
+        both = on_vertex[self.edges[0]] & on_vertex[self.edges[1]]
+        return np.union1d(self.node_dof[nodes], self.edge_dof[both])
+
+    def free_scalar(self, fixed_nodes) -> np.ndarray:
+        free = np.ones(self.n_scalar, dtype=bool)
+        if fixed_nodes is not None:
+            free[self.scalar_dofs(fixed_nodes)] = False
+        return free
 
 
 def _skfem_mesh(mesh: SolidMesh):
@@ -291,7 +320,12 @@ def _basis_arrays(basis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def assemble(
-    mesh: SolidMesh, material: Material, *, integration: str = 'full', log: Log = None
+    mesh: SolidMesh,
+    material: Material,
+    *,
+    integration: str = 'full',
+    log: Log = None,
+    on_pattern: Callable[[BlockPattern, Callable[[Any], np.ndarray]], None] | None = None,
 ) -> SolidModel:
     """Assemble stiffness and consistent mass of a solid on quadratic elements.
 
@@ -309,6 +343,11 @@ def assemble(
         exactly (straight P2 stiffness with the 4-point rule).
     log : callable, optional
         Receives one line per stage with its time.
+    on_pattern : callable, optional
+        Called as ``on_pattern(pattern, free_scalar)`` once the sparsity pattern and the
+        node-to-DOF map are known, before the element matrices (``free_scalar(fixed_nodes)``
+        is :meth:`SolidModel.free_scalar`): :func:`modal_analysis_of_mesh` starts the
+        solver's ordering there.
 
     Returns
     -------
@@ -331,11 +370,32 @@ def assemble(
     t_start = t0 = time.perf_counter()
     sk, elem, vertex_node, geometry = _skfem_mesh(mesh)
     is_tet = mesh.kind.startswith('tet')
-    curved = geometry == 'curved'
+    straight_tet = is_tet and geometry != 'curved'
     dofs = Dofs(sk, elem)
     sdofs = np.ascontiguousarray(dofs.element_dofs.T)
     n_scalar = int(dofs.N)
     pattern = BlockPattern(sdofs, n_scalar)
+    vertex_dof, edge_dof = dofs.nodal_dofs[0], dofs.edge_dofs[0]
+    if straight_tet:
+        p = np.ascontiguousarray(sk.p.T)
+        coords = np.empty((n_scalar, 3))
+        coords[vertex_dof] = p
+        coords[edge_dof] = 0.5 * (p[sk.edges[0]] + p[sk.edges[1]])
+    else:
+        k_order = 4 if is_tet else (3 if integration == 'reduced' else 5)
+        basis_k = Basis(sk, elem, intorder=k_order)
+        coords = basis_k.doflocs.T
+    tree = cKDTree(coords)
+    scale = float(np.linalg.norm(coords.max(axis=0) - coords.min(axis=0)))
+    dist, node_dof = tree.query(mesh.nodes)
+    if np.any(dist > 1e-8 * scale):
+        worst = int(np.argmax(dist))
+        raise MeshError(
+            f'{mesh.source}: node {int(mesh.node_ids[worst])} is not at a '
+            f'vertex or edge midpoint of its elements (distance {dist[worst]:.3g})'
+            f'; expected straight-sided elements with midside nodes at midpoints'
+        )
+    node_dof = node_dof.astype(np.int64)
     t0 = _stage(
         log,
         timings,
@@ -343,12 +403,12 @@ def assemble(
         t0,
         f'{mesh.n_elements} elements, {3 * n_scalar} DOFs, {pattern.n_slots} slots',
     )
+    if on_pattern is not None:
+        node_dofs = _NodeDofs(mesh.n_nodes, n_scalar, vertex_node, sk.edges, node_dof, edge_dof)
+        on_pattern(pattern, node_dofs.free_scalar)
+        t0 = time.perf_counter()
     lam, mu = material.lame
-    k_blocks = np.zeros((pattern.n_slots, 3, 3))
-    m_slots = np.zeros(pattern.n_slots)
-    vertex_dof, edge_dof = dofs.nodal_dofs[0], dofs.edge_dofs[0]
-    if is_tet and not curved:
-        p = np.ascontiguousarray(sk.p.T)
+    if straight_tet:
         t = np.ascontiguousarray(sk.t.T)
         both = np.zeros((pattern.n_slots, 10))  # 9 stiffness components, then mass
         for start in range(0, mesh.n_elements, _CHUNK):
@@ -362,12 +422,9 @@ def assemble(
         k_blocks = both[:, :9].reshape(-1, 3, 3).copy()
         m_slots = both[:, 9].copy()
         del both
-        coords = np.empty((n_scalar, 3))
-        coords[vertex_dof] = p
-        coords[edge_dof] = 0.5 * (p[sk.edges[0]] + p[sk.edges[1]])
     else:
-        k_order = 4 if is_tet else (3 if integration == 'reduced' else 5)
-        basis_k = Basis(sk, elem, intorder=k_order)
+        k_blocks = np.zeros((pattern.n_slots, 3, 3))
+        m_slots = np.zeros(pattern.n_slots)
         basis_m = Basis(sk, elem, intorder=6 if is_tet else 5)
         grads, _values, dx = _basis_arrays(basis_k)
         _g, values, dxm = _basis_arrays(basis_m)
@@ -378,18 +435,7 @@ def assemble(
             pattern.add(
                 m_slots, start, fe_kernels.mass_blocks(values[sel], dxm[sel], material.density)
             )
-        coords = basis_k.doflocs.T
     t0 = _stage(log, timings, 'element matrices', t0)
-    tree = cKDTree(coords)
-    scale = float(np.linalg.norm(coords.max(axis=0) - coords.min(axis=0)))
-    dist, node_dof = tree.query(mesh.nodes)
-    if np.any(dist > 1e-8 * scale):
-        worst = int(np.argmax(dist))
-        raise MeshError(
-            f'{mesh.source}: node {int(mesh.node_ids[worst])} is not at a '
-            f'vertex or edge midpoint of its elements (distance {dist[worst]:.3g})'
-            f'; expected straight-sided elements with midside nodes at midpoints'
-        )
     timings['assemble'] = time.perf_counter() - t_start
     name = '10-node tetrahedron (P2)' if is_tet else '20-node serendipity hexahedron (S2)'
     return SolidModel(
@@ -399,12 +445,12 @@ def assemble(
         stiffness_blocks=k_blocks,
         mass_slots=m_slots,
         dof_coords=coords,
-        node_dof=node_dof.astype(np.int64),
+        node_dof=node_dof,
         vertex_dof=vertex_dof,
         edge_dof=edge_dof,
         edges=np.asarray(sk.edges),
         vertex_node=vertex_node,
-        element=name + (', curved' if curved else ''),
+        element=name + ('' if straight_tet or not is_tet else ', curved'),
         integration='exact' if is_tet else integration,
         element_dofs=sdofs,
         skfem_mesh=sk,
@@ -518,6 +564,7 @@ def modal_analysis(
     ranks: int = 1,
     hostfile=None,
     log: Log = None,
+    analysis=None,
 ) -> ModalResult:
     """Lowest natural frequencies and mode shapes, ``K φ = ω² M φ``.
 
@@ -544,6 +591,9 @@ def modal_analysis(
     hostfile : path, optional
         MPI hostfile of the ``slepc`` backend (ranks on other machines).
     log : callable, optional
+    analysis : concurrent.futures.Future, optional
+        :func:`fe_params.solver_backends.start_analysis` of the free system's pattern
+        with the backend ``solver`` names (:func:`modal_analysis_of_mesh` starts it).
 
     Returns
     -------
@@ -593,7 +643,7 @@ def modal_analysis(
             # A free structure's rigid-body modes are one exactly repeated eigenvalue (0),
             # which Lanczos may not resolve fully: deflate them and count them.
             rigid = _m_orthonormal(rigid_body_motions(model), m_scalar)
-        fact = solver_backends.factorise(backend, a_upper, log, timings)
+        fact = solver_backends.factorise(backend, a_upper, log, timings, analysis)
         t0 = time.perf_counter()
         if not deflate:
             solve = fact.solve
@@ -648,6 +698,57 @@ def modal_analysis(
         solve_s=solve_s,
         timings_s={**model.timings_s, **timings},
     )
+
+
+def modal_analysis_of_mesh(
+    mesh: SolidMesh,
+    material: Material,
+    n_modes: int = 6,
+    fixed_nodes=None,
+    *,
+    integration: str = 'full',
+    solver: str = 'auto',
+    ranks: int = 1,
+    hostfile=None,
+    log: Log = None,
+) -> tuple[SolidModel, ModalResult]:
+    """:func:`assemble` then :func:`modal_analysis`, with the factorisation's analysis on a
+    second thread while the element matrices are computed.
+
+    The analysis (the fill-reducing ordering and the symbolic factorisation) reads only
+    the sparsity pattern of the free system, known once the mesh's DOFs are numbered
+    (``assemble``'s ``on_pattern``). At 100k elements PARDISO's analysis takes ≈ 7 s on one
+    core and the element matrices and the system's values ≈ 4 s on the other
+    (docs/performance.md, FE section). Parameters and errors: those of the two.
+
+    Returns
+    -------
+    (SolidModel, ModalResult)
+    """
+    if int(n_modes) < 1:
+        raise SolidModelError(f'n_modes: expected >= 1, found {n_modes!r}')
+    started: dict = {'solver': solver, 'analysis': None}
+
+    def start(pattern: BlockPattern, free_scalar) -> None:
+        free = free_scalar(fixed_nodes)
+        backend = solver_backends.choose(solver, 3 * int(free.sum()), log)
+        started['solver'] = backend
+        if backend in solver_backends.SERIAL:
+            structure = pattern.upper_layout(free).structure()
+            started['analysis'] = solver_backends.start_analysis(backend, structure)
+
+    model = assemble(mesh, material, integration=integration, log=log, on_pattern=start)
+    result = modal_analysis(
+        model,
+        n_modes,
+        fixed_nodes,
+        solver=started['solver'],
+        ranks=ranks,
+        hostfile=hostfile,
+        log=log,
+        analysis=started['analysis'],
+    )
+    return model, result
 
 
 def _unused(_x):
@@ -801,7 +902,8 @@ def bench_modal(
         ``mesh_s``, ``assemble_s``, ``solve_s``, ``total_s`` (mesh to frequencies),
         ``cpu_s`` (CPU time of this process, all threads), ``load_average`` (at the end),
         ``load_average_start`` (before meshing),
-        ``solver``, ``stages_s`` (mesh, assemble, factor, iterate), ``frequencies_hz``,
+        ``solver``, ``stages_s`` (mesh, assemble, factor, iterate), ``analysis_s`` (the
+        factorisation's analysis, overlapped with the assembly), ``frequencies_hz``,
         ``rigid_body_modes``.
     """
     from twin_common.params_file import read_node_params
@@ -824,17 +926,25 @@ def bench_modal(
         t1 = time.perf_counter()
         if log is not None:
             log(f'[fe] mesh: {t1 - t0:.2f} s  {mesh.n_elements} elements (gmsh)')
-        model = assemble(mesh, material, log=log)
-        t2 = time.perf_counter()
-        result = modal_analysis(
-            model, n_modes, None if free else mesh.select_nodes('base'), solver=solver, log=log
+        model, result = modal_analysis_of_mesh(
+            mesh,
+            material,
+            n_modes,
+            None if free else mesh.select_nodes('base'),
+            solver=solver,
+            log=log,
         )
         t3 = time.perf_counter()
+        timings = result.timings_s
+        # Assembly is the pattern, the element matrices and the system's values; the
+        # factorisation's analysis ran beside the element matrices ('analysis', included
+        # in 'factor' only as far as 'factor' waited for it).
+        t2 = t1 + timings['assemble'] + timings.get('system', 0.0)
         stages = {
             'mesh': t1 - t0,
             'assemble': t2 - t1,
-            'factor': result.timings_s.get('factor', 0.0),
-            'iterate': result.timings_s.get('iterate', 0.0),
+            'factor': timings.get('factor', 0.0),
+            'iterate': timings.get('iterate', 0.0),
         }
         rows.append(
             {
@@ -852,6 +962,9 @@ def bench_modal(
                 'load_average_start': load0,
                 'solver': result.solver,
                 'stages_s': stages,
+                # The factorisation's analysis, begun beside the element matrices: 'factor'
+                # holds only the part of it that was still running when the values were in.
+                'analysis_s': timings.get('analysis', 0.0),
                 'rigid_body_modes': result.rigid_body_modes,
                 'frequencies_hz': [float(f) for f in result.frequencies_hz],
             }

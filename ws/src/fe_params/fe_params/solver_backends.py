@@ -8,9 +8,11 @@ is what PARDISO (matrix type 2, real SPD) and CHOLMOD read; SuperLU gets the ful
 
 * ``pardiso``: Intel MKL PARDISO through the MKL runtime of the ``mkl`` wheel (found by
   ``pypardiso``), called directly: SPD Cholesky (mtype 2), METIS ordering, zero-based
-  indices, two-level parallel factorisation, one factorisation (phase 12), solves with
-  phase 33; threads = usable cores from :data:`THREADED_MIN_DOFS` on (one thread
-  below: faster on a shared machine).
+  indices, two-level parallel factorisation; the analysis (ordering and symbolic
+  factorisation, phase 11) reads only the sparsity pattern, so it can run on a thread
+  while the matrix values are still being computed (:func:`start_analysis`); then one
+  numerical factorisation (phase 22) and solves with phase 33; threads = usable cores
+  from :data:`THREADED_MIN_DOFS` on (one thread below: faster on a shared machine).
 * ``cholmod``: SuiteSparse CHOLMOD (``scikit-sparse`` 0.4.16, built against Debian's
   ``libsuitesparse-dev``): supernodal Cholesky.
 * ``superlu``: SciPy's SuperLU in symmetric mode (always there; slow and memory-hungry
@@ -25,6 +27,7 @@ slower it is and what to install.
 """
 
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 import ctypes
 import importlib.util
 import os
@@ -220,7 +223,12 @@ class _Cholmod(Factorisation):
 
 
 class _Pardiso(Factorisation):
-    """MKL PARDISO, real SPD (mtype 2) on the upper triangle, zero-based CSR."""
+    """MKL PARDISO, real SPD (mtype 2) on the upper triangle, zero-based CSR.
+
+    Construction runs the analysis (phase 11) of ``upper``'s sparsity pattern, whose
+    values it does not read; :meth:`factor` the numerical factorisation (phase 22) with
+    the values of that pattern.
+    """
 
     backend = 'pardiso'
     _MTYPE_SPD = 2
@@ -252,19 +260,36 @@ class _Pardiso(Factorisation):
         # iparm(24): two-level parallel factorisation; at 456k DOFs on 2 threads 81 and 73 s
         # of CPU against 90 and 88 s of the default in two pairs of runs (0.5 % more fill).
         self._iparm[23] = 1
+        # iparm(25) = 2: the other parallel forward/backward substitution; at 456k DOFs on 2
+        # threads a solve took 0.27-0.30 s against 0.30-0.35 s (medians of 8, alternated).
+        self._iparm[24] = 2
         self._iparm[34] = 1  # iparm(35): zero-based ia, ja
         for index, value in (iparm or {}).items():
             self._iparm[index] = value
         # Hold the arrays PARDISO reads for the factor's lifetime (phase 33 reads them).
-        self._data = np.ascontiguousarray(upper.data, dtype=np.float64)
+        self._data = np.zeros(upper.indices.size)  # the analysis does not read values
         self._indptr = np.ascontiguousarray(upper.indptr, dtype=np.int32)
         self._indices = np.ascontiguousarray(upper.indices, dtype=np.int32)
         self._perm = np.zeros(1, dtype=np.int32)
-        self._call(12, np.zeros((self.n, 1), order='F'))
+        t0 = time.perf_counter()
+        self._call(11, np.zeros((self.n, 1), order='F'))
+        self.analysis_s = time.perf_counter() - t0
         self.factor_nnz = int(self._iparm[17])
         # iparm(15..17) [kB]: analysis peak; permanent; factorisation and solve.
         peak_kb = max(int(self._iparm[14]), int(self._iparm[15]) + int(self._iparm[16]))
         self.factor_bytes = 1024.0 * peak_kb
+
+    def factor(self, data: np.ndarray) -> '_Pardiso':
+        """Numerical factorisation (phase 22) with ``data``, the values of the analysed
+        pattern (CSR order); returns ``self``."""
+        if data.shape != self._indices.shape:
+            raise BackendError(
+                f'solver pardiso: {data.size} values for an analysed pattern of '
+                f'{self._indices.size} non-zeros'
+            )
+        self._data = np.ascontiguousarray(data, dtype=np.float64)
+        self._call(22, np.zeros((self.n, 1), order='F'))
+        return self
 
     def _call(self, phase: int, b: np.ndarray) -> np.ndarray:
         x = np.zeros_like(b)
@@ -317,10 +342,42 @@ class _Pardiso(Factorisation):
             pass
 
 
+def _check_serial(backend: str) -> None:
+    if backend not in SERIAL:
+        raise BackendError(
+            f'solver {backend}: expected one of {", ".join(SERIAL)} for a factorisation'
+        )
+    require(backend)
+
+
+def start_analysis(backend: str, structure: sp.csr_matrix) -> 'Future | None':
+    """Start ``backend``'s analysis of the upper-triangle pattern ``structure`` (its
+    values are not read) on a thread: a future of the analysed factorisation to pass to
+    :func:`factorise`, or None for a backend without a separate analysis (cholmod,
+    superlu). PARDISO's analysis runs in MKL, without Python's lock, so the caller's
+    thread can compute the values meanwhile."""
+    _check_serial(backend)
+    if backend != 'pardiso':
+        return None
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix='fe-analysis')
+    future = pool.submit(_Pardiso, structure)
+    pool.shutdown(wait=False)
+    return future
+
+
 def factorise(
-    backend: str, upper: sp.csr_matrix, log: Log = None, timings: dict | None = None
+    backend: str,
+    upper: sp.csr_matrix,
+    log: Log = None,
+    timings: dict | None = None,
+    analysis: 'Future | None' = None,
 ) -> Factorisation:
-    """Factorise the SPD matrix given by its upper-triangle CSR with ``backend``.
+    """Factorise the SPD matrix given by its upper-triangle CSR with ``backend``;
+    ``analysis``: :func:`start_analysis` of ``upper``'s pattern, waited for here.
+
+    ``timings['factor']`` gets the time spent here (for an analysis started earlier: the
+    wait for it plus the numerical factorisation); ``timings['analysis']`` the
+    analysis's own time (PARDISO).
 
     Raises
     ------
@@ -328,22 +385,29 @@ def factorise(
         A backend that is not installed, ``slepc`` (not a factorisation), or a failed
         factorisation (not positive definite, out of memory).
     """
-    if backend not in SERIAL:
-        raise BackendError(
-            f'solver {backend}: expected one of {", ".join(SERIAL)} for a factorisation'
-        )
-    require(backend)
+    _check_serial(backend)
     t0 = time.perf_counter()
-    cls = {'pardiso': _Pardiso, 'cholmod': _Cholmod, 'superlu': _SuperLU}[backend]
-    fact = cls(upper)
+    if backend == 'pardiso':
+        analysed = analysis.result() if analysis is not None else _Pardiso(upper)
+        fact = analysed.factor(upper.data)
+    else:
+        fact = {'cholmod': _Cholmod, 'superlu': _SuperLU}[backend](upper)
     elapsed = time.perf_counter() - t0
+    analysis_s = getattr(fact, 'analysis_s', None)
     if timings is not None:
         timings['factor'] = timings.get('factor', 0.0) + elapsed
+        if analysis_s is not None:
+            timings['analysis'] = timings.get('analysis', 0.0) + analysis_s
     if log is not None:
         fill = '' if fact.factor_nnz is None else f', factor nnz {fact.factor_nnz}'
         mem = '' if fact.factor_bytes is None else f', ~{fact.factor_bytes / 1e9:.2f} GB'
+        ahead = (
+            f' (analysis {analysis_s:.2f} s, begun before the values)'
+            if analysis is not None and analysis_s is not None
+            else ''
+        )
         log(
-            f'[fe] factor: {elapsed:.2f} s  {backend}, {fact.n} DOFs, matrix nnz '
+            f'[fe] factor: {elapsed:.2f} s{ahead}  {backend}, {fact.n} DOFs, matrix nnz '
             f'{upper.nnz} (upper){fill}{mem}'
         )
     return fact

@@ -704,7 +704,8 @@ def fe_rows(fe: dict | None, notes: dict) -> list[tuple[str, str, str]]:
                     f'FE modal {row["n_elements"]} tets, {boundary}, {row["n_modes"]} modes [s]',
                     f'{row["total_s"]:.1f}',
                     f'{row["solver"]}, {row["n_dofs"]} DOFs; mesh {st["mesh"]:.1f}, '
-                    f'assemble {st["assemble"]:.1f}, factor {st["factor"]:.1f}, iterate '
+                    f'assemble {st["assemble"]:.1f}, factor {st["factor"]:.1f} (analysis '
+                    f'{row.get("analysis_s", 0.0):.1f} beside the assembly), iterate '
                     f'{st["iterate"]:.1f} s; CPU {row["cpu_s"]:.0f} s; peak RSS '
                     f'{row["peak_rss_gb"]:.1f} GB; load '
                     f'{row.get("load_average_start", row["load_average"])[0]:.1f} → '

@@ -259,7 +259,7 @@ def _load_solid(args, mesh_path: Path | None, elements: int = 6000):
 
 
 def _solve(args, mesh, material, fixed, n_modes: int):
-    from fe_params.solid import assemble, modal_analysis
+    from fe_params.solid import modal_analysis_of_mesh
 
     integration = args.integration
     if integration == 'auto':
@@ -276,9 +276,16 @@ def _solve(args, mesh, material, fixed, n_modes: int):
         )
     if args.hostfile is not None and not args.hostfile.is_file():
         raise ParamsError(f'--hostfile {args.hostfile}: file not found')
-    model = assemble(mesh, material, integration=integration, log=_say)
-    return model, modal_analysis(
-        model, n_modes, fixed, solver=args.solver, ranks=args.mpi, hostfile=args.hostfile, log=_say
+    return modal_analysis_of_mesh(
+        mesh,
+        material,
+        n_modes,
+        fixed,
+        integration=integration,
+        solver=args.solver,
+        ranks=args.mpi,
+        hostfile=args.hostfile,
+        log=_say,
     )
 
 
