@@ -75,16 +75,12 @@ class BlockPattern:
     def upper_layout(self, free: np.ndarray | None = None) -> 'UpperLayout':
         """The upper-triangle CSR layout of the free DOFs (the last one is kept: a modal
         solve asks for its pattern before the values and again with them)."""
-        key = None if free is None else np.asarray(free, dtype=bool)
+        free = None if free is None else np.asarray(free, dtype=bool)
+        key = None if free is None else free.tobytes()
         cached = getattr(self, '_layout', None)
-        if cached is not None and (
-            (key is None and cached[0] is None)
-            or (key is not None and cached[0] is not None and np.array_equal(key, cached[0]))
-        ):
-            return cached[1]
-        layout = UpperLayout(self, key)
-        self._layout = (None if key is None else key.copy(), layout)
-        return layout
+        if cached is None or cached[0] != key:
+            cached = self._layout = (key, UpperLayout(self, free))
+        return cached[1]
 
     def upper_csr(self, blocks: np.ndarray, free: np.ndarray | None = None) -> sp.csr_matrix:
         """Upper triangle (diagonal included) of the 3-component matrix of the free DOFs.

@@ -545,6 +545,11 @@ def _m_orthonormal(r: np.ndarray, m_scalar: sp.csr_matrix) -> np.ndarray:
     return np.linalg.solve(np.linalg.cholesky(gram), r.T).T
 
 
+def _check_n_modes(n_modes) -> None:
+    if int(n_modes) < 1:
+        raise SolidModelError(f'n_modes: expected >= 1, found {n_modes!r}')
+
+
 def _shift(model: SolidModel, free: np.ndarray) -> float:
     """``σ = −10⁻⁷ median(diag K / diag M)`` over the free DOFs."""
     pattern = model.pattern
@@ -606,8 +611,7 @@ def modal_analysis(
     fe_params.solver_backends.BackendError
         Unknown or missing backend, or a model too large for the memory here.
     """
-    if int(n_modes) < 1:
-        raise SolidModelError(f'n_modes: expected >= 1, found {n_modes!r}')
+    _check_n_modes(n_modes)
     timings: dict = {}
     t_start = t0 = time.perf_counter()
     free = model.free_scalar(fixed_nodes)
@@ -725,8 +729,7 @@ def modal_analysis_of_mesh(
     -------
     (SolidModel, ModalResult)
     """
-    if int(n_modes) < 1:
-        raise SolidModelError(f'n_modes: expected >= 1, found {n_modes!r}')
+    _check_n_modes(n_modes)
     started: dict = {'solver': solver, 'analysis': None}
 
     def start(pattern: BlockPattern, free_scalar) -> None:

@@ -267,7 +267,7 @@ class _Pardiso(Factorisation):
         for index, value in (iparm or {}).items():
             self._iparm[index] = value
         # Hold the arrays PARDISO reads for the factor's lifetime (phase 33 reads them).
-        self._data = np.zeros(upper.indices.size)  # the analysis does not read values
+        self._data = np.ascontiguousarray(upper.data, dtype=np.float64)  # not read by phase 11
         self._indptr = np.ascontiguousarray(upper.indptr, dtype=np.int32)
         self._indices = np.ascontiguousarray(upper.indices, dtype=np.int32)
         self._perm = np.zeros(1, dtype=np.int32)
