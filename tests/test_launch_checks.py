@@ -19,9 +19,20 @@ def test_a_realtime_run_mostly_in_the_safe_mode_is_degraded():
     }
     assert 'real-time run degraded: 1989 safe-mode' in degraded_message(record, 2000)
     late = dict(record, safe_periods=0, late_periods=150)
-    assert '150 late periods' in degraded_message(late, 2000)
+    assert '0 safe-mode, 150 late and 0 stale periods' in degraded_message(late, 2000)
     assert degraded_message(dict(record, safe_periods=20), 2000) == ''  # 1 %: within bound
     assert degraded_message(dict(record, safe_periods=10, late_periods=11), 2000) != ''
+
+
+def test_a_realtime_run_on_earlier_ticks_commands_is_degraded():
+    # 38 % of the periods on the previous tick's command (a slow host, ci20), no safe or
+    # late period: one more period of delay in the loop, not a run that kept pace.
+    record = {'mode': 'realtime', 'ticks': 2000, 'safe_periods': 0, 'late_periods': 0}
+    message = degraded_message(dict(record, stale_periods=760), 2000)
+    assert '0 safe-mode, 0 late and 760 stale periods of 2000' in message
+    assert "stale: periods ran on an earlier tick's command" in message
+    assert 'controller did not keep up' not in message and 'late:' not in message
+    assert degraded_message(dict(record, stale_periods=20), 2000) == ''  # 1 %: within bound
 
 
 def test_a_degraded_realtime_run_names_its_causes_and_the_hosts_steal():

@@ -3,11 +3,14 @@ bag shows which command drove each period.
 
 ``/motor_states`` of tick ``k+1`` carries the motor torque applied over ``[t_k, t_k+1]``;
 when it equals the ``/effort_command`` stamped ``t_k``, the controller's answer to tick
-``k`` arrived within its period (at most one period old when applied). The test asserts a
-tolerant share of such periods on a shared machine (the benchmark `twin bench` has the hard
-figures: ``realtime_stale_fraction``, ``realtime_late_fraction``) and that the plant's run
-record counts exactly the periods the bag shows as not fresh, and travels in the bag's
-metadata.yaml.
+``k`` arrived within its period (at most one period old when applied). The test asserts
+that the plant's run record counts exactly the periods the bag shows as not fresh, that the
+run's verdict follows from it (a run that exits 0 had at least 99 % of its periods on their
+own tick's command, as the bag shows; else it exits 4 and says why), that the record travels
+in the bag's metadata.yaml, and a tolerant floor that a plant ignoring its period's command
+would miss on any machine. How often a run keeps pace on this machine is the benchmark's
+(``twin bench``: ``realtime_stale_fraction``, ``realtime_late_fraction``); a timed floor here
+failed on a slow host (ci20: 0.62 of the periods fresh, against 0.8-0.99 when quiet).
 """
 
 import json
@@ -19,12 +22,13 @@ from conftest import TWIN, domain_env, hold_ros_domain
 import numpy as np
 import pytest
 from twin_bringup.bag import read_topics
+from twin_bringup.launcher import DEGRADED_FRACTION, degraded_message
 import yaml
 
 pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
 
 RUN_S = 2.0
-MIN_FRESH = 0.75  # tolerant: measured 0.8-0.99 here (quiet, 2 cores); the benchmark asks 0.99
+MIN_FRESH = 0.25  # a regression guard, not a speed target: 0.53-0.99 measured here
 
 
 @pytest.fixture(scope='module')
@@ -47,10 +51,10 @@ def test_realtime_periods_are_driven_by_the_command_of_their_own_tick(env, tmp_p
         timeout=300,
     )
     record = json.loads((Path(f'{bag}.logs') / 'plant_run.json').read_text())
-    # 0, or 4 with the count when more than 1 % of the periods were late or safe; never a
-    # divergence or a silent success.
+    # 0, or 4 with the counts when more than 1 % of the periods were late or safe, or safe
+    # or stale; never a divergence or a silent success.
     assert record['status'] == 'complete', (record, run.stderr[-3000:])
-    degraded = record['late_periods'] + record['safe_periods'] > 0.01 * record['ticks']
+    degraded = bool(degraded_message(record, record['ticks']))
     assert run.returncode == (4 if degraded else 0), run.stderr[-3000:]
     if degraded:
         assert 'real-time run degraded' in run.stderr
@@ -73,6 +77,8 @@ def test_realtime_periods_are_driven_by_the_command_of_their_own_tick(env, tmp_p
         ]
     )
     assert fresh.mean() >= MIN_FRESH, (fresh.mean(), record)
+    if not degraded:  # success means the loop kept pace, in the bag too
+        assert (~fresh).sum() <= DEGRADED_FRACTION * n, (fresh.mean(), record)
     # The record counts what the bag shows: every period without its own tick's command
     # ran on an older one (stale) or braked (safe); the last period has no tick after it.
     unseen = record['stale_periods'] + record['safe_periods'] - int((~fresh).sum())

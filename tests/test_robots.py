@@ -199,11 +199,12 @@ def test_template_controller_runs_in_place_of_the_built_in_one(env, tmp_path, mo
     record = json.loads((tmp_path / 'bag.logs' / 'plant_run.json').read_text())
     assert record['status'] == 'complete' and record['rejected_commands'] == 0, record
     if mode == 'realtime' and run.returncode != 0:
-        # A loaded machine: more than 1 % safe-mode or late periods is a failed run and
-        # says so (issue 17: a degraded run never reports success), exit 4.
+        # A loaded machine: more than 1 % safe-mode or late periods, or stale ones, is a
+        # failed run and says so (issue 17: a degraded run never reports success), exit 4.
         assert run.returncode == 4 and 'real-time run degraded' in run.stderr, run.stderr[-2000:]
+        bound = 0.01 * record['ticks']
         bad = record['safe_periods'] + record['late_periods']
-        assert bad > 0.01 * record['ticks'], record
+        assert bad > bound or record['stale_periods'] > bound, record
     log = (tmp_path / 'bag.logs' / 'controller_node.log').read_text()
     assert 'PD + gravity on 6 joints' in log, log  # the template, not the built-in controller
     if mode == 'lockstep':

@@ -882,17 +882,25 @@ def degraded_message(
     steal_s: float | None = None,
 ) -> str:
     """Why a completed run did not control its plant ('' if it did), from the plant's run
-    record: real time, safe-mode plus late periods over ``max_fraction`` of the ticks (safe:
-    the controller's commands were too old; late: the plant's own periods started late,
-    with the largest lateness, and ``steal_s``, the CPU time the hypervisor took during
-    the run, when there was any); lockstep, any rejected command (every tick's command is
-    exactly the awaited one)."""
+    record. Real time: safe-mode plus late periods, or safe-mode plus stale periods, over
+    ``max_fraction`` of the ticks (the second: fewer than 99 % of the periods ran on the
+    command of their own tick). Safe: the controller's commands were too old; stale: a
+    period ran on an earlier tick's command, the controller answering after its period,
+    one more period of delay in the loop; late: the plant's own periods started late, with
+    the largest lateness, and ``steal_s``, the CPU time the hypervisor took during the run,
+    when there was any. Lockstep: any rejected command (every tick's command is exactly the
+    awaited
+    one)."""
     if record.get('mode') == 'realtime':
         safe, late = int(record.get('safe_periods', 0)), int(record.get('late_periods', 0))
-        if safe + late > max_fraction * n_ticks:
+        stale = int(record.get('stale_periods', 0))
+        bound = max_fraction * n_ticks
+        if safe + late > bound or safe + stale > bound:
             causes = []
             if safe:
                 causes.append('safe mode: the controller did not keep up')
+            if stale and safe + stale > bound:
+                causes.append("stale: periods ran on an earlier tick's command")
             if late:
                 causes.append(
                     'late: the plant started periods up to '
@@ -905,8 +913,9 @@ def degraded_message(
                     )
                 )
             return (
-                f'real-time run degraded: {safe} safe-mode and {late} late periods of '
-                f'{n_ticks} (more than {max_fraction:.0%}); ' + '; '.join(causes)
+                f'real-time run degraded: {safe} safe-mode, {late} late and {stale} stale '
+                f'periods of {n_ticks} (more than {max_fraction:.0%} safe or late, or safe or '
+                'stale); ' + '; '.join(causes)
             )
         return ''
     rejected = int(record.get('rejected_commands', 0))
