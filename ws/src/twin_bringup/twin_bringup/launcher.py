@@ -889,8 +889,7 @@ def degraded_message(
     one more period of delay in the loop; late: the plant's own periods started late, with
     the largest lateness, and ``steal_s``, the CPU time the hypervisor took during the run,
     when there was any. Lockstep: any rejected command (every tick's command is exactly the
-    awaited
-    one)."""
+    awaited one)."""
     if record.get('mode') == 'realtime':
         safe, late = int(record.get('safe_periods', 0)), int(record.get('late_periods', 0))
         stale = int(record.get('stale_periods', 0))
