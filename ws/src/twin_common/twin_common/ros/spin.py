@@ -40,8 +40,10 @@ WAIT_S = 0.01
 SERVICE_PERIOD_S = 0.05
 SLACK_S = 0.0005
 # While the in-process queue keeps the loop busy, the DDS hot subscriptions are polled this
-# often [ns] (a plan on /reference_trajectory, an outside publisher).
-POLL_NS = 500_000
+# often [ns] (a plan on /reference_trajectory, an outside publisher). A DDS wait costs 30-110
+# us of CPU here even with a zero timeout: every 0.5 ms it took 17 % of a composed process,
+# and the composed recorded graph ran 16-33 % faster with 10 ms (docs/performance.md).
+POLL_NS = 10_000_000
 
 
 def spin_hot(
