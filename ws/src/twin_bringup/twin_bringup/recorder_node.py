@@ -57,6 +57,9 @@ from twin_bringup.bag_writer import BagWriter
 from twin_bringup.tf_messages import TF_STATIC_TOPIC, TF_TOPIC, TF_TYPE, TfPublisher
 
 _PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+# The shortest interval between two wakes of a recorder in its own process [s]: a DDS wait
+# costs 30-110 us of CPU here, and the seven tick topics woke it three or more times a tick.
+HOT_INTERVAL_S = 0.005
 
 
 def header_stamp_ns(cdr: bytes) -> int:
@@ -101,6 +104,9 @@ class RecorderNode(Node):
         self._repeated = dict.fromkeys(topics, 0)  # a stamped message again, byte for byte
         self._connections = {}
         self.hot_subscriptions = []
+        # Nothing waits on a recorder: in a process of its own it takes what came at most
+        # every HOT_INTERVAL_S, in one turn (twin_common.ros.node.run_nodes).
+        self.hot_interval_s = HOT_INTERVAL_S
         # Recording /clock: the time of an unstamped message is the last /clock recorded
         # (0 before the first), as a node on sim time would see it.
         self._sim_ns = 0 if '/clock' in topics else None

@@ -94,7 +94,9 @@ def run_nodes(
     (:mod:`twin_common.ros.intra`); then every node's ``on_shutdown`` runs in the order
     of ``makers``. ``run`` (one node only) as in :func:`run_node`. When the environment asks
     for real-time scheduling (:mod:`twin_common.realtime`), it is applied before
-    ``rclpy.init`` (a warning line if not permitted).
+    ``rclpy.init`` (a warning line if not permitted). The hot loop wakes at most every
+    ``hot_interval_s`` [s] when every node of the process sets one (a recorder: nothing
+    waits on it; :func:`twin_common.ros.spin.spin_hot`'s ``min_interval_s``).
     """
     warning = apply_requested()
     if warning is not None:
@@ -124,6 +126,7 @@ def run_nodes(
         hot = [sub for node in nodes for sub in (getattr(node, 'hot_subscriptions', ()) or ())]
         newest = [sub for node in nodes for sub in (getattr(node, 'newest_only', ()) or ())]
         deadlines = [d for d in (getattr(node, 'deadline', None) for node in nodes) if d]
+        interval = min(getattr(node, 'hot_interval_s', 0.0) for node in nodes)
         if len(deadlines) > 1:
             raise ValueError(f'{name}: {len(deadlines)} nodes with a deadline in one process')
         futures = [f for f in (getattr(node, 'done', None) for node in nodes) if f is not None]
@@ -142,6 +145,7 @@ def run_nodes(
                 deadline=deadlines[0] if deadlines else None,
                 newest_only=newest,
                 intra=intra,
+                min_interval_s=interval,
             )
         elif done is not None:
             executor.spin_until_future_complete(done)

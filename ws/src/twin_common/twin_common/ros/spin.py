@@ -24,8 +24,12 @@ subscription (no rclpy timer, whose executor turn costs more than the period's c
 executor turns are taken only while the next deadline is more than ``slack_s`` away. With
 ``intra`` (the in-process queue of a composed process, :mod:`twin_common.ros.intra`) the
 queue is delivered first, and the DDS subscriptions are polled every :data:`POLL_NS` while
-it stays busy. ``newest_only`` subscriptions deliver only the newest of the
-messages waiting (a real-time consumer answers the latest state, never a queue of old ones).
+it stays busy. With ``min_interval_s`` (a process whose nodes only record: nothing waits on
+its answer) the loop wakes for its subscriptions at most that often and takes everything
+that came meanwhile in one turn: a DDS wait costs 30-110 us of CPU here, and a recorder of
+the seven tick topics woke three or more times a tick. ``newest_only`` subscriptions deliver
+only the newest of the messages waiting (a real-time consumer answers the latest state,
+never a queue of old ones).
 """
 
 from collections.abc import Sequence
@@ -56,6 +60,7 @@ def spin_hot(
     newest_only: Sequence[Subscription] = (),
     slack_s: float = SLACK_S,
     intra=None,
+    min_interval_s: float = 0.0,
 ) -> None:
     """Spin until ``done`` completes (or forever), the hot ``subscriptions`` taken directly.
 
@@ -78,6 +83,9 @@ def spin_hot(
     intra : twin_common.ros.intra.IntraProcess, optional
         The in-process hand-over of a composed process: its queue is delivered here, and
         its served subscriptions are not taken from DDS.
+    min_interval_s : float
+        The shortest interval between two waits for the hot subscriptions [s] (0: wake at
+        once; module docstring).
 
     Raises
     ------
@@ -95,6 +103,7 @@ def spin_hot(
             {id(sub) for sub in newest_only},
             int(slack_s * 1e9),
             intra,
+            int(min_interval_s * 1e9),
         )
     except _rclpy.RCLError:
         # A signal shut the context down between the ok() check and an rcl call.
@@ -113,6 +122,7 @@ def _spin_hot(
     newest_only: set[int],
     slack_ns: int,
     intra,
+    min_interval_ns: int,
 ) -> None:
     context = executor.context
     if intra is not None:
@@ -125,6 +135,7 @@ def _spin_hot(
     next_turn = clock() + turn_ns
     next_poll = 0  # while the in-process queue is busy, DDS is polled this often
     due = None
+    woke = 0  # when the last wait for the hot subscriptions ended
     while True:
         if not context.ok():
             raise ExternalShutdownException()
@@ -146,6 +157,10 @@ def _spin_hot(
                 timeout = 0
             else:
                 timeout = wait_ns if due is None else max(0, min(wait_ns, due - clock()))
+            if min_interval_ns and timeout:
+                pause = woke + min_interval_ns - clock()
+                if pause > 0:  # a recorder: no deadline (run_nodes)
+                    time.sleep(pause / 1e9)
             if subscriptions:
                 wait_set.clear_entities()
                 for sub in subscriptions:
@@ -154,7 +169,8 @@ def _spin_hot(
                 wait_set.wait(timeout)
             elif timeout:
                 time.sleep(timeout / 1e9)
-            next_poll = clock() + POLL_NS
+            woke = clock()
+            next_poll = woke + POLL_NS
             took = busy
             subscriptions_ready = subscriptions
         for index, sub in enumerate(subscriptions_ready):
