@@ -25,9 +25,11 @@ executor turns are taken only while the next deadline is more than ``slack_s`` a
 ``intra`` (the in-process queue of a composed process, :mod:`twin_common.ros.intra`) the
 queue is delivered first, and the DDS subscriptions are polled every :data:`POLL_NS` while
 it stays busy. With ``min_interval_s`` (a process whose nodes only record: nothing waits on
-its answer) the loop wakes for its subscriptions at most that often and takes everything
-that came meanwhile in one turn: a DDS wait costs 30-110 us of CPU here, and a recorder of
-the seven tick topics woke three or more times a tick. ``newest_only`` subscriptions deliver
+its answer) the loop takes from its subscriptions every ``min_interval_s``, everything that
+came meanwhile in one turn. Both poll without a wait set, by a take from each subscription:
+a wait set costs 45-110 us of CPU here even with a zero timeout, a take from an empty
+subscription 3-4 us, and a recorder of the seven tick topics woke three or more times a
+tick. ``newest_only`` subscriptions deliver
 only the newest of the messages waiting (a real-time consumer answers the latest state,
 never a queue of old ones).
 """
@@ -153,28 +155,31 @@ def _spin_hot(
             took = True
             subscriptions_ready = ()
         else:
-            if busy:
-                timeout = 0
-            else:
-                timeout = wait_ns if due is None else max(0, min(wait_ns, due - clock()))
-            if min_interval_ns and timeout:
+            # Polled (every POLL_NS while the in-process queue is busy; every
+            # min_interval_ns for a recorder): a direct take from each subscription, 3-4 us
+            # when it is empty, against 70 us for a wait set with a zero timeout.
+            polled = busy or bool(min_interval_ns)
+            if polled:
                 pause = woke + min_interval_ns - clock()
-                if pause > 0:  # a recorder: no deadline (run_nodes)
+                if not busy and pause > 0:  # a recorder: no deadline (run_nodes)
                     time.sleep(pause / 1e9)
-            if subscriptions:
+            elif subscriptions:
+                timeout = wait_ns if due is None else max(0, min(wait_ns, due - clock()))
                 wait_set.clear_entities()
                 for sub in subscriptions:
                     with sub.handle:
                         wait_set.add_subscription(sub.handle)
                 wait_set.wait(timeout)
-            elif timeout:
-                time.sleep(timeout / 1e9)
+            else:
+                timeout = wait_ns if due is None else max(0, min(wait_ns, due - clock()))
+                if timeout:
+                    time.sleep(timeout / 1e9)
             woke = clock()
             next_poll = woke + POLL_NS
             took = busy
             subscriptions_ready = subscriptions
         for index, sub in enumerate(subscriptions_ready):
-            if not wait_set.is_ready('subscription', index):
+            if not polled and not wait_set.is_ready('subscription', index):
                 continue
             newest = id(sub) in newest_only
             last = None
