@@ -21,6 +21,7 @@ KEYS = (
     'graph_rtf_recording',
     'graph_rtf_recording_separate',
     'rclpy_roundtrip_us',
+    'dds_wait_us',
     'fe_modal_s',
     'fe_modal_free_s',
 )
@@ -35,6 +36,7 @@ NOTE_OF = {
     'graph_rtf_recording': 'graph_recording',
     'graph_rtf_recording_separate': 'graph_recording_separate',
     'rclpy_roundtrip_us': 'rclpy_roundtrip',
+    'dds_wait_us': 'dds_wait',
     'fe_modal_s': 'fe_modal',
     'fe_modal_free_s': 'fe_modal',
 }
@@ -73,6 +75,7 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
         'graph_rtf',
         'graph_rtf_recording',
         'rclpy_roundtrip_us',
+        'dds_wait_us',
     ):
         assert result[key] is not None, (key, result['notes'])
     assert set(result['rclpy_roundtrip_us']) == {'median', 'p90'}
@@ -91,6 +94,7 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
     mujoco = result['details']['mujoco']
     assert mujoco['max_abs_dq_vs_plant_rad'] < 1e-3 * max(mujoco['motion_rad'], 1e-3)
     assert 'plant alone' in run.stdout and 'rclpy round trip' in run.stdout
+    assert 'rclpy wait set' in run.stdout
     assert result['machine']['nproc'] >= 1
 
 

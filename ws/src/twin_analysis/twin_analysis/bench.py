@@ -27,6 +27,9 @@ table that ``twin bench`` prints and writes as JSON:
   applied), each over the periods of the run;
 * ``rclpy_roundtrip_us``: median and p90 of a ping-pong of a ``sensor_msgs/JointState`` (6
   joints) between two processes (:func:`bench_roundtrip`), the floor of one lockstep hop;
+* ``dds_wait_us``: what the hot loop's middleware calls cost (:func:`bench_dds_wait`): an
+  rclpy wait set with a zero timeout, the CPU time of a wait that times out after 1 ms,
+  and a take from an empty subscription, each the median over ``waits`` calls;
 * ``fe_modal_s``: the FE modal analysis of the parametric arm, mesh to frequencies, by
   element count (clamped base, 6 modes; ``fe_params.solid.bench_modal``), or ``None`` with
   the reason; ``fe_modal_free_s`` the same free-free with 10 modes (rigid-body modes
@@ -42,7 +45,8 @@ number but reported in ``errors`` (and ``twin bench`` exits 1), never printed as
 impossible figure. Real-time factors are wall-clock based and noisy on a shared machine;
 the CPU-time figures (``rtf_cpu``) less so. Nothing here asserts a timing.
 
-Pure except :func:`bench_graph` and :func:`bench_roundtrip`, which import rclpy lazily.
+Pure except :func:`bench_graph`, :func:`bench_roundtrip` and :func:`bench_dds_wait`, which
+import rclpy lazily.
 """
 
 from collections.abc import Callable, Sequence
@@ -474,6 +478,85 @@ def _roundtrip(domain: int, count: int, warmup: int, timeout_s: float) -> dict:
     }
 
 
+def bench_dds_wait(count: int = 1000) -> dict:
+    """The middleware calls of :func:`twin_common.ros.spin.spin_hot`, timed on a node of
+    their own with two raw ``sensor_msgs/JointState`` subscriptions (tick QoS) on which
+    nothing is published, in a held ROS domain: a wait set rebuilt and waited on with a zero
+    timeout (wall time), a wait that times out after 1 ms (the thread's CPU time: what a
+    blocking wait costs besides the waiting), and a take from an empty subscription.
+
+    Returns
+    -------
+    dict
+        ``wait_zero_us``, ``wait_1ms_cpu_us``, ``take_empty_us`` (medians over batches of
+        ``count`` calls; the 1 ms wait ``count // 10`` times), ``count``.
+    """
+    from twin_bringup.domains import hold_domain, pinned_domain
+
+    with hold_domain(pinned_domain(), 'twin bench dds wait') as domain:
+        return _dds_wait(domain, max(count, 50))
+
+
+def _dds_wait(domain: int, count: int) -> dict:
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from sensor_msgs.msg import JointState
+    from twin_common.ros.qos import topic_qos
+
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('twin_bench_wait', context=context)
+    try:
+        subs = [
+            node.create_subscription(
+                JointState,
+                f'/twin_bench_wait_{i}',
+                lambda _m: None,
+                topic_qos('/joint_states'),
+                raw=True,
+            )
+            for i in range(2)
+        ]
+        with context.handle:
+            wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, context.handle)
+
+        def wait(timeout_ns: int) -> None:
+            wait_set.clear_entities()
+            for sub in subs:
+                with sub.handle:
+                    wait_set.add_subscription(sub.handle)
+            wait_set.wait(timeout_ns)
+
+        def take() -> None:
+            for sub in subs:
+                with sub.handle:
+                    sub.handle.take_message(sub.msg_type, sub.raw)
+
+        def timed(call, n: int, clock=time.perf_counter_ns) -> float:
+            start = clock()
+            for _ in range(n):
+                call()
+            return (clock() - start) / n / 1e3
+
+        wait(0)
+        zero = [timed(lambda: wait(0), count) for _ in range(3)]
+        blocking = [
+            timed(lambda: wait(1_000_000), max(count // 10, 5), time.thread_time_ns)
+            for _ in range(3)
+        ]
+        empty = [timed(take, count) / len(subs) for _ in range(3)]
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return {
+        'wait_zero_us': statistics.median(zero),
+        'wait_1ms_cpu_us': statistics.median(blocking),
+        'take_empty_us': statistics.median(empty),
+        'count': count,
+    }
+
+
 # -- FE ----------------------------------------------------------------------------------
 def bench_fe(
     n_elements_targets: Sequence[int],
@@ -505,6 +588,7 @@ FULL = {
     'graph_repeats': 3,
     'realtime_s': 5.0,
     'roundtrips': 2000,
+    'waits': 2000,
     'fe_targets': (12_000, 50_000, 100_000),
     'fe_free_targets': (100_000,),
     'repeats': 5,
@@ -518,6 +602,7 @@ QUICK = {
     'graph_repeats': 1,
     'realtime_s': 0.5,
     'roundtrips': 100,
+    'waits': 200,
     'fe_targets': (2000,),
     'fe_free_targets': (2000,),
     'repeats': 3,
@@ -617,6 +702,7 @@ def run_bench(
     roundtrip = attempt(
         'rclpy_roundtrip', lambda: bench_roundtrip(p['roundtrips'], warmup=20 if quick else 100)
     )
+    dds_wait = attempt('dds_wait', lambda: bench_dds_wait(p['waits']))
     study = attempt(
         'integrator_study', lambda: run_study(say=say, **(QUICK_STUDY if quick else {}))
     )
@@ -646,6 +732,9 @@ def run_bench(
         'rclpy_roundtrip_us': None
         if roundtrip is None
         else {'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
+        'dds_wait_us': None
+        if dds_wait is None
+        else {k: dds_wait[k] for k in ('wait_zero_us', 'wait_1ms_cpu_us', 'take_empty_us')},
         'fe_modal_s': _fe_seconds(fe, 'clamped'),
         'fe_modal_free_s': _fe_seconds(fe, 'free'),
         'integrator_study': study,
@@ -661,6 +750,7 @@ def run_bench(
             'graph_recording_separate': graph_rec_separate,
             'realtime': realtime,
             'rclpy_roundtrip': roundtrip,
+            'dds_wait': dds_wait,
             'fe_modal': fe,
         },
         'notes': notes,
@@ -846,6 +936,17 @@ def format_table(result: dict) -> str:
             'null' if rt is None else f'{rt["median"]:.0f}',
             notes.get('rclpy_roundtrip')
             or f'median; p90 {rt["p90"]:.0f} us, {d["rclpy_roundtrip"]["count"]} pings',
+        )
+    )
+    waits = result['dds_wait_us']
+    rows.append(
+        (
+            'rclpy wait set, zero timeout [us]',
+            'null' if waits is None else f'{waits["wait_zero_us"]:.1f}',
+            notes.get('dds_wait')
+            or f'a 1 ms wait: {waits["wait_1ms_cpu_us"]:.1f} us of CPU; a take from an empty '
+            f'subscription {waits["take_empty_us"]:.1f} us (median of 3 x '
+            f'{d["dds_wait"]["count"]} calls)',
         )
     )
     study = result['integrator_study']
