@@ -26,10 +26,10 @@ executor turns are taken only while the next deadline is more than ``slack_s`` a
 queue is delivered first, and the DDS subscriptions are polled every :data:`POLL_NS` while
 it stays busy. With ``min_interval_s`` (a process whose nodes only record: nothing waits on
 its answer) the loop takes from its subscriptions every ``min_interval_s``, everything that
-came meanwhile in one turn. Both poll without a wait set, by a take from each subscription:
-a wait set costs 45-110 us of CPU here even with a zero timeout, a take from an empty
-subscription 3-4 us, and a recorder of the seven tick topics woke three or more times a
-tick. ``newest_only`` subscriptions deliver
+came meanwhile in one turn (every ``wait_s`` while nothing comes). Both poll without a
+wait set, by a take from each subscription: a wait set costs 45-110 us of CPU here even
+with a zero timeout, a take from an empty subscription 2-4 us, and a recorder of the
+seven tick topics woke three or more times a tick. ``newest_only`` subscriptions deliver
 only the newest of the messages waiting (a real-time consumer answers the latest state,
 never a queue of old ones).
 """
@@ -86,8 +86,8 @@ def spin_hot(
         The in-process hand-over of a composed process: its queue is delivered here, and
         its served subscriptions are not taken from DDS.
     min_interval_s : float
-        The shortest interval between two waits for the hot subscriptions [s] (0: wake at
-        once; module docstring).
+        Poll the hot subscriptions this often [s] instead of waiting for them (0: wait, and
+        wake at once; module docstring).
 
     Raises
     ------
@@ -137,7 +137,8 @@ def _spin_hot(
     next_turn = clock() + turn_ns
     next_poll = 0  # while the in-process queue is busy, DDS is polled this often
     due = None
-    woke = 0  # when the last wait for the hot subscriptions ended
+    woke = 0  # when the hot subscriptions were last waited for or polled
+    took = False
     while True:
         if not context.ok():
             raise ExternalShutdownException()
@@ -156,11 +157,12 @@ def _spin_hot(
             subscriptions_ready = ()
         else:
             # Polled (every POLL_NS while the in-process queue is busy; every
-            # min_interval_ns for a recorder): a direct take from each subscription, 3-4 us
+            # min_interval_ns for a recorder): a direct take from each subscription, 2-4 us
             # when it is empty, against 70 us for a wait set with a zero timeout.
             polled = busy or bool(min_interval_ns)
             if polled:
-                pause = woke + min_interval_ns - clock()
+                # Idle (nothing taken last time): every wait_ns, as a blocking wait would.
+                pause = woke + (min_interval_ns if took else wait_ns) - clock()
                 if not busy and pause > 0:  # a recorder: no deadline (run_nodes)
                     time.sleep(pause / 1e9)
             elif subscriptions:
