@@ -500,9 +500,9 @@ def bench_dds_wait(count: int = 1000) -> dict:
 def _dds_wait(domain: int, count: int) -> dict:
     import rclpy
     from rclpy.context import Context
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
     from sensor_msgs.msg import JointState
     from twin_common.ros.qos import topic_qos
+    from twin_common.ros.spin import wait_on, wait_set_for
 
     context = Context()
     rclpy.init(context=context, domain_id=domain)
@@ -518,15 +518,10 @@ def _dds_wait(domain: int, count: int) -> dict:
             )
             for i in range(2)
         ]
-        with context.handle:
-            wait_set = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, context.handle)
+        wait_set = wait_set_for(context, subs)
 
-        def wait(timeout_ns: int) -> None:
-            wait_set.clear_entities()
-            for sub in subs:
-                with sub.handle:
-                    wait_set.add_subscription(sub.handle)
-            wait_set.wait(timeout_ns)
+        def wait(timeout_ns: int) -> Callable[[], None]:
+            return lambda: wait_on(wait_set, subs, timeout_ns)
 
         def take() -> None:
             for sub in subs:
@@ -539,11 +534,10 @@ def _dds_wait(domain: int, count: int) -> dict:
                 call()
             return (clock() - start) / n / 1e3
 
-        wait(0)
-        zero = [timed(lambda: wait(0), count) for _ in range(3)]
+        wait(0)()
+        zero = [timed(wait(0), count) for _ in range(3)]
         blocking = [
-            timed(lambda: wait(1_000_000), max(count // 10, 5), time.thread_time_ns)
-            for _ in range(3)
+            timed(wait(1_000_000), max(count // 10, 5), time.thread_time_ns) for _ in range(3)
         ]
         empty = [timed(take, count) / len(subs) for _ in range(3)]
     finally:

@@ -104,9 +104,7 @@ class RecorderNode(Node):
         self._repeated = dict.fromkeys(topics, 0)  # a stamped message again, byte for byte
         self._connections = {}
         self.hot_subscriptions = []
-        # Nothing waits on a recorder: in a process of its own it takes what came at most
-        # every HOT_INTERVAL_S, in one turn (twin_common.ros.node.run_nodes).
-        self.hot_interval_s = HOT_INTERVAL_S
+        self.hot_interval_s = HOT_INTERVAL_S  # polled alone in its process (run_nodes)
         # Recording /clock: the time of an unstamped message is the last /clock recorded
         # (0 before the first), as a node on sim time would see it.
         self._sim_ns = 0 if '/clock' in topics else None

@@ -52,6 +52,22 @@ SLACK_S = 0.0005
 POLL_NS = 10_000_000
 
 
+def wait_set_for(context, subscriptions: Sequence[Subscription]):
+    """An rcl wait set with room for ``subscriptions`` (of ``context``)."""
+    with context.handle:
+        return _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
+
+
+def wait_on(wait_set, subscriptions: Sequence[Subscription], timeout_ns: int) -> None:
+    """Wait up to ``timeout_ns`` for a message on any of ``subscriptions`` (the wait set
+    rebuilt with them: rcl clears it on return); ``wait_set.is_ready`` then tells which."""
+    wait_set.clear_entities()
+    for sub in subscriptions:
+        with sub.handle:
+            wait_set.add_subscription(sub.handle)
+    wait_set.wait(timeout_ns)
+
+
 def spin_hot(
     executor: Executor,
     subscriptions: Sequence[Subscription],
@@ -130,8 +146,7 @@ def _spin_hot(
     if intra is not None:
         served = {id(sub) for sub in intra.served}
         subscriptions = [sub for sub in subscriptions if id(sub) not in served]
-    with context.handle:
-        wait_set = _rclpy.WaitSet(len(subscriptions), 0, 0, 0, 0, 0, context.handle)
+    wait_set = wait_set_for(context, subscriptions)
     wait_ns, turn_ns = int(wait_s * 1e9), int(service_period_s * 1e9)
     clock = time.monotonic_ns
     next_turn = clock() + turn_ns
@@ -165,16 +180,11 @@ def _spin_hot(
                 pause = woke + (min_interval_ns if took else wait_ns) - clock()
                 if not busy and pause > 0:  # a recorder: no deadline (run_nodes)
                     time.sleep(pause / 1e9)
-            elif subscriptions:
-                timeout = wait_ns if due is None else max(0, min(wait_ns, due - clock()))
-                wait_set.clear_entities()
-                for sub in subscriptions:
-                    with sub.handle:
-                        wait_set.add_subscription(sub.handle)
-                wait_set.wait(timeout)
             else:
                 timeout = wait_ns if due is None else max(0, min(wait_ns, due - clock()))
-                if timeout:
+                if subscriptions:
+                    wait_on(wait_set, subscriptions, timeout)
+                elif timeout:
                     time.sleep(timeout / 1e9)
             woke = clock()
             next_poll = woke + POLL_NS
