@@ -5,7 +5,7 @@ import os
 import pytest
 from twin_bringup.domains import DomainError, graph_domain, hold_domain, pinned_domain
 from twin_bringup.launcher import degraded_message
-from twin_common.realtime import cpu_steal_s
+from twin_common.realtime import cpu_steal_s, on_virtual_machine
 
 
 def test_a_realtime_run_mostly_in_the_safe_mode_is_degraded():
@@ -53,6 +53,15 @@ def test_cpu_steal_is_read_from_the_cpu_line_of_proc_stat(tmp_path):
     stat.write_text('intr 1 2 3\n')
     assert cpu_steal_s(stat) is None
     assert cpu_steal_s(tmp_path / 'missing') is None
+
+
+def test_a_virtual_machine_is_told_by_the_hypervisor_cpu_flag(tmp_path):
+    info = tmp_path / 'cpuinfo'
+    info.write_text('processor\t: 0\nflags\t\t: fpu vme hypervisor lahf_lm\n')
+    assert on_virtual_machine(info)
+    info.write_text('processor\t: 0\nflags\t\t: fpu vme lahf_lm\nbugs\t\t: hypervisor_x\n')
+    assert not on_virtual_machine(info)
+    assert not on_virtual_machine(tmp_path / 'missing')
 
 
 def test_a_lockstep_run_with_rejected_commands_is_degraded():

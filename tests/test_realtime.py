@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from twin_bringup.bag import read_topics
 from twin_bringup.launcher import DEGRADED_FRACTION, degraded_message
+from twin_common.realtime import on_virtual_machine
 import yaml
 
 pytestmark = pytest.mark.graph  # starts ROS nodes over DDS
@@ -60,6 +61,10 @@ def test_realtime_periods_are_driven_by_the_command_of_their_own_tick(env, tmp_p
         assert 'real-time run degraded' in run.stderr
     if os.geteuid() == 0:
         assert record['scheduling'].startswith('SCHED_FIFO'), record
+    # the vCPUs kept awake on a virtual machine (--idle-poll auto), and nothing left spinning
+    assert ('idle polling on CPUs' in run.stderr) == on_virtual_machine(), run.stderr[-3000:]
+    left = subprocess.run(['pgrep', '-f', 'twin idle poll'], capture_output=True, text=True)
+    assert left.stdout == ''
 
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert json.loads(meta['custom_data']['twin.plant_run']) == record  # travels with the bag

@@ -172,6 +172,39 @@ def test_sigkill_of_the_launcher_leaves_no_node(running_graph):
     assert bag_info(bag).closed  # SIGTERM from the kernel: the recorder closed its bag
 
 
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()
+    except OSError:
+        return ''
+
+
+def test_idle_pollers_fill_only_idle_time_and_die_with_the_launcher(env):
+    # Real time on a virtual machine: one SCHED_IDLE busy loop pinned to each CPU
+    # (twin_common.realtime); a SIGKILLed launcher must not leave them spinning.
+    launcher = subprocess.Popen(
+        [str(TWIN), 'launch', '--realtime', '--duration', '30', '--idle-poll', 'on'],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        _wait_for_ticks(launcher)
+        pollers = [p for p in _children(launcher.pid) if 'twin idle poll' in _cmdline(p)]
+        cpus = sorted(os.sched_getaffinity(0))
+        assert len(pollers) == len(cpus)
+        assert all(os.sched_getscheduler(p) == os.SCHED_IDLE for p in pollers)
+        assert sorted(c for p in pollers for c in os.sched_getaffinity(p)) == cpus
+    finally:
+        launcher.kill()
+        launcher.wait(10)
+    deadline = time.monotonic() + 3.0
+    while any(_alive(p) for p in pollers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert [p for p in pollers if _alive(p)] == []
+
+
 def test_sighup_stops_the_graph_in_order(env, tmp_path):
     bag = tmp_path / 'hangup'
     launcher = _start(env, bag)

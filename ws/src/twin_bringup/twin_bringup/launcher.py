@@ -51,6 +51,7 @@ from twin_common.realtime import (
     cpu_steal_s,
     fifo_permitted,
     fifo_while,
+    on_virtual_machine,
 )
 from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
@@ -63,6 +64,8 @@ from twin_bringup.processes import (
     NodeProcess,
     executable,
     resolve_executable,
+    start_idle_pollers,
+    stop_idle_pollers,
     wait_all,
 )
 
@@ -110,6 +113,9 @@ class LaunchOptions:
     domain: int | None = None  # pinned ROS domain (None: ROS_DOMAIN_ID if set, else free)
     on_domain: Callable[[int], None] | None = None  # called with the domain once held
     max_degraded_fraction: float = DEGRADED_FRACTION
+    # Real time: a SCHED_IDLE busy loop on each CPU while the graph runs, so no vCPU halts
+    # (twin_common.realtime); None: on a virtual machine only.
+    idle_poll: bool | None = None
 
 
 EXIT_PARAMS = 2  # a node refused its parameters (as the nodes' own exit code)
@@ -198,6 +204,7 @@ class GraphLauncher:
         self._ticks_seen = 0
         self._recorder_status: dict | None = None
         self._previous_received: dict = {}  # the counts of the status before the newest
+        self._idle_pollers: list = []
         self._published_topics: set[str] = set(TICK_TOPICS)
 
     @property
@@ -600,6 +607,14 @@ class GraphLauncher:
                 'CAP_SYS_NICE): the real-time nodes run at normal priority and periods may '
                 'start late under load'
             )
+            if options.idle_poll or (options.idle_poll is None and on_virtual_machine()):
+                cpus = sorted(os.sched_getaffinity(0))
+                self._idle_pollers = start_idle_pollers(cpus)
+                self._say(
+                    f'[twin launch] real time: idle polling on CPUs {", ".join(map(str, cpus))} '
+                    '(a SCHED_IDLE busy loop each: a halted vCPU of this virtual machine '
+                    'wakes 1-20 ms late; --idle-poll off to not)'
+                )
 
         def start(proc):
             self.nodes.append(proc)
@@ -860,6 +875,7 @@ class GraphLauncher:
                     if line.startswith('{'):
                         recorder_counts = json.loads(line)
                         break
+        stop_idle_pollers(self._idle_pollers)
         return recorder_counts
 
 

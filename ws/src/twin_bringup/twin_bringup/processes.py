@@ -16,6 +16,7 @@ from pathlib import Path
 import shutil
 import signal
 import subprocess
+import sys
 import time
 
 from ament_index_python.packages import (
@@ -23,6 +24,7 @@ from ament_index_python.packages import (
     get_package_prefix,
     get_packages_with_prefixes,
 )
+from twin_common.realtime import IDLE_POLL_COMMAND, idle_poll_preexec
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 DEATH_SIGNAL = signal.SIGTERM
@@ -160,3 +162,35 @@ def wait_all(nodes: list[NodeProcess], timeout_s: float) -> None:
             node.process.wait(max(deadline - time.monotonic(), 0.0))
         except subprocess.TimeoutExpired:
             pass
+
+
+def start_idle_pollers(cpus) -> list[subprocess.Popen]:
+    """One ``SCHED_IDLE`` busy loop pinned to each of ``cpus``, dying with this process
+    (:func:`twin_common.realtime.idle_poll_preexec`: a virtual machine's vCPUs stay awake
+    while a real-time graph runs). Stop them with :func:`stop_idle_pollers`."""
+    pollers = []
+    for cpu in cpus:
+        die = die_with_parent()
+
+        def preexec(cpu=cpu, die=die) -> None:
+            die()
+            idle_poll_preexec(cpu)
+
+        pollers.append(
+            subprocess.Popen(
+                [sys.executable, *IDLE_POLL_COMMAND],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                start_new_session=True,
+                preexec_fn=preexec,
+            )
+        )
+    return pollers
+
+
+def stop_idle_pollers(pollers: list[subprocess.Popen]) -> None:
+    """Kill the busy loops (they hold nothing) and reap them."""
+    for poller in pollers:
+        poller.kill()
+    for poller in pollers:
+        poller.wait()

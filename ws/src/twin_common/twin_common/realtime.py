@@ -10,6 +10,15 @@ ran under in its run record, and its late periods are counted either way.
 
 Linux's real-time throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default)
 keeps a runaway SCHED_FIFO thread from locking the machine.
+
+On a virtual machine a vCPU with nothing to run halts and goes back to the host, which may
+give its physical CPU to something else; the timer that should wake a real-time thread on
+it then waits until the host runs the vCPU again (1-20 ms, counted as steal). Guest kernels
+avoid that with ``idle=poll`` or the ``haltpoll`` cpuidle driver, which a guest without
+boot parameters or cpuidle driver (as here) cannot switch on. :func:`idle_poll_preexec`
+does the same from user space: one ``SCHED_IDLE`` busy loop per CPU, which every other
+thread preempts at once, keeps each vCPU running while the real-time run lasts
+(``docs/performance.md``: late 1 ms wakes 4-11 % without, 0.03-0.8 % with).
 """
 
 from collections.abc import Iterator, Mapping
@@ -88,6 +97,25 @@ def cpu_steal_s(stat_path: str | os.PathLike = '/proc/stat') -> float | None:
     if len(fields) < 9 or fields[0] != 'cpu':
         return None
     return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+
+
+def on_virtual_machine(cpuinfo: str | os.PathLike = '/proc/cpuinfo') -> bool:
+    """Whether this Linux runs under a hypervisor (the ``hypervisor`` CPU flag)."""
+    try:
+        with open(cpuinfo) as info:
+            return any(line.startswith('flags') and 'hypervisor' in line.split() for line in info)
+    except OSError:
+        return False
+
+
+IDLE_POLL_COMMAND = ('-c', 'while True: pass  # twin idle poll: keeps this vCPU from halting')
+
+
+def idle_poll_preexec(cpu: int) -> None:
+    """In the child, before exec: pin it to ``cpu`` and make it ``SCHED_IDLE`` (below every
+    normal and real-time thread), so the busy loop it runs only fills that CPU's idle time."""
+    os.sched_setaffinity(0, {cpu})
+    os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
 
 
 def fifo_permitted() -> bool:

@@ -57,6 +57,13 @@ def add_parser(subparsers) -> None:
         '--realtime', action='store_true', help='free-running real-time plant instead of lockstep'
     )
     launch.add_argument(
+        '--idle-poll',
+        choices=('auto', 'on', 'off'),
+        default='auto',
+        help='real time: a lowest-priority busy loop on each CPU while the graph runs, so no '
+        'vCPU halts and wakes late (auto: on a virtual machine)',
+    )
+    launch.add_argument(
         '--processes',
         choices=('one', 'separate'),
         default=None,
@@ -196,6 +203,7 @@ def _launch(args) -> int:
             domain=args.domain,
             on_domain=_foxglove_starter(args, bridges),
             processes=args.processes,
+            idle_poll={'auto': None, 'on': True, 'off': False}[args.idle_poll],
         )
     )
     try:
