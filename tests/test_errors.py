@@ -60,6 +60,10 @@ CASES = {
         '--out /proc/sys/twin: cannot write there',
     ),
     'record under a file': (lambda t: ['launch', '--record', str(_file(t) / 'bag')], '--record'),
+    'record over an existing path': (
+        lambda t: ['launch', '--record', str(_file(t))],
+        'a_file: exists already, not overwriting',
+    ),
     'experiment out under a file': (
         lambda t: ['experiment', 'paper', '--out', str(_file(t) / 'x')],
         '--out',

@@ -179,6 +179,28 @@ def _cmdline(pid: int) -> str:
         return ''
 
 
+def test_a_sigkilled_plant_fails_the_launch_and_no_earlier_record_passes_for_its(env, tmp_path):
+    # The plant's run record of an earlier run in the same log directory (a diverged one)
+    # was read as this run's when the plant died without writing one: exit 3, "diverged".
+    bag = tmp_path / 'bag'
+    logs = Path(f'{bag}.logs')
+    logs.mkdir()
+    earlier = {'status': 'diverged', 'divergence': {'message': 'plant diverged at t=0.7 s'}}
+    (logs / 'plant_run.json').write_text(json.dumps(earlier))
+    launcher = _start(env, bag)
+    try:
+        _wait_for_ticks(launcher)
+        plant = [p for p in _children(launcher.pid) if 'plant_node' in _cmdline(p)]
+        assert len(plant) == 1
+        os.kill(plant[0], signal.SIGKILL)
+        _out, err = launcher.communicate(timeout=120)
+    finally:
+        launcher.kill()
+    assert launcher.returncode == 1, err[-3000:]
+    assert 'plant_node' in err and 'diverged' not in err, err[-3000:]
+    assert not (logs / 'plant_run.json').exists()
+
+
 def test_idle_pollers_fill_only_idle_time_and_die_with_the_launcher(env):
     # Real time on a virtual machine: one SCHED_IDLE busy loop pinned to each CPU
     # (twin_common.realtime); a SIGKILLed launcher must not leave them spinning.

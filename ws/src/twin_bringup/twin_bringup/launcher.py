@@ -44,6 +44,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from twin_common.dds import dds_env
+from twin_common.output_paths import writable_parent
 from twin_common.params_file import read_node_params, write_params_file
 from twin_common.realtime import (
     DEFAULT_PRIORITY,
@@ -168,6 +169,10 @@ class GraphLauncher:
 
     def __init__(self, options: LaunchOptions):
         self.options = options
+        if options.record is not None:
+            if options.record.exists():  # a bag, or anything else: never overwritten
+                raise ValueError(f'--record {options.record}: exists already, not overwriting')
+            writable_parent(options.record, '--record')
         # Every config as the nodes build them, before any process starts: a bad value, an
         # unknown key under a schema's prefix or two control periods fail here, in one line.
         cores = build_cores(options.files, options.controller_mode)
@@ -550,6 +555,9 @@ class GraphLauncher:
 
     def _run(self, node, executor, env, start_wall) -> LaunchResult:
         options = self.options
+        # A record of an earlier run in the same log directory would pass for this run's
+        # if this plant died before writing one.
+        self.plant_record_path.unlink(missing_ok=True)
         first = self._build_nodes()
         recording = options.record is not None
         self._say(

@@ -181,12 +181,6 @@ def _launch(args) -> int:
     from twin_bringup.launcher import GraphLauncher, LaunchOptions
     from twin_bringup.scenarios import param_files
 
-    if args.record is not None and args.record.exists():
-        raise ValueError(f'--record {args.record}: exists already, not overwriting')
-    if args.record is not None:
-        from twin_common.output_paths import writable_parent
-
-        writable_parent(args.record, '--record')
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise ValueError(f'--duration: expected > 0, found {args.duration}')
     files = param_files(args.params, args.scenario, args.extra, robot_from_args(args))
