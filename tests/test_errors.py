@@ -60,6 +60,14 @@ CASES = {
         '--out /proc/sys/twin: cannot write there',
     ),
     'record under a file': (lambda t: ['launch', '--record', str(_file(t) / 'bag')], '--record'),
+    'node settings given as a structural set': (
+        lambda t: [
+            'launch',
+            '--params',
+            str(_extra(t, 'plant_node:\n  ros__parameters:\n    plant.integrator: rk4\n')),
+        ],
+        'not a structural parameter set',
+    ),
     'record over an existing path': (
         lambda t: ['launch', '--record', str(_file(t))],
         'a_file: exists already, not overwriting',

@@ -15,6 +15,7 @@ import numpy as np
 from twin_common.params_file import ParamsError, checked_vector, read_node_params
 from twin_common.schema import JOINTS, Param, Schema
 from twin_common.share import share_path
+import yaml
 
 from twin_description.arm import ROBOT_SCHEMA
 
@@ -318,5 +319,20 @@ def parameter_set_file(params: str | Path | None) -> Path:
         raise ParamsError(
             f'--params {params}: no such file or parameter set (known sets: '
             f'{", ".join(parameter_set_names())})'
+        )
+    try:
+        sections = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return path  # the nodes' own reading names what is wrong with it
+    if isinstance(sections, dict) and not any(
+        isinstance(section, dict)
+        and isinstance(section.get('ros__parameters'), dict)
+        and 'joint_names' in section['ros__parameters']
+        for section in sections.values()
+    ):
+        raise ParamsError(
+            f'--params {params}: not a structural parameter set (no joint_names under '
+            f'ros__parameters; sections {", ".join(map(str, sections)) or "none"}); node '
+            'settings such as plant_node go to --param-file'
         )
     return path
