@@ -96,6 +96,8 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
     assert 'plant alone' in run.stdout and 'rclpy round trip' in run.stdout
     assert 'rclpy wait set' in run.stdout
     assert result['machine']['nproc'] >= 1
+    assert all(v > 0 for v in result['machine']['python_loop_s'].values())
+    assert 'M-step Python loop took' in run.stdout + run.stderr
 
 
 def test_measurement_below_resolution_is_an_error():

@@ -43,7 +43,9 @@ compiled kernels) with its spread (``details.*.spread``: min, max, runs). A run 
 :data:`MIN_TIMED_S` cannot be resolved against scheduling jitter: it is not turned into a
 number but reported in ``errors`` (and ``twin bench`` exits 1), never printed as an
 impossible figure. Real-time factors are wall-clock based and noisy on a shared machine;
-the CPU-time figures (``rtf_cpu``) less so. Nothing here asserts a timing.
+the CPU-time figures (``rtf_cpu``) less so; ``machine.python_loop_s`` (a fixed Python loop
+at the start and the end, :func:`python_loop_s`) tells a slow phase of the host from a slow
+change. Nothing here asserts a timing.
 
 Pure except :func:`bench_graph`, :func:`bench_roundtrip` and :func:`bench_dds_wait`, which
 import rclpy lazily.
@@ -68,6 +70,22 @@ ECHO_PING, ECHO_PONG = '/twin_bench/ping', '/twin_bench/pong'
 
 
 # -- machine -----------------------------------------------------------------------------
+#: Steps of :func:`python_loop_s`, the host's speed as the interpreter sees it.
+YARDSTICK_STEPS = 2_000_000
+
+
+def python_loop_s(steps: int = YARDSTICK_STEPS) -> float:
+    """Wall time of a fixed pure-Python loop (``steps`` additions) [s]: a yardstick of the
+    host's speed at the moment. On a shared virtual machine it swings more than twofold
+    from minute to minute (the 2 M-step loop took 0.16-0.40 s here), and every figure of a
+    run swings with it; ``machine.python_loop_s`` has it at the start and the end of a run."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(steps):
+        total += i
+    return time.perf_counter() - start
+
+
 def machine() -> dict:
     """``nproc``, CPU model (``/proc/cpuinfo``), load average, Python and platform."""
     model = platform.processor() or 'unknown'
@@ -647,6 +665,7 @@ def run_bench(
     from twin_analysis.integrator_study import run_study
 
     p = params or (QUICK if quick else FULL)
+    loop_at_start = python_loop_s()
     notes: dict[str, str] = {}
     errors: list[str] = []
     repeats = p['repeats']
@@ -749,7 +768,10 @@ def run_bench(
         },
         'notes': notes,
         'errors': errors,
-        'machine': machine(),
+        'machine': {
+            **machine(),
+            'python_loop_s': {'start': loop_at_start, 'end': python_loop_s()},
+        },
     }
 
 
@@ -808,9 +830,17 @@ def _table(rows: list[tuple[str, str, str]], m: dict, errors: Sequence[str] = ()
     width = max(len(r[0]) for r in rows)
     lines = [f'{"quantity":<{width}}  {"value":>8}  notes', f'{"-" * width}  {"-" * 8}  -----']
     lines += [f'{a:<{width}}  {b:>8}  {c}' for a, b, c in rows]
+    loop = m.get('python_loop_s')
     lines.append(
         f'(real-time factors = sim s / wall s, medians; {m["nproc"]} CPUs, '
-        f'{m["cpu_model"]}, load average {m["load_average"]})'
+        f'{m["cpu_model"]}, load average {m["load_average"]}'
+        + (
+            f'; host speed: a {YARDSTICK_STEPS // 1_000_000} M-step Python loop took '
+            f'{loop["start"]:.2f} s at the start, {loop["end"]:.2f} s at the end'
+            if loop
+            else ''
+        )
+        + ')'
     )
     lines += [f'ERROR: {error}' for error in errors]
     return '\n'.join(lines)
