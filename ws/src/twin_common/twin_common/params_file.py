@@ -93,6 +93,11 @@ def _node_matches(pattern: str, node_name: str) -> bool:
     return pattern in ('**', '*') or pattern == node_name.lstrip('/')
 
 
+# libyaml's safe loader where PyYAML was built with it: the same documents, about 10 times
+# faster than the pure-Python one (a launch parses its params files 25 times: 0.7 s).
+_SAFE_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def load_yaml(path: str | Path) -> Any:
     """Parse one YAML file; a missing or unparsable file raises :class:`ParamsError`."""
     path = Path(path)
@@ -101,7 +106,7 @@ def load_yaml(path: str | Path) -> Any:
     except OSError as exc:
         raise ParamsError(f'{path}: cannot read file ({exc.strerror})') from None
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_SAFE_LOADER)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f' at line {mark.line + 1}' if mark is not None else ''

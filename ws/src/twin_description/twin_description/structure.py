@@ -12,10 +12,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from twin_common.params_file import ParamsError, checked_vector, read_node_params
+from twin_common.params_file import ParamsError, checked_vector, load_yaml, read_node_params
 from twin_common.schema import JOINTS, Param, Schema
 from twin_common.share import share_path
-import yaml
 
 from twin_description.arm import ROBOT_SCHEMA
 
@@ -320,10 +319,7 @@ def parameter_set_file(params: str | Path | None) -> Path:
             f'--params {params}: no such file or parameter set (known sets: '
             f'{", ".join(parameter_set_names())})'
         )
-    try:
-        sections = yaml.safe_load(path.read_text())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return path  # the nodes' own reading names what is wrong with it
+    sections = load_yaml(path)
     if isinstance(sections, dict) and not any(
         isinstance(section, dict)
         and isinstance(section.get('ros__parameters'), dict)
