@@ -371,6 +371,8 @@ def bench_realtime(seconds: float = 5.0, param_files=None, repeats: int = 1) -> 
     return {
         **median,
         'late_fractions': [r['late_fraction'] for r in runs],
+        'safe_fractions': [r['safe_fraction'] for r in runs],
+        'stale_fractions': [r['stale_fraction'] for r in runs],
         'steal_s_per_run': [r['steal_s'] for r in runs],
     }
 
@@ -934,10 +936,10 @@ def format_table(result: dict) -> str:
             )
         )
     rt_run = d.get('realtime')
-    for key, label in (
-        ('realtime_late_fraction', 'real time 1 kHz: late periods'),
-        ('realtime_safe_fraction', 'real time 1 kHz: safe-mode periods'),
-        ('realtime_stale_fraction', 'real time 1 kHz: commands > 1 period old'),
+    for key, label, kind in (
+        ('realtime_late_fraction', 'real time 1 kHz: late periods', 'late'),
+        ('realtime_safe_fraction', 'real time 1 kHz: safe-mode periods', 'safe'),
+        ('realtime_stale_fraction', 'real time 1 kHz: commands > 1 period old', 'stale'),
     ):
         rows.append(
             (
@@ -945,8 +947,8 @@ def format_table(result: dict) -> str:
                 num(result.get(key), '{:.4f}'),
                 notes.get('realtime')
                 or f'fraction of {rt_run["ticks"]} periods, median of '
-                f'{len(rt_run["late_fractions"])} runs (late: '
-                + ', '.join(f'{f:.4f}' for f in rt_run['late_fractions'])
+                f'{len(rt_run["late_fractions"])} runs ({kind} in each: '
+                + ', '.join(f'{f:.4f}' for f in rt_run[f'{kind}_fractions'])
                 + f'); largest lateness {rt_run["max_lateness_ms"]:.2f} ms, '
                 f'{rt_run["scheduling"]}, exit {rt_run["exit_code"]}; host steal '
                 + ', '.join('n/a' if x is None else f'{x:.2f}' for x in rt_run['steal_s_per_run'])
