@@ -103,6 +103,14 @@ def _alive(pid: int) -> bool:
     return 'zombie' not in status.lower()
 
 
+def _left_after(pids: list[int], timeout_s: float) -> list[int]:
+    """The processes of ``pids`` still alive after up to ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return [pid for pid in pids if _alive(pid)]
+
+
 def _udp_sockets(pids: list[int]) -> list[str]:
     out = subprocess.run(['ss', '-H', '-lunp'], capture_output=True, text=True).stdout
     tags = tuple(f'pid={pid},' for pid in pids)
@@ -165,10 +173,7 @@ def test_sigkill_of_the_launcher_leaves_no_node(running_graph):
     assert all(_alive(pid) for pid in nodes)
     launcher.kill()
     launcher.wait(10)
-    deadline = time.monotonic() + 3.0
-    while any(_alive(pid) for pid in nodes) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert [pid for pid in nodes if _alive(pid)] == []
+    assert _left_after(nodes, 3.0) == []
     assert bag_info(bag).closed  # SIGTERM from the kernel: the recorder closed its bag
 
 
@@ -221,10 +226,7 @@ def test_idle_pollers_fill_only_idle_time_and_die_with_the_launcher(env):
     finally:
         launcher.kill()
         launcher.wait(10)
-    deadline = time.monotonic() + 3.0
-    while any(_alive(p) for p in pollers) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert [p for p in pollers if _alive(p)] == []
+    assert _left_after(pollers, 3.0) == []
 
 
 def test_sighup_stops_the_graph_in_order(env, tmp_path):
