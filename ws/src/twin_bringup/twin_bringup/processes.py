@@ -169,10 +169,10 @@ def start_idle_pollers(cpus) -> list[subprocess.Popen]:
     (:func:`twin_common.realtime.idle_poll_preexec`: a virtual machine's vCPUs stay awake
     while a real-time graph runs). Stop them with :func:`stop_idle_pollers`."""
     pollers = []
+    die = die_with_parent()
     for cpu in cpus:
-        die = die_with_parent()
 
-        def preexec(cpu=cpu, die=die) -> None:
+        def preexec(cpu=cpu) -> None:
             die()
             idle_poll_preexec(cpu)
 

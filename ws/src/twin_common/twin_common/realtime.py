@@ -13,12 +13,14 @@ keeps a runaway SCHED_FIFO thread from locking the machine.
 
 On a virtual machine a vCPU with nothing to run halts and goes back to the host, which may
 give its physical CPU to something else; the timer that should wake a real-time thread on
-it then waits until the host runs the vCPU again (1-20 ms, counted as steal). Guest kernels
-avoid that with ``idle=poll`` or the ``haltpoll`` cpuidle driver, which a guest without
-boot parameters or cpuidle driver (as here) cannot switch on. :func:`idle_poll_preexec`
-does the same from user space: one ``SCHED_IDLE`` busy loop per CPU, which every other
-thread preempts at once, keeps each vCPU running while the real-time run lasts
-(``docs/performance.md``: late 1 ms wakes 4-11 % without, 0.03-0.8 % with).
+it then waits until the host runs the vCPU again (1-20 ms). Guest kernels avoid that with
+``idle=poll`` or the ``haltpoll`` cpuidle driver, which a guest without boot parameters or
+cpuidle driver (as here) cannot switch on. The launcher does the same from user space
+(``twin_bringup.processes.start_idle_pollers``, each child set up by
+:func:`idle_poll_preexec`): one ``SCHED_IDLE`` busy loop per CPU, which every other thread
+preempts at once, keeps each vCPU running while the real-time run lasts
+(``docs/performance.md``: 1 ms wakes late by more than 1 ms 4-11 % without, 0.03-0.8 %
+with).
 """
 
 from collections.abc import Iterator, Mapping
