@@ -2,9 +2,12 @@
 MCAP recording rebuilt from its closed chunks (the graph-level kill test is in
 test_reliability.py)."""
 
+import contextlib
 import json
 from pathlib import Path
 import random
+import shutil
+import sqlite3
 import subprocess
 
 from conftest import ROOT, TWIN
@@ -203,6 +206,49 @@ def test_killed_sqlite_bag_gets_its_metadata(tmp_path):
     assert report.ok, report.problems
     stamps = [m.header.stamp.nanosec for _t, _ts, m in read_messages(out, ['/joint_states'])]
     assert stamps[:3] == [0, 1_000_000, 2_000_000]
+
+
+def test_a_sqlite3_bag_killed_inside_a_transaction_reads_as_of_its_last_commit(tmp_path):
+    # A recorder SIGKILLed with a transaction open (or inside its commit) leaves the file
+    # with uncommitted pages and a hot journal; read as it is, the file was "malformed".
+    scratch = tmp_path / 'scratch'
+    writer = BagWriter(scratch, version=9, storage_plugin=StoragePlugin.SQLITE3)
+    writer.open()
+    writer.storage.conn.execute('PRAGMA cache_size = 1')  # the open transaction spills
+    js = writer.add_connection('/joint_states', JOINT_STATE, typestore=TYPESTORE)
+    killed = tmp_path / 'killed'
+    killed.mkdir()
+    for k in range(600):
+        writer.write(js, k * 1_000_000, _joint_state(k))
+        if k + 1 == 250:
+            writer.storage.conn.commit()  # the recorder's flush
+    for suffix in ('.db3', '.db3-journal'):  # what a SIGKILL now leaves
+        shutil.copyfile(scratch / f'scratch{suffix}', killed / f'killed{suffix}')
+    writer.close()
+    files = {f.name: f.read_bytes() for f in killed.iterdir()}
+    with contextlib.closing(
+        sqlite3.connect(f'file:{killed / "killed.db3"}?immutable=1', uri=True)
+    ) as db:
+        try:  # the file alone: the case is real (a torn file, or rows never committed)
+            as_is = db.execute('SELECT count(*) FROM messages').fetchone()[0]
+        except sqlite3.DatabaseError:
+            as_is = None
+    assert as_is != 250
+
+    assert [t.count for t in bag_info(killed).topics] == [250]
+    report = verify_bag(killed)
+    assert 'SQLite integrity check' in report.checked and any(
+        'rolled back' in c for c in report.checked
+    )
+    assert [p for p in report.problems if 'unclosed' not in p] == [], report.problems
+    assert {f.name: f.read_bytes() for f in killed.iterdir()} == files  # read, not changed
+
+    result = recover_bag(killed)
+    assert result.counts == {'/joint_states': 250}
+    assert not (killed / 'killed.db3-journal').exists()  # it would roll back the new file
+    assert (killed / 'killed.db3.unclosed-journal').read_bytes() == files['killed.db3-journal']
+    stamps = [ts for _t, ts, _m in read_messages(killed, ['/joint_states'])]
+    assert stamps == [k * 1_000_000 for k in range(250)] and verify_bag(killed).ok
 
 
 @pytest.mark.parametrize(

@@ -91,9 +91,12 @@ def test_outputs_exist(experiment):
         assert (out / 'bags' / name / 'bag' / 'metadata.yaml').exists()
         record = json.loads((out / 'bags' / name / 'run.json').read_text())
         assert record['status'] == 'complete' and record['ticks'] == DURATION_S * 1000
-    # progress lines carry the run's index and name
-    assert '[1/2 paper_as_printed-no_load-conventional] sim t =' in run.stderr
-    assert '[2/2 paper_as_printed-no_load-regression]' in run.stderr
+    # every line of a run carries its index and name: the launcher's (progress lines only
+    # on runs longer than a second of wall time), and the run's last line
+    first, second = (f'[{i}/2 {name}] ' for i, name in enumerate(RUNS, 1))
+    assert f'{first}ROS domain ' in run.stderr and '[twin launch]' not in run.stderr
+    assert f'{first}complete: {DURATION_S:.3f} s sim in ' in run.stderr
+    assert f'{second}complete: {DURATION_S:.3f} s sim in ' in run.stderr
     pngs = sorted((out / 'figures').glob('*.png'))
     assert len(pngs) == 3
     for png in pngs:

@@ -177,6 +177,34 @@ def test_sigkill_of_the_launcher_leaves_no_node(running_graph):
     assert bag_info(bag).closed  # SIGTERM from the kernel: the recorder closed its bag
 
 
+def test_a_recorder_signalled_again_and_again_still_closes_its_bag(env, tmp_path):
+    # A SIGKILLed launcher's nodes get its death signal once per launcher thread that was
+    # their parent in turn; one that met the default action after rclpy's handlers were
+    # gone killed the recorder mid-close (no metadata.yaml; twin_common.ros.node).
+    from twin_bringup.processes import executable
+
+    bag = tmp_path / 'bag'
+    recorder = subprocess.Popen(
+        [str(executable('twin_bringup', 'recorder_node')), str(bag)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        assert 'recording' in recorder.stdout.readline()
+        sent, deadline = 0, time.monotonic() + 20
+        while recorder.poll() is None and time.monotonic() < deadline:
+            recorder.send_signal(signal.SIGTERM)
+            sent += 1
+            time.sleep(0.0005)
+        out = recorder.stdout.read()
+    finally:
+        recorder.kill()
+    assert recorder.wait() == 0 and sent > 100, (recorder.returncode, sent, out[-2000:])
+    assert bag_info(bag).closed and json.loads(out.splitlines()[-1])['bag'] == str(bag)
+
+
 def _cmdline(pid: int) -> str:
     try:
         return Path(f'/proc/{pid}/cmdline').read_bytes().replace(b'\0', b' ').decode()

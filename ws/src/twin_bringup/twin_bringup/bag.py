@@ -5,13 +5,20 @@ killed has no ``metadata.yaml``; the recorder commits sqlite3 transactions and c
 chunks periodically, so everything up to the last flush is there: a sqlite3 file is read
 directly, an unclosed MCAP file (no summary, no footer) with the ``mcap`` library's stream
 reader, chunk by chunk, as far as its closed, CRC-checked chunks go
-(:func:`scan_unclosed_mcap`; ``twin bag recover`` rewrites it as a closed bag).
+(:func:`scan_unclosed_mcap`; ``twin bag recover`` rewrites it as a closed bag). A sqlite3
+file whose recorder was killed inside a transaction is read as of its last commit
+(:func:`committed_sqlite`).
 """
 
+import atexit
 from collections import defaultdict
 from collections.abc import Iterator
+import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
+import shutil
+import sqlite3
+import tempfile
 
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
@@ -52,6 +59,45 @@ def _is_unclosed_mcap(path: Path) -> Path | None:
     return storage if not closed and storage.suffix == '.mcap' else None
 
 
+_ROLLED_BACK: dict[tuple, Path] = {}  # committed_sqlite's copies
+
+
+def sqlite_journal(storage: Path) -> Path:
+    """The rollback journal SQLite keeps beside a database file while a transaction is open."""
+    return storage.with_name(storage.name + '-journal')
+
+
+def committed_sqlite(storage: Path) -> Path:
+    """The .db3 file ``storage`` as of its last commit: itself, or a rolled-back copy.
+
+    A recorder killed with a transaction open leaves a hot journal (:func:`sqlite_journal`)
+    holding each page the transaction changed as it was at the last commit, and a SIGKILL
+    inside a commit leaves the file itself half written ("database disk image is
+    malformed"). SQLite rolls such a journal back the next time it opens the file; ``rosbags``
+    opens it immutable and ignores the journal. So the file and its journal are copied to a
+    temporary directory (removed at exit), SQLite rolls the copy back, and the copy is
+    returned: what the recorder had committed, and the bag left as it is.
+    """
+    journal = sqlite_journal(storage)
+    if not journal.is_file() or journal.stat().st_size == 0:
+        return storage
+    key = tuple((f.resolve(), f.stat().st_mtime_ns, f.stat().st_size) for f in (storage, journal))
+    if key in _ROLLED_BACK:  # one copy per process (twin bag verify reads it twice)
+        return _ROLLED_BACK[key]
+    directory = Path(tempfile.mkdtemp(prefix='twin-bag-'))
+    atexit.register(shutil.rmtree, directory, True)
+    copy = directory / storage.name
+    shutil.copyfile(storage, copy)
+    shutil.copyfile(journal, sqlite_journal(copy))
+    try:
+        with contextlib.closing(sqlite3.connect(copy)) as db:
+            db.execute('PRAGMA schema_version').fetchone()  # the first read rolls back
+    except sqlite3.DatabaseError as exc:
+        raise BagError(f'{storage}: cannot roll back its journal ({exc})') from None
+    _ROLLED_BACK[key] = copy
+    return copy
+
+
 def open_bag(path: str | Path) -> tuple[Reader, bool]:
     """An opened ``rosbags`` reader and whether the bag was closed cleanly."""
     storage, closed = storage_file(Path(path))
@@ -59,7 +105,7 @@ def open_bag(path: str | Path) -> tuple[Reader, bool]:
         raise BagError(
             f'{path}: unclosed MCAP bag (recorder killed?): run `twin bag recover {path}` first'
         )
-    reader = Reader(path if closed else storage)
+    reader = Reader(path if closed else committed_sqlite(storage))
     try:
         reader.open()
     except Exception as exc:  # rosbags raises several reader/storage errors

@@ -5,7 +5,8 @@ without summary and footer that ``rosbags`` cannot open; every chunk the recorde
 is intact (it closes one every flush period). The messages of those chunks (CRC-checked,
 read with the ``mcap`` stream reader) or of the sqlite3 file are written, unchanged and in
 storage order, to a new closed bag of the same storage with ``metadata.yaml``. In place
-(the default) the original storage file is kept beside it as ``<name>.unclosed``;
+(the default) the original storage file is kept beside it as ``<name>.unclosed`` (a sqlite3
+file with its rollback journal, which SQLite would otherwise apply to the new file);
 ``out`` writes the new bag elsewhere and leaves the original untouched.
 """
 
@@ -16,7 +17,14 @@ import shutil
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
 
-from twin_bringup.bag import TYPESTORE, BagError, scan_mcap, storage_file
+from twin_bringup.bag import (
+    TYPESTORE,
+    BagError,
+    committed_sqlite,
+    scan_mcap,
+    sqlite_journal,
+    storage_file,
+)
 from twin_bringup.bag_writer import BagWriter
 
 _PLUGIN = {'.mcap': StoragePlugin.MCAP, '.db3': StoragePlugin.SQLITE3}
@@ -47,7 +55,7 @@ def _sqlite_source(storage: Path):
     from rosbags.rosbag2 import Reader
 
     try:
-        with Reader(storage) as reader:
+        with Reader(committed_sqlite(storage)) as reader:
             connections = {
                 c.id: (c.topic, c.msgtype, list(c.ext.offered_qos_profiles))
                 for c in reader.connections
@@ -113,6 +121,8 @@ def recover_bag(path: str | Path, out: str | Path | None = None) -> RecoverResul
     if out is None:
         kept = storage.with_name(storage.name + '.unclosed')
         storage.rename(kept)
+        if sqlite_journal(storage).exists():  # its journal goes with it, not to the new file
+            sqlite_journal(storage).rename(sqlite_journal(kept))
         for item in new_bag.iterdir():
             item.rename(target / item.name)
     else:

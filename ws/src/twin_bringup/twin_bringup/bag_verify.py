@@ -23,6 +23,7 @@ import yaml
 from twin_bringup.bag import (
     TYPESTORE,
     BagError,
+    committed_sqlite,
     raw_messages,
     scan_mcap,
     storage_file,
@@ -235,7 +236,14 @@ def _verify_mcap(storage: Path, report: VerifyReport) -> list | None:
 
 def _verify_sqlite(storage: Path, path: Path, report: VerifyReport):
     try:
-        with sqlite3.connect(f'file:{storage}?mode=ro', uri=True) as db:
+        committed = committed_sqlite(storage)
+    except BagError as exc:
+        report.problems.append(str(exc))
+        return None
+    if committed != storage:
+        report.checked.append('its last, unfinished transaction rolled back (on a copy)')
+    try:
+        with sqlite3.connect(f'file:{committed}?mode=ro', uri=True) as db:
             result = [row[0] for row in db.execute('PRAGMA integrity_check')]
     except sqlite3.DatabaseError as exc:
         report.problems.append(f'{storage.name}: not a readable SQLite database ({exc})')

@@ -16,11 +16,14 @@ Shutdown first ends rclpy's signal handling (:func:`end_signal_handling`): rclpy
 signal to a thread of its own that triggers every executor's SIGINT guard condition without
 a lock, and destroying the executor meanwhile freed a guard condition under that thread
 (a SIGSEGV in ``rcl_trigger_guard_condition`` at the end of a run on a loaded machine: the
-plant left no run record, silently; docs/RELIABILITY.md).
+plant left no run record, silently; docs/RELIABILITY.md). Under rclpy's handlers lies this
+module's (:func:`start_signal_handling`), so no repeated signal meets the default action
+while the node closes.
 """
 
 from collections.abc import Callable, Sequence
 import gc
+import os
 import signal
 import sys
 import traceback
@@ -44,6 +47,34 @@ EXIT_OK, EXIT_PARAMS = 0, 2
 def fail_line(name: str, exc: BaseException | str) -> str:
     """The one line a node prints for bad start-up input."""
     return f'{name}: error: {" ".join(str(exc).split())}'
+
+
+_RCLPY_UP = [False]  # rclpy's signal handlers are installed over start_signal_handling's
+_SIGNALLED = [0]  # the first SIGINT / SIGTERM since then
+
+
+def _under_rclpy(signum: int, _frame) -> None:
+    if _RCLPY_UP[0]:
+        _SIGNALLED[0] = _SIGNALLED[0] or signum
+        return  # rclpy's handler (which calls this one after it) ends the spin
+    signal.signal(signum, signal.SIG_DFL)  # before rclpy: end at once, as without a handler
+    os.kill(os.getpid(), signum)
+
+
+def start_signal_handling() -> None:
+    """Before ``rclpy.init``: a SIGINT or SIGTERM ends the process as the default action
+    would, until rclpy installs its handlers over this one; from then on this one ignores
+    them, also after :func:`end_signal_handling` gives it back.
+
+    rclpy restores the handler it found, and with the default action a second SIGTERM
+    killed a recorder while it closed its bag (no ``metadata.yaml``). Signals do come again:
+    a node's death signal (``PR_SET_PDEATHSIG``) is sent each time the kernel moves it from
+    one exiting thread of a killed launcher to the next, so a node gets one SIGTERM per
+    launcher thread that was its parent in turn.
+    """
+    _RCLPY_UP[0], _SIGNALLED[0] = False, 0
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, _under_rclpy)
 
 
 def end_signal_handling() -> None:
@@ -101,11 +132,13 @@ def run_nodes(
     warning = apply_requested()
     if warning is not None:
         print(f'{name}: warning: {warning}', file=sys.stderr, flush=True)
+    start_signal_handling()
     try:
         rclpy.init(args=args)
     except _rclpy.RCLError as exc:  # e.g. a params file that rcl cannot parse
         print(fail_line(name, exc), file=sys.stderr, flush=True)
         sys.exit(EXIT_PARAMS)
+    _RCLPY_UP[0] = True
     nodes: list[Node] = []
     executor = None
     code = EXIT_OK
@@ -155,9 +188,11 @@ def run_nodes(
             code = int(done.result() or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal end
-    except Exception:  # a bug: show it (the sys.exit below would swallow it as exit 0)
-        traceback.print_exc()
-        code = 1
+    except Exception:
+        if not (_SIGNALLED[0] and not rclpy.ok()):
+            traceback.print_exc()  # a bug: show it (the sys.exit below would make it exit 0)
+            code = 1
+        # else: a signal shut rclpy down while the nodes were being built, a normal end
     finally:
         end_signal_handling()
         if executor is not None:
