@@ -103,6 +103,38 @@ def test_every_clock_tick_gets_exactly_its_reference(ros_env, tmp_path):
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12, err_msg=name)
 
 
+def test_the_plan_waits_for_a_clock_this_node_hears(ros_env, tmp_path):
+    # The controller answers no tick without the plan: held until this node's /clock
+    # subscription has matched, no tick goes out that the node cannot get.
+    from twin_common.ros.qos import topic_qos
+
+    plans: list[JointTrajectory] = []
+    with harness_node('test_plan_listener') as (node, executor):
+        node.create_subscription(
+            JointTrajectory,
+            '/reference_trajectory',
+            plans.append,
+            topic_qos('/reference_trajectory'),
+        )
+        process = _start([PAPER_PARAMS, REFERENCE_YAML], ros_env, tmp_path)
+        try:
+            seen = spin_until(
+                executor,
+                lambda: node.count_publishers('/reference_trajectory') >= 1,
+                DISCOVERY_TIMEOUT_S,
+                process,
+            )
+            assert seen, (tmp_path / 'stderr').read_text()
+            spin_until(executor, lambda: bool(plans), 2.0)
+            assert plans == []  # no /clock publisher yet
+            clock = node.create_publisher(Clock, '/clock', QOS)
+            assert spin_until(executor, lambda: bool(plans), DISCOVERY_TIMEOUT_S, process)
+            assert clock.get_subscription_count() >= 1
+        finally:
+            code = _stop(process)
+    assert code == 0 and len(plans) == 1 and len(plans[0].points) >= 2
+
+
 BAD_FILES = {
     'one waypoint': (
         'waypoints_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]',

@@ -4,9 +4,12 @@ The path comes from the ``reference.*`` parameters (``config/reference.yaml``) t
 :class:`trajectory.reference.ReferenceConfig`. docs/CONTRACTS.md:
 
 * ``/reference_trajectory`` (trajectory_msgs/JointTrajectory, reliable, transient local):
-  the plan as its quintic knots (:mod:`trajectory.plans`), published at start-up and on
-  every accepted goal; the built-in controller samples it itself, so its tick needs no
-  hop through this node;
+  the plan as its quintic knots (:mod:`trajectory.plans`), published at start-up once this
+  node's ``/clock`` subscription has matched a publisher, and on every accepted goal; the
+  built-in controller samples it itself, so its tick needs no hop through this node. The
+  controller answers no tick without a plan, so no tick goes out before this node gets
+  ticks: DDS matches the two sides of a subscription separately, and a ``/clock`` whose
+  publisher's side alone had matched lost a whole short run (``/reference`` 0 in the bag);
 * ``/reference``: every ``/clock`` tick ``t_k`` is answered with one message (one point
   with q_d, q_d', q_d'' stamped ``t_k``, ``time_from_start = 0``) sampled from the same
   knots, so it is bit for bit what the controller used: the bag's record of the reference,
@@ -54,6 +57,7 @@ from trajectory.reference import (
 from trajectory.ros_plans import to_msg
 
 NODE_NAME = 'reference_node'
+_PLAN_POLL_S = 0.01  # how often the start-up plan waits for a matched /clock publisher
 
 
 class ReferenceNode(Node):
@@ -103,7 +107,6 @@ class ReferenceNode(Node):
         self._plan_publisher = self.create_publisher(
             JointTrajectory, '/reference_trajectory', topic_qos('/reference_trajectory')
         )
-        self._plan_publisher.publish(to_msg(knots(self._plans.plan_at(0), 0)))
         # /reference as CDR bytes, /clock taken raw (twin_common.cdr)
         n = len(self._joint_names)
         self._reference_cdr = TrajectoryPointEncoder(self._joint_names, (n, n, n, 0))
@@ -112,6 +115,7 @@ class ReferenceNode(Node):
                 Clock, '/clock', self._on_clock, topic_qos('/clock'), raw=True
             )
         ]
+        self._plan_timer = self.create_timer(_PLAN_POLL_S, self._publish_first_plan)
         goal_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_goal, goal_qos)
         self._status = self.create_publisher(String, '~/goal_status', goal_qos)
@@ -121,6 +125,13 @@ class ReferenceNode(Node):
             f't = {gen.start_time_s:.3f} .. {gen.end_time_s:.3f} s, segment times '
             f'{[round(float(x), 6) for x in gen.segment_times_s]} s'
         )
+
+    def _publish_first_plan(self) -> None:
+        """The plan at start-up, once a ``/clock`` publisher is matched (module docstring)."""
+        if self.hot_subscriptions[0].get_publisher_count() < 1:
+            return
+        self.destroy_timer(self._plan_timer)
+        self._plan_publisher.publish(to_msg(knots(self._plans.plan_at(0), 0)))
 
     def _on_goal(self, msg: JointTrajectory) -> None:
         takeover_ns = self._now_ns + round(GOAL_LEAD_S * 1e9)
