@@ -4,7 +4,7 @@ import os
 
 import pytest
 from twin_bringup.domains import DomainError, graph_domain, hold_domain, pinned_domain
-from twin_bringup.launcher import degraded_message
+from twin_bringup.launcher import degraded_message, unrecorded_commands_message
 from twin_common.realtime import cpu_steal_s, on_virtual_machine
 
 
@@ -33,6 +33,22 @@ def test_a_realtime_run_on_earlier_ticks_commands_is_degraded():
     assert "stale: periods ran on an earlier tick's command" in message
     assert 'controller did not keep up' not in message and 'late:' not in message
     assert degraded_message(dict(record, stale_periods=20), 2000) == ''  # 1 %: within bound
+
+
+def test_a_realtime_bag_without_commands_the_plant_applied_fails_the_run():
+    # ci28: the launcher stopped the controller while 205 commands it had sent (and the
+    # plant had applied) were still to be repaired to the recorder; the bag lacked them.
+    record = {'mode': 'realtime', 'ticks': 2000, 'stale_periods': 42, 'safe_periods': 0}
+    counts = {'received': {'/effort_command': 1792, '/clock': 2000}}
+    message = unrecorded_commands_message(record, counts)
+    assert 'holds 1792 /effort_command' in message and '165 commands were lost' in message
+    enough = {'received': {'/effort_command': 2000 - 1 - 42}}
+    assert unrecorded_commands_message(record, enough) == ''
+    assert unrecorded_commands_message(dict(record, safe_periods=165), counts) == ''
+    assert unrecorded_commands_message(record, None) == ''  # not recorded
+    assert unrecorded_commands_message(record, {'received': {'/clock': 2000}}) == ''
+    lockstep = dict(record, mode='lockstep')
+    assert unrecorded_commands_message(lockstep, counts) == ''  # the launcher waits for all
 
 
 def test_a_degraded_realtime_run_names_its_causes_and_the_hosts_steal():

@@ -91,6 +91,14 @@ REALTIME_NODES = {
     'recorder_node': DEFAULT_PRIORITY - 10,
 }
 REALTIME_ANSWER_TOPICS = ('/effort_command', '/controller/adaptation')
+# Real time: the controller's answers are all recorded once their counts have not changed
+# for a flush period of the recorder [s] and, when the controller publishes both, are equal
+# (one of each per tick it answered). A sample the recorder missed holds back every later
+# one of its topic until the writer's next heartbeat (Fast DDS: every 3 s) lets the
+# recorder ask for it again: then one count stops below the other, for up to
+# ANSWERS_REPAIR_S [s].
+ANSWERS_SETTLED_S = 0.3
+ANSWERS_REPAIR_S = 4.0
 # Signals that stop the graph in order (SIGHUP: the terminal was closed).
 HANDLED_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -208,7 +216,7 @@ class GraphLauncher:
         self._interrupted = 0
         self._ticks_seen = 0
         self._recorder_status: dict | None = None
-        self._previous_received: dict = {}  # the counts of the status before the newest
+        self._answers_changed_at = 0.0  # when the newest status changed an answer count
         self._idle_pollers: list = []
         self._published_topics: set[str] = set(TICK_TOPICS)
 
@@ -519,6 +527,11 @@ class GraphLauncher:
                 f'{self.n_ticks} ticks (status {record.get("status")})'
             )
             return
+        unrecorded = unrecorded_commands_message(record, result.recorder)
+        if unrecorded:
+            result.exit_code = 1
+            result.message = unrecorded
+            return
         degraded = degraded_message(
             record, self.n_ticks, self.options.max_degraded_fraction, result.steal_s
         )
@@ -581,8 +594,12 @@ class GraphLauncher:
                     and recorder.process is not None
                     and status.get('pid') == recorder.process.pid
                 ):
-                    if self._recorder_status is not None:
-                        self._previous_received = self._recorder_status['received']
+                    before = (self._recorder_status or {}).get('received', {})
+                    if any(
+                        status['received'].get(t, 0) != before.get(t, 0)
+                        for t in REALTIME_ANSWER_TOPICS
+                    ):
+                        self._answers_changed_at = time.monotonic()
                     self._recorder_status = status
 
             node.create_subscription(String, RECORDER_STATUS_TOPIC, on_status, 10)
@@ -856,12 +873,15 @@ class GraphLauncher:
         received = self._recorder_status['received']
         # Real time: the controller answers the newest state only, so its topics may hold
         # fewer messages than ticks (the plant counts those periods as stale): they are all
-        # in once two statuses in a row (a flush period apart) hold the same count. A
-        # loaded machine delivers the last commands after the last tick; stopping the
-        # controller then would leave commands the plant applied out of the bag.
+        # in once their counts have settled (ANSWERS_SETTLED_S). A loaded machine delivers
+        # the last commands after the last tick; stopping the controller then would leave
+        # commands the plant applied out of the bag (unrecorded_commands_message).
         answers = REALTIME_ANSWER_TOPICS if self.options.realtime else ()
-        if any(received.get(t, 0) != self._previous_received.get(t, 0) for t in answers):
-            return False
+        if answers:
+            settled = time.monotonic() - self._answers_changed_at
+            published = {received.get(t, 0) for t in answers if t in self._published_topics}
+            if settled < ANSWERS_SETTLED_S or (len(published) > 1 and settled < ANSWERS_REPAIR_S):
+                return False
         return all(
             received.get(t, self.n_ticks) >= self.n_ticks
             for t in TICK_TOPICS
@@ -897,6 +917,32 @@ def exit_description(code: int | None) -> str:
         except ValueError:
             return f'signal {-code}'
     return f'exit code {code}'
+
+
+def unrecorded_commands_message(record: dict, recorder_counts: dict | None) -> str:
+    """Why the bag of a real-time run lacks commands the plant applied ('' if it does not).
+
+    Of the ``ticks - 1`` periods, every one that was neither stale nor safe ran on the
+    command of its own tick, each a command of its own; so a bag that records
+    ``/effort_command`` holds at least ``ticks - 1 - stale - safe`` of them.
+    """
+    received = (recorder_counts or {}).get('received', {})
+    if record.get('mode') != 'realtime' or '/effort_command' not in received:
+        return ''
+    applied = (
+        int(record.get('ticks', 0))
+        - 1
+        - int(record.get('stale_periods', 0))
+        - int(record.get('safe_periods', 0))
+    )
+    recorded = int(received['/effort_command'])
+    if recorded >= applied:
+        return ''
+    return (
+        f'the bag holds {recorded} /effort_command messages, but the plant ran '
+        f'{applied} periods on the command of their own tick: {applied - recorded} '
+        'commands were lost between the controller and the recorder'
+    )
 
 
 def degraded_message(
