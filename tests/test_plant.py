@@ -216,7 +216,7 @@ def test_divergence_raises_with_time_and_joint(flat):
 
 
 def test_the_numpy_divergence_check_of_a_reset_equals_the_compiled_one(default_config):
-    # reset() checks in numpy (no numba load when twin launch only checks its configs)
+    # reset() checks with the kernel's Python function (no numba load for a config check)
     plant = FlexibleJointPlant(default_config)
     rng = np.random.default_rng(3)
     y = plant._state_row

@@ -110,11 +110,10 @@ class ReferenceNode(Node):
         # /reference as CDR bytes, /clock taken raw (twin_common.cdr)
         n = len(self._joint_names)
         self._reference_cdr = TrajectoryPointEncoder(self._joint_names, (n, n, n, 0))
-        self.hot_subscriptions = [
-            self.create_subscription(
-                Clock, '/clock', self._on_clock, topic_qos('/clock'), raw=True
-            )
-        ]
+        self._clock_subscription = self.create_subscription(
+            Clock, '/clock', self._on_clock, topic_qos('/clock'), raw=True
+        )
+        self.hot_subscriptions = [self._clock_subscription]
         self._plan_timer = self.create_timer(_PLAN_POLL_S, self._publish_first_plan)
         goal_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_goal, goal_qos)
@@ -128,7 +127,7 @@ class ReferenceNode(Node):
 
     def _publish_first_plan(self) -> None:
         """The plan at start-up, once a ``/clock`` publisher is matched (module docstring)."""
-        if self.hot_subscriptions[0].get_publisher_count() < 1:
+        if self._clock_subscription.get_publisher_count() < 1:
             return
         self.destroy_timer(self._plan_timer)
         self._plan_publisher.publish(to_msg(knots(self._plans.plan_at(0), 0)))

@@ -978,20 +978,14 @@ class FlexibleJointPlant:
 
     def _check(self, tick: int, compiled: bool = True) -> None:
         """Raise :class:`PlantDivergenceError` for the first state value out of bounds.
-        ``compiled=False`` (a reset): the same predicate in numpy, so building a plant, as
-        ``twin launch`` does to check every config before any node starts, does not wait
-        for numba to load its compiled kernels (0.8 s)."""
+        ``compiled=False`` (a reset): the kernel's Python function itself, so building a
+        plant, as ``twin launch`` does to check every config before any node starts, does
+        not wait for numba to load its compiled code (0.8 s)."""
         n = self._n
         y = self._state_row
-        if compiled:
-            if rosenbrock.state_within(y, self._max_position, self._max_velocity):
-                return
-        else:
-            half = 2 * n
-            if np.all(np.abs(y[:half]) <= self._max_position) and np.all(
-                np.abs(y[half : 2 * half]) <= self._max_velocity
-            ):
-                return
+        within = rosenbrock.state_within if compiled else rosenbrock.state_within.py_func
+        if within(y, self._max_position, self._max_velocity):
+            return
         names = ('q', 'theta', 'qd', 'thetad')
         bounds = (self._max_position, self._max_position, self._max_velocity, self._max_velocity)
         for block in range(4):

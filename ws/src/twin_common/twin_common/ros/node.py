@@ -50,12 +50,10 @@ def fail_line(name: str, exc: BaseException | str) -> str:
 
 
 _RCLPY_UP = [False]  # rclpy's signal handlers are installed over start_signal_handling's
-_SIGNALLED = [0]  # the first SIGINT / SIGTERM since then
 
 
 def _under_rclpy(signum: int, _frame) -> None:
     if _RCLPY_UP[0]:
-        _SIGNALLED[0] = _SIGNALLED[0] or signum
         return  # rclpy's handler (which calls this one after it) ends the spin
     signal.signal(signum, signal.SIG_DFL)  # before rclpy: end at once, as without a handler
     os.kill(os.getpid(), signum)
@@ -72,7 +70,7 @@ def start_signal_handling() -> None:
     one exiting thread of a killed launcher to the next, so a node gets one SIGTERM per
     launcher thread that was its parent in turn.
     """
-    _RCLPY_UP[0], _SIGNALLED[0] = False, 0
+    _RCLPY_UP[0] = False
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, _under_rclpy)
 
@@ -189,7 +187,7 @@ def run_nodes(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # SIGINT / SIGTERM: a normal end
     except Exception:
-        if not (_SIGNALLED[0] and not rclpy.ok()):
+        if rclpy.ok():  # only rclpy's signal handler shuts the context down before `finally`
             traceback.print_exc()  # a bug: show it (the sys.exit below would make it exit 0)
             code = 1
         # else: a signal shut rclpy down while the nodes were being built, a normal end
