@@ -14,6 +14,7 @@ from twin_plant.command import CommandError, CommandParser
 from twin_plant.disturbance import (
     DisturbanceRequestError,
     DisturbanceSchedule,
+    RequestMemo,
     parse_disturbance_request,
 )
 from twin_plant.integration import (
@@ -577,11 +578,41 @@ def test_parse_disturbance_request_accepts(values, expected):
         ({'torque_nm': 1.0}, 'joint: missing'),
         ({'joint': 2}, 'torque_nm: missing'),
         ({'clear': True, 'torque_nm': 1.0}, 'torque_nm: not allowed with clear'),
+        ({'joint': 2, 'torque_nm': 1.0, 'request_id': ''}, 'request_id: expected a non-empty'),
+        ({'joint': 2, 'torque_nm': 1.0, 'request_id': 3}, 'request_id: .* found int 3'),
     ],
 )
 def test_parse_disturbance_request_rejects(values, match):
     with pytest.raises(DisturbanceRequestError, match=match):
         parse_disturbance_request(values, now_s=0.25)
+
+
+def test_a_repeated_request_id_gets_its_first_answer_and_is_applied_once():
+    applied = []
+
+    def apply(values, now_s):
+        applied.append(now_s)
+        return parse_disturbance_request(values, now_s).start_s
+
+    memo = RequestMemo(rejected=lambda reason: reason, size=2)
+    first = {'joint': 2, 'torque_nm': 1.0, 'start_s': 1.0, 'request_id': 'a'}
+    # the reply to the first was lost; the repeat comes after t = 1.0 s
+    assert memo.answer(first, lambda: apply(first, 0.5)) == 1.0
+    assert memo.answer(dict(first), lambda: apply(first, 1.3)) == 1.0
+    assert applied == [0.5]
+    changed = dict(first, torque_nm=2.0)
+    assert memo.answer(changed, lambda: apply(changed, 1.3)) == (
+        "request_id 'a' was sent before with other values"
+    )
+    no_id = {'joint': 2, 'torque_nm': 1.0}
+    assert memo.answer(no_id, lambda: apply(no_id, 1.4)) == 1.4
+    assert memo.answer(no_id, lambda: apply(no_id, 1.5)) == 1.5  # no id: applied again
+    # the memo keeps the last `size` ids: 'a' is forgotten after two newer ones
+    for request_id in 'bc':
+        other = dict(first, request_id=request_id)
+        memo.answer(other, lambda o=other: apply(o, 2.0))
+    assert memo.answer(first, lambda: apply(first, 3.0)) == 3.0
+    assert applied == [0.5, 1.4, 1.5, 2.0, 2.0, 3.0]
 
 
 # -- commands ----------------------------------------------------------------------------

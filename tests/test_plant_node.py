@@ -6,6 +6,7 @@ from pathlib import Path
 import re
 import signal
 import subprocess
+import threading
 import time
 
 from conftest import PAPER_PARAMS, ROOT
@@ -18,7 +19,12 @@ PLANT_EXE = ROOT / 'ws/install/twin_plant/lib/twin_plant/plant_node'
 NAMES = [f'joint{i}' for i in range(1, 7)]
 
 rclpy = pytest.importorskip('rclpy')
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.msg import (  # noqa: E402
+    Parameter,
+    ParameterType,
+    ParameterValue,
+    SetParametersResult,
+)
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -180,12 +186,24 @@ def test_disturbance_service_accepts_and_rejects(tmp_path, ros_env, ros):
             (
                 False,
                 "rejected: unknown parameter 'when', expected one of joint, torque_nm, "
-                'start_s, duration_s, clear',
+                'start_s, duration_s, clear, request_id',
             ),
         ),
         (
             {'joint': '2', 'torque_nm': 1.0},
             (False, "rejected: joint: expected an integer, found str '2'"),
+        ),
+        (
+            {'joint': 3, 'torque_nm': 1.5, 'request_id': 'r1'},
+            (True, 'accepted: 1.5 N m on joint3 from t=0.000 s for inf s'),
+        ),
+        (  # a resent request: the first answer, not a second disturbance
+            {'joint': 3, 'torque_nm': 1.5, 'request_id': 'r1'},
+            (True, 'accepted: 1.5 N m on joint3 from t=0.000 s for inf s'),
+        ),
+        (
+            {'joint': 3, 'torque_nm': 2.5, 'request_id': 'r1'},
+            (False, "rejected: request_id 'r1' was sent before with other values"),
         ),
     ]
     try:
@@ -194,7 +212,68 @@ def test_disturbance_service_accepts_and_rejects(tmp_path, ros_env, ros):
     finally:
         code, log = plant.stop()
     assert code == 0, log
-    assert log.count('/set_disturbance rejected') == 7
+    assert log.count('/set_disturbance rejected') == 8
+    assert log.count('/set_disturbance accepted: 1.5 N m on joint3') == 1
+
+
+def _request_server(domain: int, answer_after_s: float | None):
+    """A ``/set_disturbance`` server in a context of its own that spins only after
+    ``answer_after_s`` (never when ``None``); returns ``(node, request_ids, stop)``."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    server = rclpy.create_node('slow_plant', context=context)
+    ids = []
+
+    def answer(request, response):
+        ids.append(
+            next(p.value.string_value for p in request.parameters if p.name == 'request_id')
+        )
+        response.results = [SetParametersResult(successful=True, reason='accepted: late')]
+        return response
+
+    server.create_service(SetParameters, '/set_disturbance', answer)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(server)
+    stopped = threading.Event()
+
+    def serve():
+        if answer_after_s is None or stopped.wait(answer_after_s):
+            return
+        while not stopped.is_set():
+            executor.spin_once(timeout_sec=0.02)
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+
+    def stop():
+        stopped.set()
+        thread.join()
+        executor.shutdown()
+        server.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+    return server, ids, stop
+
+
+def test_the_disturbance_client_resends_one_request_and_notices_a_plant_that_left(ros_domain, ros):
+    from twin_bringup.disturbance_client import call_disturbance, disturbance_request
+
+    node, executor = ros
+    spin = lambda t: executor.spin_once(timeout_sec=t)  # noqa: E731
+    _server, ids, stop = _request_server(ros_domain, answer_after_s=1.5)
+    try:
+        answer = call_disturbance(node, disturbance_request(2, 1.0), 30.0, spin)
+    finally:
+        stop()
+    assert answer == (True, 'accepted: late')
+    assert len(ids) >= 3 and len(set(ids)) == 1, ids  # resent, always as the same request
+    _server, ids, stop = _request_server(ros_domain, answer_after_s=None)
+    threading.Timer(1.0, stop).start()
+    started = time.monotonic()
+    with pytest.raises(ConnectionError, match='the plant left before it answered'):
+        call_disturbance(node, disturbance_request(2, 1.0), 30.0, spin)
+    assert time.monotonic() - started < 10.0
+    assert ids == []
 
 
 def test_lockstep_ticks_and_final_state(tmp_path, ros_env, ros):

@@ -679,12 +679,15 @@ class GraphLauncher:
             start(self._plant_node(node))
         if self.plan.disturbance is not None:
             d = self.plan.disturbance
-            accepted, reason = call_disturbance(
-                node,
-                disturbance_request(d.joint, d.torque_nm, d.start_s, d.duration_s),
-                60.0,
-                lambda t: self._spin(executor, t),
-            )
+            try:
+                accepted, reason = call_disturbance(
+                    node,
+                    disturbance_request(d.joint, d.torque_nm, d.start_s, d.duration_s),
+                    60.0,
+                    lambda t: self._spin(executor, t),
+                )
+            except (TimeoutError, ConnectionError) as exc:
+                raise self._fail(f'the scenario disturbance was not set: {exc}') from None
             self._say(f'[twin launch] /set_disturbance: {reason}')
             if not accepted:
                 raise self._fail(f'the plant rejected the scenario disturbance: {reason}')

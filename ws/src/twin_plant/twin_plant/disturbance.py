@@ -9,17 +9,21 @@ resolution of a ROS stamp), so ``start_s = 2.0`` is active from tick ``k = 2000`
 
 :func:`parse_disturbance_request` validates the ``/set_disturbance`` request
 (``docs/CONTRACTS.md``: parameters ``joint`` 1..6, ``torque_nm``, ``start_s``,
-``duration_s``, ``clear``) given as plain Python values, so the node only converts the
-``rcl_interfaces`` message.
+``duration_s``, ``clear``, and the caller's ``request_id``) given as plain Python values,
+so the node only converts the ``rcl_interfaces`` message. :class:`RequestMemo` answers a
+repeated ``request_id`` as it was answered the first time: a client that lost a reply (DDS
+can drop it while it is still matching the client's reader) resends the request without
+applying it twice.
 """
 
-from collections.abc import Mapping, Sequence
+from collections import OrderedDict
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 import math
 
 import numpy as np
 
-REQUEST_NAMES = ('joint', 'torque_nm', 'start_s', 'duration_s', 'clear')
+REQUEST_NAMES = ('joint', 'torque_nm', 'start_s', 'duration_s', 'clear', 'request_id')
 
 
 class DisturbanceRequestError(ValueError):
@@ -175,8 +179,10 @@ def parse_disturbance_request(
         ``{name: value}`` with Python values (``bool``, ``int``, ``float``, ...) of the
         request's parameters: ``joint`` (int, 1-based), ``torque_nm`` (double; an integer
         is accepted), ``start_s`` (double, sim time, default ``now_s``), ``duration_s``
-        (double > 0 or ``inf``, default ``inf``), ``clear`` (bool, default false). With
-        ``clear`` true, ``joint`` (optional: all joints) and ``start_s`` may be given.
+        (double > 0 or ``inf``, default ``inf``), ``clear`` (bool, default false),
+        ``request_id`` (a non-empty string, see :class:`RequestMemo`; not part of the
+        disturbance). With ``clear`` true, ``joint`` (optional: all joints) and ``start_s``
+        may be given.
     now_s : float
         Earliest sim time at which a change can still take effect [s]; an earlier
         ``start_s`` is moved to it (the reply says when it takes effect).
@@ -195,6 +201,12 @@ def parse_disturbance_request(
     if unknown:
         raise DisturbanceRequestError(
             f'unknown parameter {unknown[0]!r}, expected one of {", ".join(REQUEST_NAMES)}'
+        )
+    request_id = values.get('request_id', 'unset')
+    if not (isinstance(request_id, str) and request_id):
+        raise DisturbanceRequestError(
+            f'request_id: expected a non-empty string, found {type(request_id).__name__} '
+            f'{request_id!r}'
         )
     clear = values.get('clear', False)
     if not isinstance(clear, bool):
@@ -234,3 +246,34 @@ def parse_disturbance_request(
             f'duration_s: expected a value > 0 (or inf), found {duration!r}'
         )
     return DisturbanceRequest(False, joint_index, torque, start_s, duration)
+
+
+class RequestMemo:
+    """The answers to the last ``size`` requests that carried a ``request_id``.
+
+    ``answer(values, compute)`` returns ``compute()`` for a new id (or none) and the stored
+    answer for a repeated one, so a resent request takes effect once, at the time of its
+    first arrival. An id repeated with other parameters is a caller's error: ``rejected``
+    builds that answer from its reason.
+    """
+
+    def __init__(self, rejected: Callable[[str], object], size: int = 256) -> None:
+        self._rejected = rejected
+        self._size = size
+        self._answers: OrderedDict[str, tuple[tuple, object]] = OrderedDict()
+
+    def answer(self, values: Mapping[str, object], compute: Callable[[], object]) -> object:
+        request_id = values.get('request_id')
+        if not isinstance(request_id, str) or not request_id:
+            return compute()
+        key = tuple(sorted((k, repr(v)) for k, v in values.items() if k != 'request_id'))
+        if request_id in self._answers:
+            first_key, first_answer = self._answers[request_id]
+            if first_key == key:
+                return first_answer
+            return self._rejected(f'request_id {request_id!r} was sent before with other values')
+        answer = compute()
+        self._answers[request_id] = (key, answer)
+        while len(self._answers) > self._size:
+            self._answers.popitem(last=False)
+        return answer

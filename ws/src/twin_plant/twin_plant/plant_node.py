@@ -86,7 +86,11 @@ from twin_description.ros_params import declare_arm
 from twin_description.structure import PARAMETER_SET_SCHEMAS
 
 from twin_plant.command import CommandError, CommandParser
-from twin_plant.disturbance import DisturbanceRequestError, parse_disturbance_request
+from twin_plant.disturbance import (
+    DisturbanceRequestError,
+    RequestMemo,
+    parse_disturbance_request,
+)
 from twin_plant.lockstep import Divergence, TickProtocol
 from twin_plant.plant import (
     NODE_NAME,
@@ -153,6 +157,7 @@ class PlantNode(Node):
                     f'real time under {self.protocol.scheduling} (no SCHED_FIFO): periods '
                     'may start late when the machine is loaded'
                 )
+        self._disturbance_answers = RequestMemo(self._disturbance_rejected)
         self.create_service(SetParameters, '/set_disturbance', self._on_set_disturbance)
         self.create_service(Trigger, '/start', self._on_start)
         # The tick messages are published as CDR bytes (twin_common.cdr: no message objects).
@@ -378,13 +383,23 @@ class PlantNode(Node):
 
     # -- disturbance ------------------------------------------------------------------
     def _on_set_disturbance(self, request, response):
-        now_s = self.protocol.published * self.protocol.period_ns * 1e-9
         values = {}
         try:
             for p in request.parameters:
                 if p.name in values:
                     raise DisturbanceRequestError(f'parameter {p.name!r} given twice')
                 values[p.name] = parameter_value_to_python(p.value)
+        except DisturbanceRequestError as exc:
+            response.results = [self._disturbance_rejected(str(exc))]
+            return response
+        response.results = [
+            self._disturbance_answers.answer(values, lambda: self._disturb(values))
+        ]
+        return response
+
+    def _disturb(self, values: dict) -> SetParametersResult:
+        now_s = self.protocol.published * self.protocol.period_ns * 1e-9
+        try:
             r = parse_disturbance_request(
                 values, now_s, len(self.plant.joint_names), self.config.max_disturbance_nm
             )
@@ -392,15 +407,16 @@ class PlantNode(Node):
                 self.plant.clear_disturbance(at_s=r.start_s, joint_index0=r.joint_index)
             else:
                 self.plant.set_disturbance(r.joint_index, r.torque_nm, r.start_s, r.duration_s)
-            result = SetParametersResult(
-                successful=True, reason=r.describe(self.plant.joint_names)
-            )
-            self.get_logger().info(f'/set_disturbance {result.reason}')
         except DisturbanceRequestError as exc:
-            result = SetParametersResult(successful=False, reason=f'rejected: {exc}')
-            self.get_logger().warning(f'/set_disturbance {result.reason}')
-        response.results = [result]
-        return response
+            return self._disturbance_rejected(str(exc))
+        result = SetParametersResult(successful=True, reason=r.describe(self.plant.joint_names))
+        self.get_logger().info(f'/set_disturbance {result.reason}')
+        return result
+
+    def _disturbance_rejected(self, reason: str) -> SetParametersResult:
+        result = SetParametersResult(successful=False, reason=f'rejected: {reason}')
+        self.get_logger().warning(f'/set_disturbance {result.reason}')
+        return result
 
     def on_shutdown(self) -> None:
         """The last line, and the run record when ``plant.run_record_file`` is set."""

@@ -339,7 +339,7 @@ def _disturb(args) -> int:
             accepted, reason = call_disturbance(
                 node, request, args.timeout, lambda t: executor.spin_once(timeout_sec=t)
             )
-        except TimeoutError as exc:
+        except (TimeoutError, ConnectionError) as exc:
             print(f'twin disturb: error: {exc}', file=sys.stderr)
             return 1
         print(reason)
