@@ -135,6 +135,43 @@ def test_the_plan_waits_for_a_clock_this_node_hears(ros_env, tmp_path):
     assert code == 0 and len(plans) == 1 and len(plans[0].points) >= 2
 
 
+def test_a_goals_answer_waits_for_the_status_reader_of_its_client(ros_env, tmp_path):
+    # A client's status reader can be matched by the reference node after its goal arrived
+    # (DDS matches each side on its own): the answer waits for it (ANSWER_WAIT_S).
+    from std_msgs.msg import String
+    from trajectory_msgs.msg import JointTrajectoryPoint
+
+    goal_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    answers: list[str] = []
+    with harness_node('test_goal_client') as (node, executor):
+        goals = node.create_publisher(
+            JointTrajectory, '/reference_node/joint_trajectory', goal_qos
+        )
+        process = _start([PAPER_PARAMS, REFERENCE_YAML], ros_env, tmp_path)
+        try:
+            matched = spin_until(
+                executor, lambda: goals.get_subscription_count() >= 1, DISCOVERY_TIMEOUT_S, process
+            )
+            assert matched, (tmp_path / 'stderr').read_text()
+            point = JointTrajectoryPoint(positions=[0.1] * 6)
+            point.time_from_start.sec = 2
+            goals.publish(
+                JointTrajectory(joint_names=[f'joint{i}' for i in range(1, 7)], points=[point])
+            )
+            log = tmp_path / 'stderr'
+            assert spin_until(executor, lambda: 'goal accepted' in log.read_text(), 10.0, process)
+            # the status reader only now: 0.2 s after the node answered the goal
+            spin_until(executor, lambda: False, 0.2)
+            node.create_subscription(
+                String, '/reference_node/goal_status', lambda m: answers.append(m.data), goal_qos
+            )
+            spin_until(executor, lambda: bool(answers), 5.0, process)
+        finally:
+            code = _stop(process)
+    assert code == 0
+    assert len(answers) == 1 and '"accepted": true' in answers[0], answers
+
+
 BAD_FILES = {
     'one waypoint': (
         'waypoints_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]',

@@ -26,12 +26,17 @@ planned by :func:`trajectory.goals.plan_goal` from the current plan's state at `
 through its points within the arm's limits (the URDF's, or the joints file's). Each goal
 gets one answer on ``~/goal_status`` (std_msgs/String, JSON: ``accepted``, ``reason``,
 ``start_s`` = ``t_s``, ``end_s``); a rejected goal leaves the path as it was and logs the
-reason.
+reason. The answer is volatile: a reader the status publisher has not matched yet would miss
+it, and a client that sent the goal has matched its goal publisher, not necessarily its
+status reader. So an answer waits, up to :data:`ANSWER_WAIT_S` of wall time, until the
+status publisher has matched as many readers as the goal subscription has publishers
+(``twin goal`` has one of each), and then goes out.
 """
 
 import json
 import math
 import sys
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -57,7 +62,8 @@ from trajectory.reference import (
 from trajectory.ros_plans import to_msg
 
 NODE_NAME = 'reference_node'
-_PLAN_POLL_S = 0.01  # how often the start-up plan waits for a matched /clock publisher
+_PLAN_POLL_S = 0.01  # how often the start-up plan and a goal's answer wait for a match
+ANSWER_WAIT_S = 2.0  # the longest a goal's answer waits for its client's status reader
 
 
 class ReferenceNode(Node):
@@ -116,8 +122,12 @@ class ReferenceNode(Node):
         self.hot_subscriptions = [self._clock_subscription]
         self._plan_timer = self.create_timer(_PLAN_POLL_S, self._publish_first_plan)
         goal_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointTrajectory, '~/joint_trajectory', self._on_goal, goal_qos)
+        self._goal_subscription = self.create_subscription(
+            JointTrajectory, '~/joint_trajectory', self._on_goal, goal_qos
+        )
         self._status = self.create_publisher(String, '~/goal_status', goal_qos)
+        self._answers: list[tuple[float, str]] = []  # (send by [monotonic s], JSON)
+        self._answer_timer = None
         gen = self._plans.plan_at(0)
         self.get_logger().info(
             f'{config.waypoints_rad.shape[0]} waypoints, rule {config.interior_rule}, '
@@ -172,7 +182,22 @@ class ReferenceNode(Node):
                 f'{plan.end_time_s:.3f} s',
             )
             self.get_logger().info(f'goal {answer["reason"]}')
-        self._status.publish(String(data=json.dumps(answer)))
+        self._answers.append((time.monotonic() + ANSWER_WAIT_S, json.dumps(answer)))
+        self._send_answers()
+
+    def _send_answers(self) -> None:
+        """Publish the waiting answers once every goal publisher can have its status reader
+        matched, or when they have waited :data:`ANSWER_WAIT_S` (module docstring)."""
+        readers = self._status.get_subscription_count()
+        matched = readers >= self._goal_subscription.get_publisher_count()
+        now = time.monotonic()
+        while self._answers and (matched or self._answers[0][0] <= now):
+            self._status.publish(String(data=self._answers.pop(0)[1]))
+        if self._answers and self._answer_timer is None:
+            self._answer_timer = self.create_timer(_PLAN_POLL_S, self._send_answers)
+        elif not self._answers and self._answer_timer is not None:
+            self.destroy_timer(self._answer_timer)
+            self._answer_timer = None
 
     def _on_clock(self, data: bytes) -> None:
         t_ns = decode_clock(data)

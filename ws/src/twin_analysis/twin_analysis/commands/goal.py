@@ -111,7 +111,7 @@ def _goal(args) -> int:
                 f'found {len(args.positions)}'
             )
         answers = []
-        node.create_subscription(
+        status = node.create_subscription(
             String,
             STATUS_TOPIC,
             lambda m: answers.append(m.data),
@@ -123,7 +123,9 @@ def _goal(args) -> int:
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
         )
         deadline = time.monotonic() + args.timeout
-        while publisher.get_subscription_count() < 1 or node.count_publishers(STATUS_TOPIC) < 1:
+        # both of this client's endpoints matched: the goal reaches the reference node, and
+        # the reference node's answer waits until its side of the status topic has matched too
+        while publisher.get_subscription_count() < 1 or status.get_publisher_count() < 1:
             if time.monotonic() > deadline:
                 print(f'twin goal: error: no reference node on {GOAL_TOPIC}', file=sys.stderr)
                 return 1
@@ -138,6 +140,12 @@ def _goal(args) -> int:
         while not answers:
             if time.monotonic() > deadline:
                 print('twin goal: error: no answer from the reference node', file=sys.stderr)
+                return 1
+            if publisher.get_subscription_count() < 1:
+                print(
+                    'twin goal: error: the reference node left before it answered',
+                    file=sys.stderr,
+                )
                 return 1
             executor.spin_once(timeout_sec=0.05)
         print(answers[0])
