@@ -216,6 +216,31 @@ def test_divergence_raises_with_time_and_joint(flat):
         plant.reset(qd=[0, 0, math.nan, 0, 0, 0])
 
 
+def test_the_numpy_divergence_check_of_a_reset_equals_the_compiled_one(default_config):
+    # reset() checks with the kernel's Python function (no numba load for a config check)
+    plant = FlexibleJointPlant(default_config)
+    rng = np.random.default_rng(3)
+    y = plant._state_row
+    bounds = np.repeat([plant._max_position, plant._max_velocity], 2 * plant._n)
+    verdicts = set()
+    for trial in range(400):
+        y[:] = rng.uniform(-1.02, 1.02, y.size) * bounds
+        if trial % 7 == 0:
+            y[rng.integers(y.size)] = rng.choice([math.nan, math.inf, -math.inf])
+        if trial % 11 == 0:
+            y[rng.integers(y.size)] = bounds[0]  # on the bound: within
+        outcomes = []
+        for compiled in (True, False):
+            try:
+                plant._check(5, compiled=compiled)
+                outcomes.append(None)
+            except PlantDivergenceError as exc:
+                outcomes.append(str(exc))
+        assert outcomes[0] == outcomes[1], (trial, outcomes)
+        verdicts.add(outcomes[0] is None)
+    assert verdicts == {True, False}  # both verdicts were met
+
+
 # -- rigid limit -------------------------------------------------------------------------
 def _rigid_run(structure, q0, torques, period_s, substeps):
     """RK4 of (M(q) + J) qdd + C qd + G = tau_m: Pinocchio ABA with armature J."""

@@ -573,7 +573,7 @@ class FlexibleJointPlant:
         self._tau_motor[:] = gravity
         self._safe = False
         self._schedule = DisturbanceSchedule(self._n)
-        self._check(0)
+        self._check(0, compiled=False)
 
     @property
     def tick(self) -> int:
@@ -976,10 +976,15 @@ class FlexibleJointPlant:
             lu, pivots, work, qdd, h, y, A, *bounds, self._K, self._D, measured
         )
 
-    def _check(self, tick: int) -> None:
+    def _check(self, tick: int, compiled: bool = True) -> None:
+        """Raise :class:`PlantDivergenceError` for the first state value out of bounds.
+        ``compiled=False`` (a reset): the kernel's Python function itself, so building a
+        plant, as ``twin launch`` does to check every config before any node starts, does
+        not wait for numba to load its compiled code (0.8 s)."""
         n = self._n
         y = self._state_row
-        if rosenbrock.state_within(y, self._max_position, self._max_velocity):
+        within = rosenbrock.state_within if compiled else rosenbrock.state_within.py_func
+        if within(y, self._max_position, self._max_velocity):
             return
         names = ('q', 'theta', 'qd', 'thetad')
         bounds = (self._max_position, self._max_position, self._max_velocity, self._max_velocity)
