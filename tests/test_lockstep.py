@@ -2,7 +2,7 @@
 plant node and the in-process runner share."""
 
 import pytest
-from twin_plant.lockstep import Divergence, TickProtocol
+from twin_plant.lockstep import LATE_LISTED, Divergence, TickProtocol
 
 MS = 1_000_000
 
@@ -75,6 +75,21 @@ def test_realtime_takes_the_newest_command_up_to_the_tick_and_counts_safe_period
     assert p.period_is_safe(6 * MS, 2 * MS) == (True, None)
     assert p.period_is_safe(7 * MS, 6 * MS) == (False, 'leave')
     assert p.safe_periods == 2
+
+
+def test_late_periods_are_counted_and_the_first_ones_listed_with_their_tick():
+    p = TickProtocol(MS, 0, 'realtime', 2 * MS)
+    p.start()
+    tolerance = MS // 2
+    for k in range(2 * LATE_LISTED + 20):
+        p.tick_published()
+        lateness = tolerance + 1 if k % 2 else tolerance  # on the tolerance: not late
+        assert p.period_started(lateness, tolerance) == bool(k % 2)
+    record = p.record()
+    assert record['late_periods'] == LATE_LISTED + 10
+    assert len(record['late']) == LATE_LISTED  # all counted, the first ones listed
+    assert record['late'][:2] == [[2, (tolerance + 1) / 1e9], [4, (tolerance + 1) / 1e9]]
+    assert record['max_lateness_s'] == (tolerance + 1) / 1e9
 
 
 def test_divergence_is_data_in_the_record():

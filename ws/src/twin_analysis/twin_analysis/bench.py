@@ -360,6 +360,7 @@ def bench_realtime(seconds: float = 5.0, param_files=None, repeats: int = 1) -> 
                 'safe_fraction': record['safe_periods'] / ticks,
                 'stale_fraction': record['stale_periods'] / ticks,
                 'max_lateness_ms': record['max_lateness_s'] * 1e3,
+                'late_ticks': [(int(k), float(late_s) * 1e3) for k, late_s in record['late']],
                 'scheduling': record['scheduling'],
                 'ticks': ticks,
                 'exit_code': result.exit_code,
@@ -374,7 +375,17 @@ def bench_realtime(seconds: float = 5.0, param_files=None, repeats: int = 1) -> 
         'safe_fractions': [r['safe_fraction'] for r in runs],
         'stale_fractions': [r['stale_fraction'] for r in runs],
         'steal_s_per_run': [r['steal_s'] for r in runs],
+        'late_ticks_per_run': [r['late_ticks'] for r in runs],
     }
+
+
+def _late_ticks(run: dict, shown: int = 8) -> str:
+    """``tick 1 (12.1 ms), tick 833 (9.0 ms), ...``: where the late periods of a run were."""
+    ticks = run['late_ticks']
+    if not ticks:
+        return 'no tick'
+    text = ', '.join(f'tick {k} ({ms:.1f} ms)' for k, ms in ticks[:shown])
+    return text + (f' and {len(ticks) - shown} more' if len(ticks) > shown else '')
 
 
 # -- rclpy round trip --------------------------------------------------------------------
@@ -952,7 +963,8 @@ def format_table(result: dict) -> str:
                 + f'); largest lateness {rt_run["max_lateness_ms"]:.2f} ms, '
                 f'{rt_run["scheduling"]}, exit {rt_run["exit_code"]}; host steal '
                 + ', '.join('n/a' if x is None else f'{x:.2f}' for x in rt_run['steal_s_per_run'])
-                + ' s',
+                + ' s'
+                + (f'; the median run late at {_late_ticks(rt_run)}' if kind == 'late' else ''),
             )
         )
     rt = result['rclpy_roundtrip_us']

@@ -10,7 +10,9 @@ share, so both run ticks in the same order and count the same things:
   the staleness bound runs in the safe mode;
 * real time also counts the periods whose command is older than the period start (stale,
   but within the bound) and the periods the plant itself started late (its wall-clock
-  deadline missed by more than the tolerance), with the largest lateness;
+  deadline missed by more than the tolerance), with the largest lateness and the first
+  :data:`LATE_LISTED` late periods as ``(tick, lateness)`` (start-up faults and stalls of
+  the machine look different there);
 * every rejected command and every safe period is counted; the start and end of a burst
   are reported as return values (the node logs them once);
 * the run ends after ``n_ticks`` published ticks (0 = never), or on divergence.
@@ -24,6 +26,7 @@ from dataclasses import dataclass
 from twin_common.stamps import seconds
 
 LOCKSTEP, REALTIME = 'lockstep', 'realtime'
+LATE_LISTED = 100  # late periods listed in the run record (all are counted)
 
 
 @dataclass
@@ -66,6 +69,7 @@ class TickProtocol:
         self.stale_periods = 0
         self.late_periods = 0
         self.max_lateness_ns = 0
+        self.late_ticks: list[tuple[int, int]] = []  # (tick, lateness [ns])
         self.clock_slip_ns = 0  # real time: how far sim time fell behind the wall clock
         self.scheduling = ''
         self.divergence: Divergence | None = None
@@ -148,6 +152,8 @@ class TickProtocol:
         self.max_lateness_ns = max(self.max_lateness_ns, int(lateness_ns))
         late = lateness_ns > tolerance_ns
         self.late_periods += late
+        if late and len(self.late_ticks) < LATE_LISTED:
+            self.late_ticks.append((self.published, int(lateness_ns)))
         return late
 
     # -- record ---------------------------------------------------------------------------
@@ -174,6 +180,7 @@ class TickProtocol:
                 stale_periods=self.stale_periods,
                 late_periods=self.late_periods,
                 max_lateness_s=seconds(self.max_lateness_ns),
+                late=[[tick, seconds(ns)] for tick, ns in self.late_ticks],
                 clock_slip_s=seconds(self.clock_slip_ns),
                 scheduling=self.scheduling,
             )
