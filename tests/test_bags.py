@@ -269,6 +269,40 @@ def test_recover_bad_input_is_one_line_exit_2(tmp_path, make, match):
     assert len(run.stderr.strip().splitlines()) == 1
 
 
+def test_a_recorder_signalled_while_it_subscribes_leaves_a_closed_empty_bag(
+    ros_domain, tmp_path, monkeypatch
+):
+    """The bag is open before the subscriptions exist. A signal there shuts rclpy's context
+    down (its signal handler does), and the next subscription fails: the bag is closed,
+    empty, not left unclosed."""
+    import rclpy
+    from rclpy.node import Node
+    from twin_bringup.recorder_node import RecorderNode
+
+    subscribe = Node.create_subscription
+    calls = []
+
+    def signalled_at_the_second(self, *args, **kwargs):
+        calls.append(args[1])
+        if len(calls) == 2:
+            rclpy.shutdown()  # what rclpy's SIGINT / SIGTERM handler does
+        return subscribe(self, *args, **kwargs)
+
+    monkeypatch.setattr(Node, 'create_subscription', signalled_at_the_second)
+    topics = {'/joint_states': JOINT_STATE, '/robot_description': STRING}
+    rclpy.init()
+    try:
+        with pytest.raises(Exception) as raised:
+            RecorderNode(tmp_path / 'bag', 'mcap', topics)
+    finally:
+        rclpy.try_shutdown()
+    assert calls == ['/joint_states', '/robot_description'], raised.value
+    assert (tmp_path / 'bag/metadata.yaml').is_file()
+    info = bag_info(tmp_path / 'bag')
+    assert info.closed and all(t.count == 0 for t in info.topics)
+    assert list(raw_messages(tmp_path / 'bag')) == []
+
+
 def test_recorder_writes_a_repeated_tick_and_its_tf_once(ros_domain, tmp_path):
     """The plant publishes tick 0 again while its command is missing: the recorder writes
     /joint_states and its /tf once per tick (the repeat is counted as ``repeated``)."""

@@ -96,12 +96,20 @@ class RecorderNode(Node):
         if storage not in _PLUGINS:
             raise ValueError(f'storage: expected one of {sorted(_PLUGINS)}, found {storage!r}')
         self._bag = bag
-        self._writer = BagWriter(bag, version=9, storage_plugin=_PLUGINS[storage])
-        self._writer.open()
         self._storage = storage
         self._received = dict.fromkeys(topics, 0)
         self._written = dict.fromkeys(topics, 0)
         self._repeated = dict.fromkeys(topics, 0)  # a stamped message again, byte for byte
+        self._writer = BagWriter(bag, version=9, storage_plugin=_PLUGINS[storage])
+        self._writer.open()
+        try:
+            self._subscribe(topics, flush_period_s)
+        except BaseException:  # a bad topic, or a signal that shut rclpy down meanwhile
+            self.close()  # the bag closed empty, never left unclosed
+            raise
+
+    def _subscribe(self, topics: dict[str, str], flush_period_s: float) -> None:
+        """The bag's connections, a raw subscription per topic, the status and the flush."""
         self._connections = {}
         self.hot_subscriptions = []
         self.hot_interval_s = HOT_INTERVAL_S  # polled alone in its process (run_nodes)
@@ -139,7 +147,7 @@ class RecorderNode(Node):
         self.create_timer(
             flush_period_s, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
-        self.get_logger().info(f'recording {len(topics)} topics to {bag} ({storage})')
+        self.get_logger().info(f'recording {len(topics)} topics to {self._bag} ({self._storage})')
 
     def _make_callback(self, topic: str):
         connection = self._connections[topic]
