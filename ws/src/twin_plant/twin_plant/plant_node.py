@@ -429,9 +429,11 @@ def warm_up(config: PlantConfig) -> None:
     """Run periods of a scratch plant as the node runs them (measurements written by the
     step: the node's call), so every compiled kernel is loaded before the real-time clock
     starts (the first call of each costs ~0.03-0.1 s: a real-time run whose first period
-    loaded ``stage2_measurements`` started 27 ms late)."""
+    loaded ``stage2_measurements`` started 27 ms late, and one whose tick 0 was the first
+    call of ``plant_kernels.measurements`` made period 2 late by 6-13 ms in every run)."""
     scratch = FlexibleJointPlant(config)
     rows = np.zeros((5, len(scratch.joint_names)))
+    scratch.measurements(rows)  # a tick published from the state (tick 0, a repeat)
     try:
         scratch.step(scratch.equilibrium_torque, rows)
         scratch.step_safe(rows)
