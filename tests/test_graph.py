@@ -227,12 +227,19 @@ def test_replay_reproduces_messages_in_order(env, twin_bags):
         stderr=subprocess.PIPE,
         text=True,
     )
+    recorded = {topic: [data for _ts, data in _raw(bag, topic)] for topic in received}
     try:
         deadline = time.monotonic() + 120
         while replay.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        for _ in range(40):  # drain what is still in flight
+        # The replay exits once every message is acknowledged: in this reader's queue, not
+        # yet taken. spin_once takes one message a call: drain until all are in, or idle.
+        idle_since = time.monotonic()
+        while time.monotonic() - idle_since < 2.0:
+            before = sum(map(len, received.values()))
             executor.spin_once(timeout_sec=0.05)
+            if sum(map(len, received.values())) > before:
+                idle_since = time.monotonic()
     finally:
         replay.kill()
         node.destroy_node()
@@ -240,8 +247,7 @@ def test_replay_reproduces_messages_in_order(env, twin_bags):
         rclpy.try_shutdown(context=context)
     assert replay.returncode == 0, replay.stderr.read()
     for topic, got in received.items():
-        recorded = [data for _ts, data in _raw(bag, topic)]
-        assert [bytes(x) for x in got] == recorded, topic
+        assert [bytes(x) for x in got] == recorded[topic], topic
     stamps = [
         msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
         for _t, _ts, msg in read_messages(bag, ['/joint_states'])

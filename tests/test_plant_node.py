@@ -461,6 +461,7 @@ import numpy as np
 from numba.core.registry import CPUDispatcher
 from twin_common.params_file import read_node_params
 from twin_plant import plant_kernels, rosenbrock
+from twin_plant.command import CommandParser
 from twin_plant.plant import FlexibleJointPlant, PlantConfig
 from twin_plant.plant_node import warm_up
 
@@ -477,10 +478,10 @@ warm_up(config)
 before = loaded()
 plant = FlexibleJointPlant(config)
 rows = np.zeros((5, len(plant.joint_names)))
+tau = CommandParser(plant.joint_names).parse([], list(plant.equilibrium_torque))  # the node's
 plant.measurements(rows)  # a tick published from the state (tick 0, a repeat)
-plant.step(plant.equilibrium_torque, rows)  # a period, the next tick's measurements
+plant.step(tau, rows)  # a period, the next tick's measurements
 plant.step_safe(rows)  # a period in the safe mode
-plant.step(plant.equilibrium_torque)
 print({k: (before[k], n) for k, n in loaded().items() if n != before[k]})
 """
 

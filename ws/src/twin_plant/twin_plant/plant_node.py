@@ -430,14 +430,17 @@ def warm_up(config: PlantConfig) -> None:
     step: the node's call), so every compiled kernel is loaded before the real-time clock
     starts (the first call of each costs ~0.03-0.1 s: a real-time run whose first period
     loaded ``stage2_measurements`` started 27 ms late, and one whose tick 0 was the first
-    call of ``plant_kernels.measurements`` made period 2 late by 6-13 ms in every run)."""
+    call of ``plant_kernels.measurements``)."""
     scratch = FlexibleJointPlant(config)
     rows = np.zeros((5, len(scratch.joint_names)))
     scratch.measurements(rows)  # a tick published from the state (tick 0, a repeat)
+    # a command as the node parses it: writable (numba compiles read-only arrays apart, and
+    # the first period of every run loaded that kernel, 7-11 ms)
+    tau = CommandParser(scratch.joint_names).parse([], scratch.equilibrium_torque.tolist())
     try:
-        scratch.step(scratch.equilibrium_torque, rows)
+        scratch.step(tau, rows)
         scratch.step_safe(rows)
-        scratch.step(scratch.equilibrium_torque)
+        scratch.step(tau)
     except PlantDivergenceError:  # a tight test bound: the kernels are loaded all the same
         pass
 
