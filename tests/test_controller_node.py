@@ -9,6 +9,7 @@ import subprocess
 
 from builtin_interfaces.msg import Time
 from conftest import PAPER_PARAMS, ROOT
+from kernel_loads import run_fresh
 import numpy as np
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -222,6 +223,45 @@ BAD_FILES = {
         "key 'controller.kpp': not a parameter of controller_node (did you mean 'controller.kp'?)",
     ),
 }
+
+
+WARMED_KERNELS = """
+import numpy as np
+from trajectory.plans import ReferencePlans
+from trajectory.reference import ReferenceConfig, ReferenceGenerator
+from twin_common.params_file import read_node_params
+from twin_controller import law_kernel
+from twin_controller.computed_torque import ComputedTorqueController, ControllerConfig
+from twin_controller.controller_node import _warm_up
+from twin_description.structure import StructuralParams
+
+paper, controller, reference = sys.argv[1:]
+structure = StructuralParams.from_files(paper)
+values = read_node_params([paper, controller], 'controller_node')
+config = ControllerConfig.from_params(values, structure)
+_warm_up(config, structure)
+before = loaded(law_kernel)
+core = ComputedTorqueController(config, structure)
+plans = ReferencePlans(1_000_000)
+plans.add(0, ReferenceGenerator(ReferenceConfig.from_params(
+    read_node_params([paper, reference], 'reference_node'))))
+for k in range(3):  # the node's ticks: a decoded state, the plan's read-only rows
+    q_des, qd_des, qdd_des = plans.sample_tick(k)
+    q, zeros = np.array(q_des), np.zeros(len(q_des))
+    core.command(k * 1e-3, q, zeros, q_des, qd_des, qdd_des, thetad=zeros)
+    core.theta_norms()  # /controller/adaptation
+print({k: (before[k], n) for k, n in loaded(law_kernel).items() if n != before[k]})
+"""
+
+
+def test_the_warm_up_loads_every_kernel_a_tick_calls():
+    # A kernel's first call loads it from numba's cache (5-30 ms): tick 0 loaded the law
+    # for read-only reference rows and the row norms of its adaptation message, so the
+    # controller missed the first real-time periods.
+    reference = ROOT / 'ws/src/trajectory/config/reference.yaml'
+    assert (
+        run_fresh(WARMED_KERNELS, str(PAPER_PARAMS), str(CONTROLLER_YAML), str(reference)) == '{}'
+    )
 
 
 @pytest.mark.parametrize('case', BAD_FILES)

@@ -6,11 +6,11 @@ from pathlib import Path
 import re
 import signal
 import subprocess
-import sys
 import threading
 import time
 
 from conftest import PAPER_PARAMS, ROOT
+from kernel_loads import run_fresh
 import numpy as np
 import pytest
 from twin_common.params_file import write_params_file
@@ -456,47 +456,30 @@ def test_realtime_stale_command_brakes_and_divergence_exits_3(tmp_path, ros_env,
 
 
 WARMED_KERNELS = """
-import sys
 import numpy as np
-from numba.core.registry import CPUDispatcher
 from twin_common.params_file import read_node_params
 from twin_plant import plant_kernels, rosenbrock
 from twin_plant.command import CommandParser
 from twin_plant.plant import FlexibleJointPlant, PlantConfig
 from twin_plant.plant_node import warm_up
 
-def loaded():
-    return {
-        f'{m.__name__}.{name}': len(d.overloads)
-        for m in (plant_kernels, rosenbrock)
-        for name, d in vars(m).items()
-        if isinstance(d, CPUDispatcher)
-    }
-
 config = PlantConfig.from_params(read_node_params(sys.argv[1:], 'plant_node'), 'test')
 warm_up(config)
-before = loaded()
+before = loaded(plant_kernels, rosenbrock)
 plant = FlexibleJointPlant(config)
 rows = np.zeros((5, len(plant.joint_names)))
 tau = CommandParser(plant.joint_names).parse([], list(plant.equilibrium_torque))  # the node's
 plant.measurements(rows)  # a tick published from the state (tick 0, a repeat)
 plant.step(tau, rows)  # a period, the next tick's measurements
 plant.step_safe(rows)  # a period in the safe mode
-print({k: (before[k], n) for k, n in loaded().items() if n != before[k]})
+print({k: (before[k], n) for k, n in loaded(plant_kernels, rosenbrock).items() if n != before[k]})
 """
 
 
 def test_the_real_time_warm_up_loads_every_kernel_a_period_calls():
-    # In a fresh process: the first call of a kernel loads it from numba's cache, 10-25 ms,
-    # which made the second real-time period of every run late.
-    run = subprocess.run(
-        [sys.executable, '-c', WARMED_KERNELS, str(PAPER_PARAMS), str(PLANT_YAML)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert run.returncode == 0, run.stderr[-3000:]
-    assert run.stdout.strip() == '{}', run.stdout  # no kernel loaded after the warm-up
+    # The first call of a kernel loads it from numba's cache: 7-14 ms, which made the
+    # second real-time period of every run late (docs/performance.md, sixth pass).
+    assert run_fresh(WARMED_KERNELS, str(PAPER_PARAMS), str(PLANT_YAML)) == '{}'
 
 
 @pytest.mark.parametrize(

@@ -288,13 +288,18 @@ class ControllerNode(Node):
 
 
 def _warm_up(config: ControllerConfig, structure) -> None:
-    """One command of a scratch core, so the compiled kernels are loaded before tick 0
-    (the first call costs tens of ms: a real-time plant would count it)."""
+    """One tick of a scratch core as the node runs it, so every compiled kernel is loaded
+    before tick 0: the reference as the read-only rows ``ReferencePlans.sample_tick`` hands
+    over (numba compiles read-only arrays apart) and the norms of ``/controller/adaptation``.
+    The first call of a kernel costs 5-30 ms; tick 0 loaded both, and the controller missed
+    the first real-time periods."""
     n = len(structure.joint_names)
     zeros = np.zeros(n)
-    ComputedTorqueController(config, structure).command(
-        0.0, zeros, zeros, zeros, zeros, zeros, thetad=zeros
-    )
+    reference = np.zeros(n)
+    reference.flags.writeable = False
+    core = ComputedTorqueController(config, structure)
+    core.command(0.0, zeros, zeros, reference, reference, reference, thetad=zeros)
+    core.theta_norms()
 
 
 def main(args=None):
