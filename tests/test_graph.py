@@ -149,13 +149,17 @@ def test_ten_second_run_records_every_tick(env, tmp_path):
     assert '"lost": {"/clock": 0' in run.stderr
 
 
-def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags):
+DISTURBED_RUN_S = 6.0
+
+
+def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path):
     bag = tmp_path / 'disturbed'
-    # The clients start first and wait for the plant's service; the separate layout's
-    # start-up (four processes) gives them time to reach the plant before it runs, as the
-    # plant serves /set_disturbance before /start. Nothing orders a client against the
-    # graph, though: a request that arrives after t = 1.0 s takes effect at its arrival
-    # tick, which the answer reports (the exact future start is tested on the plant node).
+    # The clients start first and wait for the plant's service; the plant serves
+    # /set_disturbance before /start. Nothing orders a client against the graph, and a client
+    # that misses the graph's first discovery burst finds it only at a later announcement
+    # (seen in CI: a 2 s run was over by then), so the run lasts 6 s. A request that arrives
+    # after t = 1.0 s takes effect at its arrival tick, which the answer reports (the exact
+    # future start is tested on the plant node).
     clients = [
         subprocess.Popen(
             [str(TWIN), 'disturb', *args, '--timeout', '120'],
@@ -170,7 +174,7 @@ def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags
         )
     ]
     separate = ('--processes', 'separate')
-    launcher = start_launch(env, bag, *NO_LOAD_REGRESSION, *separate, duration=RUN_S)
+    launcher = start_launch(env, bag, *NO_LOAD_REGRESSION, *separate, duration=DISTURBED_RUN_S)
     try:
         (rej_out, rej_err), (acc_out, acc_err) = (c.communicate(timeout=180) for c in clients)
         _out, err = launcher.communicate(timeout=LAUNCH_TIMEOUT_S)
@@ -180,19 +184,21 @@ def test_disturb_shifts_joint2_and_rejects_bad_requests(env, tmp_path, twin_bags
             client.kill()
     rejected, accepted = clients
     assert launcher.returncode == 0, err[-3000:]
-    assert rejected.returncode != 0 and 'joint' in rej_out + rej_err
+    assert rejected.returncode != 0 and 'joint' in rej_out + rej_err, rej_out + rej_err
     assert accepted.returncode == 0, acc_out + acc_err
     effect = float(re.search(r't=([\d.]+) s', acc_out).group(1))
-    assert 1.0 <= effect < RUN_S - 0.2, acc_out
+    assert 1.0 <= effect < DISTURBED_RUN_S - 0.2, acc_out
     disturbed = read_topics(bag, ['/joint_states', '/disturbance'])
-    clean = read_topics(twin_bags[0], ['/joint_states'])['/joint_states']
+    # the undisturbed run: the in-process runner, equal to the graph's bag (tested above)
+    clean = run_inprocess(param_files(None, 'no_load'), DISTURBED_RUN_S, 'regression', False)
     t = disturbed['/joint_states'].t
+    np.testing.assert_allclose(t, clean.t, rtol=0, atol=1e-12)
     before, after = t < effect, t >= effect + 0.2
     torque = disturbed['/disturbance'].effort
     assert np.all(torque[t < effect] == 0) and np.all(torque[t >= effect, 1] == 2.0)
     assert np.all(torque[:, [0, 2, 3, 4, 5]] == 0)
-    q_dist, q_clean = disturbed['/joint_states'].position, clean.position
-    np.testing.assert_array_equal(q_dist[before], q_clean[before])
+    q_dist, q_clean = disturbed['/joint_states'].position, clean.q
+    np.testing.assert_allclose(q_dist[before], q_clean[before], rtol=0, atol=1e-12)
     shift = np.abs(q_dist[after, 1] - q_clean[after, 1]).max()
     assert shift > 1e-3, shift
     # The torque pushes joint 2 in its own direction first.
