@@ -93,6 +93,19 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
     # The MJCF is the same arm: both models agree on a short motion.
     mujoco = result['details']['mujoco']
     assert mujoco['max_abs_dq_vs_plant_rad'] < 1e-3 * max(mujoco['motion_rad'], 1e-3)
+    # Real time: fractions of the periods, and the bare loop's floor beside every run.
+    for key in (
+        'realtime_late_fraction',
+        'realtime_safe_fraction',
+        'realtime_stale_fraction',
+        'realtime_late_floor_fraction',
+    ):
+        value = result[key]
+        assert (value is None and result['notes'].get('realtime')) or 0 <= value <= 1, key
+    realtime = result['details']['realtime']
+    if realtime is not None:
+        assert len(realtime['floor_late_fractions']) == len(realtime['late_fractions']) >= 1
+        assert 'late periods of a bare loop' in run.stdout
     assert 'plant alone' in run.stdout and 'rclpy round trip' in run.stdout
     assert 'rclpy wait set' in run.stdout
     assert result['machine']['nproc'] >= 1

@@ -5,7 +5,7 @@ import os
 import pytest
 from twin_bringup.domains import DomainError, graph_domain, hold_domain, pinned_domain
 from twin_bringup.launcher import degraded_message, unrecorded_commands_message
-from twin_common.realtime import cpu_steal_s, on_virtual_machine
+from twin_common.realtime import bare_loop_lateness, cpu_steal_s, on_virtual_machine
 
 
 def test_a_realtime_run_mostly_in_the_safe_mode_is_degraded():
@@ -69,6 +69,25 @@ def test_cpu_steal_is_read_from_the_cpu_line_of_proc_stat(tmp_path):
     stat.write_text('intr 1 2 3\n')
     assert cpu_steal_s(stat) is None
     assert cpu_steal_s(tmp_path / 'missing') is None
+
+
+def test_the_bare_loop_counts_late_wake_ups_and_slips_after_a_whole_period():
+    """A fake clock whose sleeps overshoot: 0.7 ms at period 3 (late, tolerance 0.5 ms),
+    0.2 ms at 5 (on time), 2.5 ms at 7 (late, more than a period: the schedule moves on by
+    2.5 ms, so period 8 is on time again instead of 1.5 ms late)."""
+    period, tolerance = 1_000_000, 500_000
+    overshoot = {3: 700_000, 5: 200_000, 7: 2_500_000}
+    now = [0]
+    sleeps = []
+
+    def sleep(seconds):
+        now[0] += round(seconds * 1e9) + overshoot.get(len(sleeps), 0)
+        sleeps.append(seconds)
+
+    late = bare_loop_lateness(10, period, tolerance, clock=lambda: now[0], sleep=sleep)
+    assert late == [(3, 700_000), (7, 2_500_000)]
+    assert len(sleeps) == 10  # every period slept to its deadline: none ran behind
+    assert now[0] == period * 10 + 2_500_000  # the last deadline, moved on by the slip
 
 
 def test_a_virtual_machine_is_told_by_the_hypervisor_cpu_flag(tmp_path):

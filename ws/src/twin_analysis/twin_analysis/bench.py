@@ -24,7 +24,9 @@ table that ``twin bench`` prints and writes as JSON:
   during each), from the plant's run record: periods that started more than
   ``plant.late_tolerance_s`` after their wall-clock deadline, that ran in the safe mode,
   and whose command was older than the period start (more than one period old when
-  applied), each over the periods of the run;
+  applied), each over the periods of the run; ``realtime_late_floor_fraction``: the late
+  periods of a bare loop that only sleeps to each deadline, at the plant's priority, just
+  before each run (the median): what the machine itself gives any real-time loop;
 * ``rclpy_roundtrip_us``: median and p90 of a ping-pong of a ``sensor_msgs/JointState`` (6
   joints) between two processes (:func:`bench_roundtrip`), the floor of one lockstep hop;
 * ``dds_wait_us``: what the hot loop's middleware calls cost (:func:`bench_dds_wait`): an
@@ -342,11 +344,13 @@ def bench_realtime(seconds: float = 5.0, param_files=None, repeats: int = 1) -> 
     runs = []
     for _ in range(max(1, repeats)):
         with tempfile.TemporaryDirectory(prefix='twin-bench-rt-') as tmp:
-            result = GraphLauncher(
+            launcher = GraphLauncher(
                 LaunchOptions(
                     list(files), duration_s=seconds, realtime=True, log_dir=Path(tmp), quiet=True
                 )
-            ).run()
+            )
+            floor = _floor_run(launcher.n_ticks, launcher.period_s, launcher.late_tolerance_s)
+            result = launcher.run()
         record = result.plant or {}
         if result.exit_code not in (0, EXIT_DEGRADED) or not record.get('ticks'):
             raise RuntimeError(
@@ -366,17 +370,42 @@ def bench_realtime(seconds: float = 5.0, param_files=None, repeats: int = 1) -> 
                 'exit_code': result.exit_code,
                 'rtf': result.rtf,
                 'steal_s': result.steal_s,
+                'floor_late_fraction': len(floor) / launcher.n_ticks,
             }
         )
     median = sorted(runs, key=lambda r: r['late_fraction'] + r['safe_fraction'])[len(runs) // 2]
+    floors = [r['floor_late_fraction'] for r in runs]
     return {
         **median,
+        'floor_late_fraction': statistics.median(floors),
+        'floor_late_fractions': floors,
         'late_fractions': [r['late_fraction'] for r in runs],
         'safe_fractions': [r['safe_fraction'] for r in runs],
         'stale_fractions': [r['stale_fraction'] for r in runs],
         'steal_s_per_run': [r['steal_s'] for r in runs],
         'late_ticks_per_run': [r['late_ticks'] for r in runs],
     }
+
+
+def _floor_run(periods: int, period_s: float, tolerance_s: float) -> list[tuple[int, int]]:
+    """The late periods of a bare loop (:func:`twin_common.realtime.bare_loop_lateness`) of
+    the twin's period and tolerance, at the plant's SCHED_FIFO priority when permitted and
+    beside the launcher's idle pollers on a virtual machine, as a real-time launch runs: the
+    lateness this machine gives any loop, measured just before the twin's run."""
+    from twin_bringup.processes import start_idle_pollers, stop_idle_pollers
+    from twin_common.realtime import (
+        DEFAULT_PRIORITY,
+        bare_loop_lateness,
+        fifo_while,
+        on_virtual_machine,
+    )
+
+    pollers = start_idle_pollers(sorted(os.sched_getaffinity(0))) if on_virtual_machine() else []
+    try:
+        with fifo_while(DEFAULT_PRIORITY):
+            return bare_loop_lateness(periods, round(period_s * 1e9), round(tolerance_s * 1e9))
+    finally:
+        stop_idle_pollers(pollers)
 
 
 def _late_ticks(run: dict, shown: int = 8) -> str:
@@ -755,6 +784,7 @@ def run_bench(
         'realtime_late_fraction': get(realtime, 'late_fraction'),
         'realtime_safe_fraction': get(realtime, 'safe_fraction'),
         'realtime_stale_fraction': get(realtime, 'stale_fraction'),
+        'realtime_late_floor_fraction': get(realtime, 'floor_late_fraction'),
         'rclpy_roundtrip_us': None
         if roundtrip is None
         else {'median': roundtrip['median_us'], 'p90': roundtrip['p90_us']},
@@ -967,6 +997,17 @@ def format_table(result: dict) -> str:
                 + (f'; the median run late at {_late_ticks(rt_run)}' if kind == 'late' else ''),
             )
         )
+    rows.append(
+        (
+            'real time 1 kHz: late periods of a bare loop',
+            num(result.get('realtime_late_floor_fraction'), '{:.4f}'),
+            notes.get('realtime')
+            or "this machine's floor: a loop that only sleeps to each deadline, at the "
+            'same priority, before each run ('
+            + ', '.join(f'{f:.4f}' for f in rt_run['floor_late_fractions'])
+            + ')',
+        )
+    )
     rt = result['rclpy_roundtrip_us']
     rows.append(
         (

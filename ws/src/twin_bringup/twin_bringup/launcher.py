@@ -43,6 +43,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
+from twin_common.cdr import decode_clock
 from twin_common.dds import dds_env
 from twin_common.output_paths import writable_parent
 from twin_common.params_file import read_node_params, write_params_file
@@ -54,6 +55,7 @@ from twin_common.realtime import (
     fifo_while,
     on_virtual_machine,
 )
+from twin_common.ros.spin import take_newest
 from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
 
@@ -80,13 +82,16 @@ FIRST_TICKS_TIMEOUT_S = 120.0
 # failed: the plant did not keep pace or the controller did not control it (issue 17 found
 # 1989 of 2000 safe-mode periods reported as success).
 DEGRADED_FRACTION = 0.01
-# Real time: SCHED_FIFO priorities. The control path at DEFAULT_PRIORITY; the recorder (and
-# the launcher) just below: they read every tick topic through Fast DDS's shared-memory
-# ports, and one starved by other load while holding a port would stall the control path.
+# Real time: SCHED_FIFO priorities. The control path (plant, controller) at DEFAULT_PRIORITY;
+# the recorder, the reference node and the launcher just below: they read tick topics through
+# Fast DDS's shared-memory ports, and one starved by other load while holding a port would
+# stall the control path. The reference node is off that path (the controller samples the
+# plan itself): at the same priority it took a CPU from the plant or the controller at every
+# tick, since SCHED_FIFO does not preempt its equal (docs/performance.md, seventh pass).
 REALTIME_NODES = {
     'plant_node': DEFAULT_PRIORITY,
     'controller_node': DEFAULT_PRIORITY,
-    'reference_node': DEFAULT_PRIORITY,
+    'reference_node': DEFAULT_PRIORITY - 10,
     'composed_node': DEFAULT_PRIORITY,
     'recorder_node': DEFAULT_PRIORITY - 10,
 }
@@ -187,6 +192,7 @@ class GraphLauncher:
         self.plan = cores.plan
         self.duration_s = options.duration_s or self.plan.duration_s
         self.period_s = cores.plant.config.control_period_s
+        self.late_tolerance_s = cores.plant.config.late_tolerance_s
         self.n_ticks = int(round(self.duration_s / self.period_s))
         self._period_ns = cores.plant.config.period_ns
         if self.n_ticks < 1:
@@ -215,6 +221,7 @@ class GraphLauncher:
         self.domain: int | None = None
         self._interrupted = 0
         self._ticks_seen = 0
+        self._clock_node = self._clock_subscription = None  # unrecorded real time: _ticks
         self._recorder_status: dict | None = None
         self._answers_changed_at = 0.0  # when the newest status changed an answer count
         self._idle_pollers: list = []
@@ -490,6 +497,9 @@ class GraphLauncher:
                     if result.exit_code == 0:
                         self._check_plant_record(result)
             executor.shutdown()
+            if self._clock_node is not None:
+                self._clock_subscription = None
+                self._clock_node.destroy_node()
             node.destroy_node()
             rclpy.try_shutdown(context=context)
             for signum, handler in previous.items():
@@ -551,6 +561,12 @@ class GraphLauncher:
             # Real time: the plant's ticks (the controller may skip a state, never the plant).
             topic = '/clock' if self.options.realtime else '/effort_command'
             return int(self._recorder_status['received'].get(topic, 0))
+        if self._clock_subscription is not None:
+            newest = take_newest(self._clock_subscription)
+            if newest is not None:
+                self._ticks_seen = max(
+                    self._ticks_seen, decode_clock(newest) // self._period_ns + 1
+                )
         return self._ticks_seen
 
     def _spin(self, executor, timeout: float) -> None:
@@ -604,14 +620,19 @@ class GraphLauncher:
 
             node.create_subscription(String, RECORDER_STATUS_TOPIC, on_status, 10)
         elif options.realtime:
-
-            def on_clock(msg):
-                # Ticks from the stamp, not a count: a launcher starved of CPU by the
-                # real-time nodes may lose messages of its own subscription.
-                stamp = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
-                self._ticks_seen = max(self._ticks_seen, stamp // self._period_ns + 1)
-
-            node.create_subscription(Clock, '/clock', on_clock, qos)
+            # Ticks from the newest /clock stamp, taken at each turn of the run loop (50 ms)
+            # from a keep-last-1 subscription of a node that no executor waits on (reliable:
+            # the last tick ends the run). Through the executor every /clock woke this
+            # process: 56 % of a CPU at SCHED_FIFO beside the real-time nodes
+            # (docs/performance.md, seventh pass).
+            self._clock_node = rclpy.create_node('twin_launch_clock', context=node.context)
+            self._clock_subscription = self._clock_node.create_subscription(
+                Clock,
+                '/clock',
+                lambda _msg: None,
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+                raw=True,
+            )
         else:
             # Lockstep: a tick counts once the controller answered it. Counting /clock
             # ended the run on the last tick's clock, before its command: the plant got

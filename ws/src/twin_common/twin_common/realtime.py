@@ -23,9 +23,10 @@ preempts at once, keeps each vCPU running while the real-time run lasts
 with).
 """
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 import os
+import time
 
 PRIORITY_ENV = 'TWIN_RT_PRIORITY'
 DEFAULT_PRIORITY = 80
@@ -55,6 +56,36 @@ def apply_requested(environ: Mapping[str, str] = os.environ) -> str | None:
             '(run as root or grant CAP_SYS_NICE / an RLIMIT_RTPRIO)'
         )
     return None
+
+
+def bare_loop_lateness(
+    periods: int,
+    period_ns: int,
+    tolerance_ns: int,
+    clock: Callable[[], int] = time.monotonic_ns,
+    sleep: Callable[[float], None] = time.sleep,
+) -> list[tuple[int, int]]:
+    """The machine's floor for a real-time loop: sleep to each deadline ``w_k = w_0 + k T``
+    of ``periods`` periods and do nothing else. Returns the periods that began more than
+    ``tolerance_ns`` late, as ``(k, lateness_ns)``, lateness ``= t_k - w_k`` with ``t_k``
+    the wake-up. A period more than ``T`` late moves the schedule on by its lateness
+    (``w_0 += t_k - w_k``), as the plant's loop does, so the loop never runs a burst of
+    periods to catch up. Run at the plant's priority (:func:`fifo_while`), it says how many
+    late periods a twin on this machine cannot avoid (``twin bench``,
+    ``realtime_late_floor_fraction``)."""
+    late = []
+    start = clock() + period_ns
+    for k in range(periods):
+        due = start + k * period_ns
+        pause = due - clock()
+        if pause > 0:
+            sleep(pause / 1e9)
+        lateness = clock() - due
+        if lateness > tolerance_ns:
+            late.append((k, lateness))
+        if lateness > period_ns:
+            start += lateness
+    return late
 
 
 @contextmanager

@@ -9,12 +9,15 @@ is most of the lockstep graph's cost.
 :func:`spin_hot` waits on the hot subscriptions only, takes every ready message and hands
 it to the subscription's own callback, in arrival order per subscription, on this one
 thread (as the single-threaded executor would). The executor keeps everything else
-(timers, services, other subscriptions, the hot ones too): it gets a non-blocking turn
-whenever a wait of ``wait_s`` ends without a hot message and at least every
-``service_period_s``. So services and timers answer within about ``wait_s`` (10 ms) while
-the node idles and within ``service_period_s`` (50 ms) while ticks flow: a turn rebuilds
-rclpy's wait set of every service, timer and QoS event of the process's nodes, 0.5-1.1 ms
-of CPU each (about 9 % of a node process at 1 kHz when it came every 10 ms).
+(timers, services, other subscriptions, the hot ones too). Whenever a wait of ``wait_s``
+ends without a hot message, and at least every ``service_period_s``, a :class:`ReadyProbe`
+asks whether any of that is ready, and the executor gets a non-blocking turn if so. So
+services and timers answer within about ``wait_s`` (10 ms) while the node idles and within
+``service_period_s`` (50 ms) while ticks flow. A turn rebuilds rclpy's wait set of every
+service, timer and QoS event of the process's nodes, 0.4-1.1 ms of CPU each (about 9 % of a
+node process at 1 kHz when it came every 10 ms); the probe about 0.18 ms. QoS events (the
+probe leaves their handlers out) get a turn every :data:`FULL_TURN_NS` besides, except while
+a real-time schedule runs.
 
 Real time: a node with a wall-clock schedule (the plant) passes it as ``deadline``, an
 object with ``next_deadline_ns()`` (``time.monotonic_ns`` of the next period, None while not
@@ -35,16 +38,22 @@ never a queue of old ones).
 """
 
 from collections.abc import Sequence
+from contextlib import ExitStack
 import time
 
+from rclpy.event_handler import EventHandler
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.task import Future
+from rclpy.waitable import NumberOfEntities
 
 WAIT_S = 0.01
 SERVICE_PERIOD_S = 0.05
 SLACK_S = 0.0005
+# Without a real-time schedule, an executor turn at least this often although the probe
+# found nothing [ns]: QoS events (e.g. an incompatible subscriber) are logged within it.
+FULL_TURN_NS = 1_000_000_000
 # While the in-process queue keeps the loop busy, the DDS hot subscriptions are polled this
 # often [ns] (a plan on /reference_trajectory, an outside publisher). A DDS wait costs 30-110
 # us of CPU here even with a zero timeout: every 0.5 ms it took 17 % of a composed process,
@@ -66,6 +75,83 @@ def wait_on(wait_set, subscriptions: Sequence[Subscription], timeout_ns: int) ->
         with sub.handle:
             wait_set.add_subscription(sub.handle)
     wait_set.wait(timeout_ns)
+
+
+def take_newest(sub: Subscription):
+    """The newest message waiting on ``sub``, taken without an executor (the older ones are
+    taken and dropped); None when none waits."""
+    newest = None
+    while True:
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        if taken is None:
+            return newest
+        newest = taken[0]
+
+
+class ReadyProbe:
+    """Whether the executor has work besides the hot subscriptions: one wait with a zero
+    timeout on a wait set of the other subscriptions, guard conditions, timers, clients,
+    services and waitables of the executor's nodes, QoS event handlers left out (the wait
+    set is kept while the counts stay the same).
+
+    An executor turn builds rclpy's wait set of everything anew, QoS event handlers
+    included: 0.4-0.55 ms of CPU (p50), up to 3 ms, and a real-time period that began after
+    one was late. The probe costs about 0.18 ms (docs/performance.md, seventh pass).
+    """
+
+    def __init__(self, executor: Executor, hot: Sequence[Subscription]):
+        self._executor = executor
+        self._hot = {id(sub) for sub in hot}
+        self._counts = None
+        self._wait_set = None
+
+    def ready(self) -> bool:
+        nodes = self._executor.get_nodes()
+        subs = [s for n in nodes for s in n.subscriptions if id(s) not in self._hot]
+        guards = [g for n in nodes for g in n.guards]
+        timers = [t for n in nodes for t in n.timers if not t.is_canceled()]
+        clients = [c for n in nodes for c in n.clients]
+        services = [s for n in nodes for s in n.services]
+        waitables = [w for n in nodes for w in n.waitables if not isinstance(w, EventHandler)]
+        count = NumberOfEntities(len(subs), len(guards), len(timers), len(clients), len(services))
+        for waitable in waitables:
+            count += waitable.get_num_entities()
+        counts = (
+            count.num_subscriptions,
+            count.num_guard_conditions,
+            count.num_timers,
+            count.num_clients,
+            count.num_services,
+            count.num_events,
+        )
+        if counts != self._counts:
+            context = self._executor.context
+            with context.handle:
+                self._wait_set = _rclpy.WaitSet(*counts, context.handle)
+            self._counts = counts
+        wait_set = self._wait_set
+        wait_set.clear_entities()
+        with ExitStack() as handles:
+            for entity in (*subs, *guards, *timers, *clients, *services):
+                handles.enter_context(entity.handle)
+            for sub in subs:
+                wait_set.add_subscription(sub.handle)
+            for guard in guards:
+                wait_set.add_guard_condition(guard.handle)
+            for timer in timers:
+                wait_set.add_timer(timer.handle)
+            for client in clients:
+                wait_set.add_client(client.handle)
+            for service in services:
+                wait_set.add_service(service.handle)
+            for waitable in waitables:
+                waitable.add_to_wait_set(wait_set)
+            wait_set.wait(0)
+        kinds = ('subscription', 'guard_condition', 'timer', 'client', 'service')
+        return any(wait_set.get_ready_entities(kind) for kind in kinds) or any(
+            waitable.is_ready(wait_set) for waitable in waitables
+        )
 
 
 def spin_hot(
@@ -147,9 +233,10 @@ def _spin_hot(
         served = {id(sub) for sub in intra.served}
         subscriptions = [sub for sub in subscriptions if id(sub) not in served]
     wait_set = wait_set_for(context, subscriptions)
+    probe = ReadyProbe(executor, subscriptions)
     wait_ns, turn_ns = int(wait_s * 1e9), int(service_period_s * 1e9)
     clock = time.monotonic_ns
-    next_turn = clock() + turn_ns
+    next_turn = next_full = clock() + turn_ns
     next_poll = 0  # while the in-process queue is busy, DDS is polled this often
     due = None
     woke = 0  # when the hot subscriptions were last waited for or polled
@@ -211,5 +298,9 @@ def _spin_hot(
         if deadline is not None:  # a callback may have started the schedule
             due = deadline.next_deadline_ns()
         if (not took or now >= next_turn) and (due is None or due - now > slack_ns):
-            executor.spin_once(timeout_sec=0.0)
+            # A turn when the probe finds work; without a real-time schedule also every
+            # FULL_TURN_S for the QoS events the probe leaves out.
+            if probe.ready() or (due is None and now >= next_full):
+                executor.spin_once(timeout_sec=0.0)
+                next_full = now + FULL_TURN_NS
             next_turn = now + turn_ns
