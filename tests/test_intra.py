@@ -84,3 +84,60 @@ def test_local_subscribers_get_the_bytes_once_and_dds_only_what_goes_outside(pro
     latched_publisher.publish(clock_cdr(42))
     assert not intra.deliver()
     assert spin_until(executor, lambda: got['latched'], 10)  # through DDS
+
+
+def test_the_ready_probe_finds_services_timers_and_cold_subscriptions_not_hot_ones():
+    """spin_hot gives the executor a turn only when ReadyProbe finds work: a waiting
+    service request, a due timer, a message on a subscription the loop does not take
+    itself; never a message on a hot subscription, which the loop takes."""
+    from std_srvs.srv import Trigger
+    from twin_common.ros.spin import ReadyProbe
+
+    with (
+        harness_node('probe_server') as (node, executor),
+        harness_node('probe_client') as (
+            client_node,
+            client_executor,
+        ),
+    ):
+        hot = node.create_subscription(Clock, '/probe_hot', lambda _m: None, TICK, raw=True)
+        cold: list = []
+        node.create_subscription(Clock, '/probe_cold', cold.append, TICK)
+        served: list = []
+        node.create_service(
+            Trigger, '/probe_trigger', lambda _req, res: (served.append(1), res)[1]
+        )
+        probe = ReadyProbe(executor, [hot])
+        hot_pub = client_node.create_publisher(Clock, '/probe_hot', TICK)
+        cold_pub = client_node.create_publisher(Clock, '/probe_cold', TICK)
+        assert spin_until(
+            executor,
+            lambda: hot_pub.get_subscription_count() and cold_pub.get_subscription_count(),
+            10.0,
+        )
+        _spin(executor, 0.2)
+        assert not probe.ready()  # nothing waits
+
+        hot_pub.publish(clock_cdr(1))
+        time.sleep(0.2)
+        assert not probe.ready()  # the hot loop's own, not the executor's
+        with hot.handle:
+            assert hot.handle.take_message(Clock, True) is not None  # it was there
+
+        cold_pub.publish(clock_cdr(2))
+        assert spin_until(client_executor, probe.ready, 5.0)
+        executor.spin_once(timeout_sec=0.0)
+        assert len(cold) == 1 and not probe.ready()
+
+        client = client_node.create_client(Trigger, '/probe_trigger')
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(Trigger.Request())
+        assert spin_until(client_executor, probe.ready, 5.0)
+        assert spin_until(executor, lambda: served == [1], 5.0)
+        assert spin_until(client_executor, future.done, 5.0)
+
+        timer = node.create_timer(0.05, lambda: None)
+        assert spin_until(client_executor, probe.ready, 5.0)  # due within 50 ms
+        timer.cancel()
+        executor.spin_once(timeout_sec=0.0)
+        assert not probe.ready()  # a cancelled timer is not work
