@@ -132,19 +132,18 @@ class ReadyProbe:
             self._counts = counts
         wait_set = self._wait_set
         wait_set.clear_entities()
+        added = (
+            (subs, wait_set.add_subscription),
+            (guards, wait_set.add_guard_condition),
+            (timers, wait_set.add_timer),
+            (clients, wait_set.add_client),
+            (services, wait_set.add_service),
+        )
         with ExitStack() as handles:
-            for entity in (*subs, *guards, *timers, *clients, *services):
-                handles.enter_context(entity.handle)
-            for sub in subs:
-                wait_set.add_subscription(sub.handle)
-            for guard in guards:
-                wait_set.add_guard_condition(guard.handle)
-            for timer in timers:
-                wait_set.add_timer(timer.handle)
-            for client in clients:
-                wait_set.add_client(client.handle)
-            for service in services:
-                wait_set.add_service(service.handle)
+            for entities, add in added:
+                for entity in entities:
+                    handles.enter_context(entity.handle)
+                    add(entity.handle)
             for waitable in waitables:
                 waitable.add_to_wait_set(wait_set)
             wait_set.wait(0)
