@@ -279,27 +279,26 @@ def _spin_hot(
         for index, sub in enumerate(subscriptions_ready):
             if not polled and not wait_set.is_ready('subscription', index):
                 continue
-            newest = id(sub) in newest_only
-            last = None
+            if id(sub) in newest_only:
+                newest = take_newest(sub)
+                if newest is not None:
+                    took = True
+                    sub.callback(newest)
+                continue
             while True:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
                 if taken is None:
                     break
                 took = True
-                if newest:
-                    last = taken
-                else:
-                    sub.callback(taken[0])
-            if last is not None:
-                sub.callback(last[0])
+                sub.callback(taken[0])
         now = clock()
         if deadline is not None:  # a callback may have started the schedule
             due = deadline.next_deadline_ns()
         if (not took or now >= next_turn) and (due is None or due - now > slack_ns):
             # A turn when the probe finds work; without a real-time schedule also every
-            # FULL_TURN_S for the QoS events the probe leaves out.
-            if probe.ready() or (due is None and now >= next_full):
+            # FULL_TURN_NS for the QoS events the probe leaves out (then without the probe).
+            if (due is None and now >= next_full) or probe.ready():
                 executor.spin_once(timeout_sec=0.0)
                 next_full = now + FULL_TURN_NS
             next_turn = now + turn_ns
