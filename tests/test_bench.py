@@ -20,6 +20,7 @@ KEYS = (
     'graph_rtf',
     'graph_rtf_recording',
     'graph_rtf_recording_separate',
+    'graph_rtf_recording_separate_anywhere',
     'rclpy_roundtrip_us',
     'dds_wait_us',
     'fe_modal_s',
@@ -35,6 +36,7 @@ NOTE_OF = {
     'graph_rtf': 'graph',
     'graph_rtf_recording': 'graph_recording',
     'graph_rtf_recording_separate': 'graph_recording_separate',
+    'graph_rtf_recording_separate_anywhere': 'graph_recording_separate_anywhere',
     'rclpy_roundtrip_us': 'rclpy_roundtrip',
     'dds_wait_us': 'dds_wait',
     'fe_modal_s': 'fe_modal',
@@ -83,10 +85,16 @@ def test_quick_bench_writes_every_key(ros_env, tmp_path):
     for layer in ('plant', 'plant_accurate', 'mujoco', 'inprocess'):
         spread = result['details'][layer]['spread']
         assert spread['runs'] >= 3 and spread['min'] <= spread['median'] <= spread['max']
-    for layer in ('graph', 'graph_recording', 'graph_recording_separate'):
+    for layer in (
+        'graph',
+        'graph_recording',
+        'graph_recording_separate',
+        'graph_recording_separate_anywhere',
+    ):
         graph = result['details'][layer]
         if graph is not None:  # a null figure has its note (checked above)
             assert graph['spread']['runs'] >= 1 and len(graph['load_average_1min']) == 2
+            assert graph['cpu_placement'] is (not layer.endswith('_anywhere')), layer
     # The study ran (reduced with --quick) and names the default the budget picks.
     study = result['integrator_study']
     assert study['default'] == 'rosenbrock_w/1', study

@@ -5,6 +5,7 @@ import os
 import pytest
 from twin_bringup.domains import DomainError, graph_domain, hold_domain, pinned_domain
 from twin_bringup.launcher import degraded_message, unrecorded_commands_message
+from twin_bringup.processes import lockstep_placement
 from twin_common.realtime import bare_loop_lateness, cpu_steal_s, on_virtual_machine
 
 
@@ -156,3 +157,9 @@ def test_a_bad_pinned_domain_is_one_line(monkeypatch, value):
     monkeypatch.setenv('ROS_DOMAIN_ID', value)
     with pytest.raises(DomainError, match='ROS_DOMAIN_ID: expected a ROS domain id 0..232'):
         pinned_domain()
+
+
+def test_lockstep_placement_puts_the_chain_on_the_first_cpu_and_the_rest_elsewhere():
+    assert lockstep_placement([3, 1, 2]) == ({1}, {2, 3})
+    assert lockstep_placement({0, 1}) == ({0}, {1})
+    assert lockstep_placement([5]) is None  # one CPU: nothing to place

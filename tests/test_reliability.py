@@ -212,6 +212,21 @@ def _cmdline(pid: int) -> str:
         return ''
 
 
+def _node_name(pid: int) -> str:
+    return next((n for n in NODES if n in _cmdline(pid)), _cmdline(pid))
+
+
+def _thread_cpus(pid: int) -> list[set[int]]:
+    """The CPUs each thread of ``pid`` may run on."""
+    cpus = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            cpus.append(os.sched_getaffinity(int(task.name)))
+        except OSError:  # the thread ended
+            pass
+    return cpus
+
+
 def test_a_sigkilled_plant_fails_the_launch_and_no_earlier_record_passes_for_its(env, tmp_path):
     # The plant's run record of an earlier run in the same log directory (a diverged one)
     # was read as this run's when the plant died without writing one: exit 3, "diverged".
@@ -263,12 +278,21 @@ def test_sighup_stops_the_graph_in_order(env, tmp_path):
     try:
         _wait_for_ticks(launcher)
         nodes = _children(launcher.pid)
+        placed = {_node_name(pid): _thread_cpus(pid) for pid in nodes}
         launcher.send_signal(signal.SIGHUP)
         launcher.communicate(timeout=60)
     finally:
         launcher.kill()
     assert launcher.returncode == 128 + signal.SIGHUP
     assert len(nodes) == len(NODES) and not [pid for pid in nodes if _alive(pid)]
+    # Lockstep, one process per node: plant and controller, every thread of them, on the
+    # first CPU; the other nodes on the others (twin_bringup.processes.lockstep_placement).
+    cpus = sorted(os.sched_getaffinity(0))
+    assert len(cpus) >= 2, 'CPU placement needs two CPUs (the CI machine has them)'
+    assert sorted(placed) == sorted(NODES)
+    for name, threads in placed.items():
+        wanted = cpus[:1] if name in ('plant_node', 'controller_node') else cpus[1:]
+        assert threads and all(sorted(cpus_of) == wanted for cpus_of in threads), (name, threads)
     assert bag_info(bag).closed
     assert os.path.exists(bag / 'metadata.yaml')
 

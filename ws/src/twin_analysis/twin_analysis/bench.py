@@ -16,8 +16,10 @@ table that ``twin bench`` prints and writes as JSON:
 * ``graph_rtf`` / ``graph_rtf_recording``: the lockstep node graph at 1 kHz
   (:class:`twin_bringup.launcher.GraphLauncher`, ``--processes one``: the nodes composed in
   one process), without and with the bag recorder; ``graph_rtf_recording_separate``:
-  recording, ``--processes separate`` (one OS process per node); each the median of
-  ``graph_repeats`` launches with the spread and the load average;
+  recording, ``--processes separate`` (one OS process per node, plant and controller on
+  one CPU: ``--cpu-placement auto``); ``graph_rtf_recording_separate_anywhere`` the same
+  with ``--cpu-placement off`` (what the placement gives on this machine); each the median
+  of ``graph_repeats`` launches with the spread and the load average;
 * ``realtime_late_fraction``, ``realtime_safe_fraction``, ``realtime_stale_fraction``:
   ``twin launch --realtime`` at 1 kHz (one process per node, SCHED_FIFO when permitted;
   :func:`bench_realtime`, the median of ``graph_repeats`` runs with the host's CPU steal
@@ -284,11 +286,12 @@ def bench_graph(
     param_files=None,
     processes: str = 'one',
     repeats: int = 1,
+    cpu_placement: bool = True,
 ) -> dict:
-    """The lockstep graph (``twin launch --processes one|separate``) for ``seconds`` of sim
-    time, ``repeats`` launches: the median of the launcher's real-time factors (first tick
-    to the last tick answered, and recorded when recording) with their spread and the
-    1-minute load average before and after."""
+    """The lockstep graph (``twin launch --processes one|separate``, ``--cpu-placement
+    auto|off``) for ``seconds`` of sim time, ``repeats`` launches: the median of the
+    launcher's real-time factors (first tick to the last tick answered, and recorded when
+    recording) with their spread and the 1-minute load average before and after."""
     from twin_bringup.launcher import GraphLauncher, LaunchOptions
     from twin_bringup.scenarios import param_files as scenario_files
 
@@ -306,6 +309,7 @@ def bench_graph(
                     log_dir=Path(tmp) / 'logs',
                     quiet=True,
                     processes=processes,
+                    cpu_placement=cpu_placement,
                 )
             )
             result = launcher.run()
@@ -324,6 +328,7 @@ def bench_graph(
         'wall_s': median.wall_s,
         'recording': record,
         'processes': processes,
+        'cpu_placement': cpu_placement,
         'us_per_tick': median.wall_s / max(median.ticks, 1) * 1e6,
         'spread': spread([r.rtf for r in runs]),
         'load_average_1min': load,
@@ -633,11 +638,14 @@ def bench_fe(
 # -- the table ---------------------------------------------------------------------------
 # Simulated seconds per timed run: long enough that a free machine still takes >= 50 ms of
 # wall time (the default plant runs at ~50x real time, the in-process loop at ~20x).
+# Sim seconds per timed run: long enough to resolve (MIN_TIMED_S) on a host twice as fast
+# as the fastest seen (plant 110x, in-process loop 50x real time: 0.041 s of a quick run's
+# 2 s in-process were below the resolution on 2026-12-21).
 FULL = {
-    'plant_s': 10.0,
+    'plant_s': 30.0,
     'accurate_s': 1.0,
     'mujoco_s': 1.0,
-    'inprocess_s': 5.0,
+    'inprocess_s': 10.0,
     'graph_s': 5.0,
     'graph_repeats': 3,
     'realtime_s': 5.0,
@@ -648,10 +656,10 @@ FULL = {
     'repeats': 5,
 }
 QUICK = {
-    'plant_s': 5.0,
+    'plant_s': 20.0,
     'accurate_s': 0.3,
     'mujoco_s': 0.3,
-    'inprocess_s': 2.0,
+    'inprocess_s': 8.0,
     'graph_s': 0.5,
     'graph_repeats': 1,
     'realtime_s': 0.5,
@@ -753,6 +761,16 @@ def run_bench(
             p['graph_s'], record=True, processes='separate', repeats=graph_repeats
         ),
     )
+    graph_rec_anywhere = attempt(
+        'graph_recording_separate_anywhere',
+        lambda: bench_graph(
+            p['graph_s'],
+            record=True,
+            processes='separate',
+            repeats=graph_repeats,
+            cpu_placement=False,
+        ),
+    )
     realtime = attempt('realtime', lambda: bench_realtime(p['realtime_s'], repeats=graph_repeats))
     roundtrip = attempt(
         'rclpy_roundtrip', lambda: bench_roundtrip(p['roundtrips'], warmup=20 if quick else 100)
@@ -781,6 +799,7 @@ def run_bench(
         'graph_rtf': get(graph, 'rtf'),
         'graph_rtf_recording': get(graph_rec, 'rtf'),
         'graph_rtf_recording_separate': get(graph_rec_separate, 'rtf'),
+        'graph_rtf_recording_separate_anywhere': get(graph_rec_anywhere, 'rtf'),
         'realtime_late_fraction': get(realtime, 'late_fraction'),
         'realtime_safe_fraction': get(realtime, 'safe_fraction'),
         'realtime_stale_fraction': get(realtime, 'stale_fraction'),
@@ -804,6 +823,7 @@ def run_bench(
             'graph': graph,
             'graph_recording': graph_rec,
             'graph_recording_separate': graph_rec_separate,
+            'graph_recording_separate_anywhere': graph_rec_anywhere,
             'realtime': realtime,
             'rclpy_roundtrip': roundtrip,
             'dds_wait': dds_wait,
@@ -963,6 +983,11 @@ def format_table(result: dict) -> str:
             'graph_recording_separate',
             'graph_rtf_recording_separate',
             'lockstep graph, recording, separate processes',
+        ),
+        (
+            'graph_recording_separate_anywhere',
+            'graph_rtf_recording_separate_anywhere',
+            '  the same, no CPU placement',
         ),
     ):
         g = d[key]

@@ -63,9 +63,11 @@ from twin_bringup.disturbance_client import call_disturbance, disturbance_reques
 from twin_bringup.domains import hold_domain, pinned_domain
 from twin_bringup.inprocess import build_cores
 from twin_bringup.processes import (
+    CHAIN_NODES,
     LaunchError,
     NodeProcess,
     executable,
+    lockstep_placement,
     resolve_executable,
     start_idle_pollers,
     stop_idle_pollers,
@@ -130,6 +132,9 @@ class LaunchOptions:
     # Real time: a SCHED_IDLE busy loop on each CPU while the graph runs, so no vCPU halts
     # (twin_common.realtime); None: on a virtual machine only.
     idle_poll: bool | None = None
+    # Lockstep with one process per node: plant and controller on one CPU, the other nodes
+    # on the others (twin_bringup.processes.lockstep_placement); False: anywhere.
+    cpu_placement: bool = True
 
 
 EXIT_PARAMS = 2  # a node refused its parameters (as the nodes' own exit code)
@@ -361,6 +366,20 @@ class GraphLauncher:
             record,
             before=[self.log_dir / 'launch_overrides.yaml'],
         )
+
+    def _placement(self) -> tuple[frozenset[int], frozenset[int]] | None:
+        """The CPUs of the chain and of the other nodes, when they are placed (lockstep, one
+        process per node, two CPUs or more; :func:`~twin_bringup.processes.lockstep_placement`)."""
+        if self.options.realtime or self.composed or not self.options.cpu_placement:
+            return None
+        placement = lockstep_placement(os.sched_getaffinity(0))
+        if placement is not None:
+            chain, rest = (', '.join(map(str, sorted(cpus))) for cpus in placement)
+            self._say(
+                f'[twin launch] lockstep: plant and controller on CPU {chain}, the other '
+                f'nodes on CPU {rest} (--cpu-placement off to not)'
+            )
+        return placement
 
     def _build_nodes(self) -> list[NodeProcess]:
         overrides = self._write_overrides()
@@ -662,10 +681,13 @@ class GraphLauncher:
                     'wakes 1-20 ms late; --idle-poll off to not)'
                 )
 
+        placement = self._placement()
+
         def start(proc):
             self.nodes.append(proc)
             priority = REALTIME_NODES.get(proc.name) if options.realtime else None
-            proc.start(env if priority is None else {**env, PRIORITY_ENV: str(priority)})
+            cpus = None if placement is None else placement[proc.name not in CHAIN_NODES]
+            proc.start(env if priority is None else {**env, PRIORITY_ENV: str(priority)}, cpus)
 
         for proc in first:
             start(proc)

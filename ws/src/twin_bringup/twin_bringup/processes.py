@@ -9,6 +9,7 @@ shown.
 """
 
 from collections import deque
+from collections.abc import Sequence
 import ctypes
 from dataclasses import dataclass, field
 import os
@@ -95,16 +96,25 @@ class NodeProcess:
     stopped_by_us: bool = False
     _log: object = field(default=None, repr=False)
 
-    def start(self, env: dict[str, str]) -> None:
+    def start(self, env: dict[str, str], cpus: frozenset[int] | None = None) -> None:
+        """Start the process with ``env``; ``cpus``: on those CPUs only (set before exec, so
+        every thread it starts inherits it)."""
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = self.log_path.open('w')
+        die = die_with_parent()
+
+        def preexec() -> None:
+            die()
+            if cpus:
+                os.sched_setaffinity(0, cpus)
+
         self.process = subprocess.Popen(
             self.command,
             stdout=self._log,
             stderr=subprocess.STDOUT,
             env=env,
             start_new_session=True,
-            preexec_fn=die_with_parent(),
+            preexec_fn=preexec,
         )
 
     @property
@@ -151,6 +161,29 @@ class NodeProcess:
                 return ''.join(deque(handle, maxlen=lines))
         except OSError:
             return ''
+
+
+# The nodes that answer each other in turn in lockstep: the plant waits for the controller's
+# command, the controller for the plant's state, so they never run at once.
+CHAIN_NODES = frozenset({'plant_node', 'controller_node'})
+
+
+def lockstep_placement(cpus: Sequence[int]) -> tuple[frozenset[int], frozenset[int]] | None:
+    """CPUs of a lockstep graph of one process per node, ``(chain, rest)``: the plant and
+    the controller (:data:`CHAIN_NODES`) share the first of ``cpus``, every other node runs
+    on the others; None on fewer than two CPUs.
+
+    Each hand-over of the chain then wakes a thread on the CPU the waker runs on: no
+    wake-up of another vCPU, which on a virtual machine may have halted, and no cache
+    lines moving between CPUs; the reference node, the recorder and Fast DDS's receive
+    threads of their topics stay off that CPU. The pair loses no parallelism, since in
+    lockstep it never runs at once. Real time does not use this: there the controller's
+    answer and the plant's next period must not wait for each other
+    (docs/performance.md, eighth pass)."""
+    cpus = sorted(cpus)
+    if len(cpus) < 2:
+        return None
+    return frozenset(cpus[:1]), frozenset(cpus[1:])
 
 
 def wait_all(nodes: list[NodeProcess], timeout_s: float) -> None:

@@ -64,6 +64,13 @@ def add_parser(subparsers) -> None:
         'vCPU halts and wakes late (auto: on a virtual machine)',
     )
     launch.add_argument(
+        '--cpu-placement',
+        choices=('auto', 'off'),
+        default='auto',
+        help='lockstep with one process per node: plant and controller share one CPU, the '
+        'other nodes run on the others (auto; off: anywhere)',
+    )
+    launch.add_argument(
         '--processes',
         choices=('one', 'separate'),
         default=None,
@@ -198,6 +205,7 @@ def _launch(args) -> int:
             on_domain=_foxglove_starter(args, bridges),
             processes=args.processes,
             idle_poll={'auto': None, 'on': True, 'off': False}[args.idle_poll],
+            cpu_placement=args.cpu_placement == 'auto',
         )
     )
     try:
