@@ -159,7 +159,10 @@ def test_a_bad_pinned_domain_is_one_line(monkeypatch, value):
         pinned_domain()
 
 
-def test_lockstep_placement_puts_the_chain_on_the_first_cpu_and_the_rest_elsewhere():
+def test_lockstep_placement_gives_the_chain_a_cpu_no_other_graph_took():
     assert lockstep_placement([3, 1, 2]) == ({1}, {2, 3})
     assert lockstep_placement({0, 1}) == ({0}, {1})
+    # a second and a third graph beside it: the next CPU, then round again
+    assert lockstep_placement({0, 1}, others=1) == ({1}, {0})
+    assert lockstep_placement([0, 1, 2], others=4) == ({1}, {0, 2})
     assert lockstep_placement([5]) is None  # one CPU: nothing to place

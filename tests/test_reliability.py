@@ -285,14 +285,16 @@ def test_sighup_stops_the_graph_in_order(env, tmp_path):
         launcher.kill()
     assert launcher.returncode == 128 + signal.SIGHUP
     assert len(nodes) == len(NODES) and not [pid for pid in nodes if _alive(pid)]
-    # Lockstep, one process per node: plant and controller, every thread of them, on the
-    # first CPU; the other nodes on the others (twin_bringup.processes.lockstep_placement).
-    cpus = sorted(os.sched_getaffinity(0))
+    # Lockstep, one process per node: plant and controller, every thread of them, on one
+    # CPU; the other nodes on the others (twin_bringup.processes.lockstep_placement).
+    cpus = os.sched_getaffinity(0)
     assert len(cpus) >= 2, 'CPU placement needs two CPUs (the CI machine has them)'
     assert sorted(placed) == sorted(NODES)
+    chain = placed['plant_node'][0]
+    assert len(chain) == 1
     for name, threads in placed.items():
-        wanted = cpus[:1] if name in ('plant_node', 'controller_node') else cpus[1:]
-        assert threads and all(sorted(cpus_of) == wanted for cpus_of in threads), (name, threads)
+        wanted = chain if name in ('plant_node', 'controller_node') else cpus - chain
+        assert threads and all(cpus_of == wanted for cpus_of in threads), (name, threads)
     assert bag_info(bag).closed
     assert os.path.exists(bag / 'metadata.yaml')
 

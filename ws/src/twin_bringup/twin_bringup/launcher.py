@@ -60,7 +60,7 @@ from twin_common.topics import RECORDER_STATUS_TOPIC, TICK_TOPICS
 from twin_description.arm import arm_from_params
 
 from twin_bringup.disturbance_client import call_disturbance, disturbance_request
-from twin_bringup.domains import hold_domain, pinned_domain
+from twin_bringup.domains import hold_domain, pinned_domain, running_graphs
 from twin_bringup.inprocess import build_cores
 from twin_bringup.processes import (
     CHAIN_NODES,
@@ -372,7 +372,8 @@ class GraphLauncher:
         process per node, two CPUs or more; :func:`~twin_bringup.processes.lockstep_placement`)."""
         if self.options.realtime or self.composed or not self.options.cpu_placement:
             return None
-        placement = lockstep_placement(os.sched_getaffinity(0))
+        others = sum(graph.pid != os.getpid() for graph in running_graphs())
+        placement = lockstep_placement(os.sched_getaffinity(0), others)
         if placement is not None:
             chain, rest = (', '.join(map(str, sorted(cpus))) for cpus in placement)
             self._say(

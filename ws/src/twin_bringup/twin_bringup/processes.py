@@ -168,10 +168,14 @@ class NodeProcess:
 CHAIN_NODES = frozenset({'plant_node', 'controller_node'})
 
 
-def lockstep_placement(cpus: Sequence[int]) -> tuple[frozenset[int], frozenset[int]] | None:
+def lockstep_placement(
+    cpus: Sequence[int], others: int = 0
+) -> tuple[frozenset[int], frozenset[int]] | None:
     """CPUs of a lockstep graph of one process per node, ``(chain, rest)``: the plant and
-    the controller (:data:`CHAIN_NODES`) share the first of ``cpus``, every other node runs
-    on the others; None on fewer than two CPUs.
+    the controller (:data:`CHAIN_NODES`) share one of ``cpus``, every other node runs on
+    the others; None on fewer than two CPUs. ``others``: how many other graphs run on the
+    machine; the chain takes the CPU after theirs (the first, the second, ... of the sorted
+    ``cpus``, round), so two graphs launched side by side do not share a chain's CPU.
 
     Each hand-over of the chain then wakes a thread on the CPU the waker runs on: no
     wake-up of another vCPU, which on a virtual machine may have halted, and no cache
@@ -183,7 +187,8 @@ def lockstep_placement(cpus: Sequence[int]) -> tuple[frozenset[int], frozenset[i
     cpus = sorted(cpus)
     if len(cpus) < 2:
         return None
-    return frozenset(cpus[:1]), frozenset(cpus[1:])
+    chain = cpus[others % len(cpus)]
+    return frozenset({chain}), frozenset(cpus) - {chain}
 
 
 def wait_all(nodes: list[NodeProcess], timeout_s: float) -> None:
