@@ -636,11 +636,9 @@ def bench_fe(
 
 
 # -- the table ---------------------------------------------------------------------------
-# Simulated seconds per timed run: long enough that a free machine still takes >= 50 ms of
-# wall time (the default plant runs at ~50x real time, the in-process loop at ~20x).
-# Sim seconds per timed run: long enough to resolve (MIN_TIMED_S) on a host twice as fast
-# as the fastest seen (plant 110x, in-process loop 50x real time: 0.041 s of a quick run's
-# 2 s in-process were below the resolution on 2026-12-21).
+# Simulated seconds per timed run: long enough to resolve (MIN_TIMED_S) on a host twice as
+# fast as the fastest seen (plant 110x, in-process loop 50x real time: 2 s of the in-process
+# loop took 0.041 s on 2026-12-21, below the resolution).
 FULL = {
     'plant_s': 30.0,
     'accurate_s': 1.0,
