@@ -687,7 +687,10 @@ class GraphLauncher:
         def start(proc):
             self.nodes.append(proc)
             priority = REALTIME_NODES.get(proc.name) if options.realtime else None
-            cpus = None if placement is None else placement[proc.name not in CHAIN_NODES]
+            cpus = None
+            if placement is not None:
+                chain, rest = placement
+                cpus = chain if proc.name in CHAIN_NODES else rest
             proc.start(env if priority is None else {**env, PRIORITY_ENV: str(priority)}, cpus)
 
         for proc in first:

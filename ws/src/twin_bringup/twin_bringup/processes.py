@@ -9,9 +9,10 @@ shown.
 """
 
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import ctypes
 from dataclasses import dataclass, field
+from functools import partial
 import os
 from pathlib import Path
 import shutil
@@ -72,15 +73,18 @@ def resolve_executable(spec: str) -> Path:
     )
 
 
-def die_with_parent(parent_pid: int | None = None):
+def die_with_parent(parent_pid: int | None = None, then: Callable[[], None] | None = None):
     """A ``preexec_fn``: the child gets :data:`DEATH_SIGNAL` when its parent (this process,
-    or rather the thread that starts it) exits."""
+    or rather the thread that starts it) exits; ``then`` runs after that in the child (its
+    CPUs, its scheduling)."""
     parent_pid = os.getpid() if parent_pid is None else parent_pid
 
     def preexec() -> None:
         _prctl(PR_SET_PDEATHSIG, int(DEATH_SIGNAL), 0, 0, 0)
         if os.getppid() != parent_pid:  # the parent died before prctl took effect
             os.kill(os.getpid(), DEATH_SIGNAL)
+        if then is not None:
+            then()
 
     return preexec
 
@@ -101,20 +105,14 @@ class NodeProcess:
         every thread it starts inherits it)."""
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = self.log_path.open('w')
-        die = die_with_parent()
-
-        def preexec() -> None:
-            die()
-            if cpus:
-                os.sched_setaffinity(0, cpus)
-
+        place = partial(os.sched_setaffinity, 0, cpus) if cpus else None
         self.process = subprocess.Popen(
             self.command,
             stdout=self._log,
             stderr=subprocess.STDOUT,
             env=env,
             start_new_session=True,
-            preexec_fn=preexec,
+            preexec_fn=die_with_parent(then=place),
         )
 
     @property
@@ -206,24 +204,16 @@ def start_idle_pollers(cpus) -> list[subprocess.Popen]:
     """One ``SCHED_IDLE`` busy loop pinned to each of ``cpus``, dying with this process
     (:func:`twin_common.realtime.idle_poll_preexec`: a virtual machine's vCPUs stay awake
     while a real-time graph runs). Stop them with :func:`stop_idle_pollers`."""
-    pollers = []
-    die = die_with_parent()
-    for cpu in cpus:
-
-        def preexec(cpu=cpu) -> None:
-            die()
-            idle_poll_preexec(cpu)
-
-        pollers.append(
-            subprocess.Popen(
-                [sys.executable, *IDLE_POLL_COMMAND],
-                stdin=subprocess.DEVNULL,
-                stdout=subprocess.DEVNULL,
-                start_new_session=True,
-                preexec_fn=preexec,
-            )
+    return [
+        subprocess.Popen(
+            [sys.executable, *IDLE_POLL_COMMAND],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            start_new_session=True,
+            preexec_fn=die_with_parent(then=partial(idle_poll_preexec, cpu)),
         )
-    return pollers
+        for cpu in cpus
+    ]
 
 
 def stop_idle_pollers(pollers: list[subprocess.Popen]) -> None:
